@@ -1,0 +1,71 @@
+//! The [`Environment`] trait (the world, at the level of accelerations) and the
+//! [`MultiAgentEnv`] trait (what a learner steps, at the level of policy actions).
+
+use crate::{
+    ActionSpec, Command, ControlLimits, CoreError, HybridAction, Scene, StepOutcome, Vec2,
+};
+
+/// A multi-agent world whose learned agents are driven by accelerations.
+///
+/// An implementation owns the world state, the non-learned entities (e.g. heuristic prey) and
+/// the reward. A minimal implementation provides the methods without defaults; the
+/// composition [`Hierarchical`](crate::Hierarchical) turns it into a [`MultiAgentEnv`].
+pub trait Environment {
+    /// Number of learned agents.
+    fn n_agents(&self) -> usize;
+
+    /// Length of one agent's observation vector.
+    fn observation_len(&self) -> usize;
+
+    /// Length of the global state vector given to a centralised critic.
+    fn global_state_len(&self) -> usize;
+
+    /// Starts a new episode; the same `seed` gives the same episode.
+    fn reset(&mut self, seed: u64);
+
+    /// Writes agent `agent_idx`'s observation into `out` (length [`observation_len`](Self::observation_len)).
+    fn observe(&self, agent_idx: usize, out: &mut [f32]);
+
+    /// Writes the global state into `out` (length [`global_state_len`](Self::global_state_len)).
+    fn global_state(&self, out: &mut [f32]);
+
+    /// Fills `scene` with what agent `agent_idx`'s low-level controller needs.
+    fn scene(&self, agent_idx: usize, scene: &mut Scene);
+
+    /// Writes the reference points an ROI may be built around for agent `agent_idx`
+    /// (e.g. the prey positions) into `out`, replacing its contents.
+    fn references(&self, agent_idx: usize, out: &mut Vec<Vec2>);
+
+    /// Number of reference points (the number of discrete choices of an ROI action).
+    fn n_references(&self) -> usize;
+
+    /// Actuation limits of agent `agent_idx`.
+    fn control_limits(&self, agent_idx: usize) -> ControlLimits;
+
+    /// Advances the world by one step with one acceleration per learned agent. `commands`
+    /// are the high-level commands that produced them, for observations that include them.
+    fn step(&mut self, controls: &[Vec2], commands: &[Command]) -> StepOutcome;
+}
+
+/// The environment a learner steps: observations in, policy actions out.
+pub trait MultiAgentEnv {
+    /// Number of learned agents.
+    fn n_agents(&self) -> usize;
+    /// Length of one agent's observation vector.
+    fn observation_len(&self) -> usize;
+    /// Length of the global state vector.
+    fn global_state_len(&self) -> usize;
+    /// What each agent's action must look like.
+    fn action_spec(&self) -> ActionSpec;
+    /// Starts a new episode; the same `seed` gives the same episode.
+    fn reset(&mut self, seed: u64);
+    /// Writes agent `agent_idx`'s observation into `out`.
+    fn observe(&self, agent_idx: usize, out: &mut [f32]);
+    /// Writes the global state into `out`.
+    fn global_state(&self, out: &mut [f32]);
+    /// Applies one action per agent and advances the world by one step.
+    ///
+    /// # Errors
+    /// An action that does not fit [`action_spec`](Self::action_spec), or a wrong number of actions.
+    fn step(&mut self, actions: &[HybridAction]) -> Result<StepOutcome, CoreError>;
+}
