@@ -93,7 +93,8 @@ fn compare_snapshots<E: Environment>(a: &E, b: &E, t: usize) -> Result<(), Strin
         if scene.agent_idx != i
             || !scene.agent.is_finite()
             || scene.limits != limits
-            || !(scene.dt > 0.0)
+            || scene.dt.is_nan()
+            || scene.dt <= 0.0
         {
             return Err(format!(
                 "step {t}: scene of agent {i} is inconsistent: {scene:?}"

@@ -1,0 +1,148 @@
+//! Solves MPC problems from a JSON file with hrl-mpc's clarabel backend, so that any solver
+//! can be compared on the same problems. The format is documented in `docs/mpc.md` and in
+//! `hrl_mpc::problem_file`.
+//!
+//! ```text
+//! cargo run --release --example mpc_solve -- --input IN.json --output OUT.json
+//! cargo run --release --example mpc_solve -- --generate tracking --count 500 --seed 1 --output IN.json
+//! ```
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use hrl_mpc::problem_file::{self, ProblemKind};
+
+/// Solve MPC problems given as JSON (or generate random ones of the paper's size).
+#[derive(Debug, Parser)]
+#[command(version, about)]
+struct Args {
+    /// Input file: {"problems": [...], "sequence": false}.
+    #[arg(long, required_unless_present = "generate")]
+    input: Option<PathBuf>,
+    /// Output file: {"solutions": [...]} (or, with --generate, the generated input file).
+    #[arg(long)]
+    output: PathBuf,
+    /// Instead of solving, write COUNT random problems of this kind (paper size: 1 neighbour,
+    /// 3 obstacles, predator bounds).
+    #[arg(long, value_enum)]
+    generate: Option<Kind>,
+    /// Number of problems to generate.
+    #[arg(long, default_value_t = 500)]
+    count: usize,
+    /// Seed of the generator.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Kind {
+    Tracking,
+    Shield,
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let idx = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[idx]
+}
+
+fn run(args: Args) -> Result<(), String> {
+    if let Some(kind) = args.generate {
+        let kind = match kind {
+            Kind::Tracking => ProblemKind::Tracking,
+            Kind::Shield => ProblemKind::Shield,
+        };
+        let file = problem_file::random_problems(kind, args.count, args.seed);
+        let json = serde_json::to_string_pretty(&file).map_err(|e| e.to_string())?;
+        std::fs::write(&args.output, json)
+            .map_err(|e| format!("cannot write {}: {e}", args.output.display()))?;
+        eprintln!("wrote {} problems to {}", args.count, args.output.display());
+        return Ok(());
+    }
+    let input = args
+        .input
+        .expect("clap requires --input without --generate");
+    let text = std::fs::read_to_string(&input)
+        .map_err(|e| format!("cannot read {}: {e}", input.display()))?;
+    let file = problem_file::parse(&text).map_err(|e| format!("{}: {e}", input.display()))?;
+    let solutions = problem_file::solve_all(&file)?;
+    let json = serde_json::to_string(&solutions).map_err(|e| e.to_string())?;
+    std::fs::write(&args.output, json)
+        .map_err(|e| format!("cannot write {}: {e}", args.output.display()))?;
+
+    // Summary, with an independent check of every plan.
+    let mut counts = std::collections::BTreeMap::new();
+    let (mut worst_dynamics, mut worst_hard) = (0.0_f64, 0.0_f64);
+    for (p, s) in file.problems.iter().zip(&solutions.solutions) {
+        *counts.entry(s.status.as_str()).or_insert(0) += 1;
+        if s.status != "fallback" {
+            let (d, h) = problem_file::check_solution(p, s);
+            worst_dynamics = worst_dynamics.max(d);
+            worst_hard = worst_hard.max(h);
+        }
+    }
+    let mut times: Vec<f64> = solutions
+        .solutions
+        .iter()
+        .map(|s| s.solve_time_us)
+        .collect();
+    let mut lins: Vec<f64> = solutions
+        .solutions
+        .iter()
+        .map(|s| f64::from(s.iterations))
+        .collect();
+    let mut ipm: Vec<f64> = solutions
+        .solutions
+        .iter()
+        .map(|s| f64::from(s.solver_iterations) / f64::from(s.iterations.max(1)))
+        .collect();
+    for v in [&mut times, &mut lins, &mut ipm] {
+        v.sort_by(f64::total_cmp);
+    }
+    let per_socp: Vec<f64> = {
+        let mut v: Vec<f64> = solutions
+            .solutions
+            .iter()
+            .map(|s| s.solve_time_us / f64::from(s.iterations.max(1)))
+            .collect();
+        v.sort_by(f64::total_cmp);
+        v
+    };
+    eprintln!(
+        "{} problems -> {}",
+        solutions.solutions.len(),
+        args.output.display()
+    );
+    eprintln!("  status: {counts:?}");
+    eprintln!(
+        "  linearisations: median {} p90 {} max {}",
+        percentile(&lins, 0.5),
+        percentile(&lins, 0.9),
+        lins.last().copied().unwrap_or(f64::NAN)
+    );
+    eprintln!(
+        "  solve time [us]: median {:.0} p90 {:.0}; per SOCP median {:.0}; IPM iterations per SOCP median {:.0}",
+        percentile(&times, 0.5),
+        percentile(&times, 0.9),
+        percentile(&per_socp, 0.5),
+        percentile(&ipm, 0.5)
+    );
+    eprintln!(
+        "  independent check of plans: max dynamics residual {worst_dynamics:.2e}, max hard-constraint violation {:.2e}",
+        worst_hard.max(0.0)
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,63 @@
+//! Criterion benches of one MPC solve with the clarabel backend at the paper's size
+//! (N = 5, 1 neighbour, 3 obstacles): tracking and shielding, cold start, cycling over 64
+//! random instances from `problem_file::random_problems` (seeds 1 and 2, as in docs/mpc.md).
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use hrl_mpc::problem_file::{ProblemFile, ProblemKind, random_problems};
+use hrl_mpc::{
+    ClarabelMpc, DoubleIntegratorParams, KeepOut, KeepOutGeometry, MpcInput, OBSTACLE_CLASS,
+    SEPARATION_CLASS, WarmStart,
+};
+
+fn bench_kind(c: &mut Criterion, name: &str, kind: ProblemKind, seed: u64) {
+    let file: ProblemFile = random_problems(kind, 64, seed);
+    let params = DoubleIntegratorParams::predator();
+    let spec = match kind {
+        ProblemKind::Tracking => params.tracking_spec(1, 3),
+        ProblemKind::Shield => params.shielding_spec(1, 3),
+    }
+    .expect("paper spec is valid");
+    let mut mpc = ClarabelMpc::new(spec).expect("solver builds");
+    let data: Vec<([f64; 4], [f64; 2], Vec<KeepOut>)> = file
+        .problems
+        .iter()
+        .map(|p| {
+            let reference = p.target.or(p.u_ref).expect("generated problems have a reference");
+            let keep_outs = p
+                .others
+                .iter()
+                .map(|o| (SEPARATION_CLASS, o))
+                .chain(p.obstacles.iter().map(|o| (OBSTACLE_CLASS, o)))
+                .map(|(class, o)| KeepOut {
+                    class,
+                    geometry: KeepOutGeometry::Point(*o),
+                })
+                .collect();
+            (p.x0, reference, keep_outs)
+        })
+        .collect();
+    let mut i = 0;
+    c.bench_function(name, |b| {
+        b.iter(|| {
+            let (x0, reference, keep_outs) = &data[i % data.len()];
+            i += 1;
+            let solution = mpc
+                .solve(&MpcInput {
+                    initial_state: x0,
+                    reference,
+                    keep_outs,
+                    warm_start: WarmStart::Cold,
+                })
+                .expect("valid input");
+            std::hint::black_box(solution.objective)
+        })
+    });
+}
+
+fn benches(c: &mut Criterion) {
+    bench_kind(c, "clarabel_scp/tracking_1nb_3obs", ProblemKind::Tracking, 1);
+    bench_kind(c, "clarabel_scp/shield_1nb_3obs", ProblemKind::Shield, 2);
+}
+
+criterion_group!(mpc, benches);
+criterion_main!(mpc);

@@ -1,0 +1,1063 @@
+//! The clarabel backend: the exact, general reference solver.
+//!
+//! Non-convex keep-outs are handled by sequential convex programming: each keep-out
+//! `f(p_k) ≥ margin² − ξ_k` (`f` the squared distance, convex in `p`) is replaced by its
+//! linearisation about the previous iterate, which lies inside the true feasible set, so every
+//! iterate is feasible and the true objective never increases. Each convexified problem is a
+//! second-order cone program with the states kept as variables (sparse); its structure is built
+//! once in [`ClarabelMpc::new`] and only its data are updated between subproblems and solves.
+//!
+//! Slack penalties `w·(ξ/ε)^q` are exact: with the normalised slack `s = ξ/ε`, `q = 1` is a
+//! linear cost with `s ≥ 0`; `q = 2` a quadratic cost; `q = 2^m` (m ≥ 2) a chain of rotated
+//! second-order cones `a_1 ≥ s², a_2 ≥ a_1², …` with the quadratic cost `w·a_{m−1}²`; any other
+//! `q ≥ 1` the power cone `(t, 1, s) ∈ K_{1/q}` with linear cost `w·t`. For even powers the
+//! `s ≥ 0` rows are redundant (a negative slack only tightens its constraint) and are omitted.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+
+use crate::error::{MpcError, all_finite, size};
+use crate::problem::{
+    KeepOut, MpcInput, MpcSolution, MpcStatus, ScpStop, SolveFailure, SubproblemStatus, WarmStart,
+};
+use crate::spec::{Fallback, HardConstraint, MpcSpec, Objective};
+
+/// Lifetime counters of a solver.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct MpcStats {
+    /// Number of solves.
+    pub solves: u64,
+    /// Solves that converged.
+    pub solved: u64,
+    /// Solves that returned a valid plan without converging.
+    pub not_converged: u64,
+    /// Solves that fell back.
+    pub fallbacks: u64,
+    /// Subproblems retried with robust settings.
+    pub retries: u64,
+    /// Subproblems solved (linearisations).
+    pub linearisations: u64,
+    /// Interior-point iterations.
+    pub solver_iterations: u64,
+}
+
+/// How a slack's penalty is encoded.
+#[derive(Debug, Clone, Copy)]
+enum Encoding {
+    /// `w·s`, with `s ≥ 0`.
+    Linear,
+    /// `w·s²`.
+    Quadratic,
+    /// `m − 1` chained cones and `w·a²` on the last auxiliary.
+    Chain(u32),
+    /// Power cone with exponent `1/q`, linear cost on `t`.
+    PowerCone(f64),
+}
+
+impl Encoding {
+    fn n_aux(self) -> usize {
+        match self {
+            Encoding::Linear | Encoding::Quadratic => 0,
+            Encoding::Chain(m) => (m - 1) as usize,
+            Encoding::PowerCone(_) => 1,
+        }
+    }
+}
+
+/// A keep-out slot: one possible geometry of a class, with its rows for `k = 1..=N`.
+#[derive(Debug, Clone)]
+struct Slot {
+    class: usize,
+    /// Row of the linearised constraint at step `k` (index `k − 1`).
+    rows: Vec<usize>,
+    /// Positions in `A`'s values of the two position coefficients at step `k`.
+    coefficients: Vec<[usize; 2]>,
+}
+
+/// Collects sparse entries and remembers where chosen ones end up in CSC order.
+#[derive(Default)]
+struct Triplets {
+    entries: Vec<(usize, usize, f64)>,
+}
+
+impl Triplets {
+    fn push(&mut self, row: usize, col: usize, value: f64) -> usize {
+        self.entries.push((row, col, value));
+        self.entries.len() - 1
+    }
+
+    /// Builds the CSC matrix; returns it and, for each pushed entry, its position in `nzval`.
+    fn build(self, m: usize, n: usize) -> (CscMatrix<f64>, Vec<usize>) {
+        let mut order: Vec<usize> = (0..self.entries.len()).collect();
+        order.sort_by_key(|&i| (self.entries[i].1, self.entries[i].0));
+        let mut position = vec![0; self.entries.len()];
+        let mut colptr = vec![0; n + 1];
+        let mut rowval = Vec::with_capacity(order.len());
+        let mut nzval = Vec::with_capacity(order.len());
+        for (nz, &i) in order.iter().enumerate() {
+            let (r, c, v) = self.entries[i];
+            debug_assert!(
+                nz == 0 || {
+                    let (pr, pc, _) = self.entries[order[nz - 1]];
+                    (pc, pr) != (c, r)
+                },
+                "duplicate entry ({r}, {c})"
+            );
+            position[i] = nz;
+            rowval.push(r);
+            nzval.push(v);
+            colptr[c + 1] += 1;
+        }
+        for c in 0..n {
+            colptr[c + 1] += colptr[c];
+        }
+        (CscMatrix::new(m, n, colptr, rowval, nzval), position)
+    }
+}
+
+/// The clarabel + SCP solver for one [`MpcSpec`]. Build once, solve many times.
+pub struct ClarabelMpc {
+    spec: MpcSpec,
+    nx: usize,
+    nu: usize,
+    n: usize,
+    slack_offset: usize,
+    slots: Vec<Slot>,
+    /// Per class: its slot indices.
+    class_slots: Vec<Vec<usize>>,
+    encodings: Vec<Encoding>,
+    solver: DefaultSolver<f64>,
+    settings: DefaultSettings<f64>,
+    robust_settings: DefaultSettings<f64>,
+    a_values: Vec<f64>,
+    b: Vec<f64>,
+    q: Vec<f64>,
+    /// Per slot, the index into the current input's keep-outs (None: switched off).
+    assignment: Vec<Option<usize>>,
+    brake_gain: Option<nalgebra::DMatrix<f64>>,
+    hard_rows: Vec<(usize, f64)>,
+    previous_inputs: Option<Vec<f64>>,
+    stats: MpcStats,
+}
+
+impl std::fmt::Debug for ClarabelMpc {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ClarabelMpc")
+            .field("spec", &self.spec)
+            .field("stats", &self.stats)
+            .finish_non_exhaustive()
+    }
+}
+
+fn subproblem_status(status: SolverStatus) -> SubproblemStatus {
+    match status {
+        SolverStatus::PrimalInfeasible => SubproblemStatus::PrimalInfeasible,
+        SolverStatus::DualInfeasible => SubproblemStatus::DualInfeasible,
+        SolverStatus::AlmostSolved => SubproblemStatus::AlmostSolved,
+        SolverStatus::AlmostPrimalInfeasible => SubproblemStatus::AlmostPrimalInfeasible,
+        SolverStatus::AlmostDualInfeasible => SubproblemStatus::AlmostDualInfeasible,
+        SolverStatus::MaxIterations => SubproblemStatus::MaxIterations,
+        SolverStatus::MaxTime => SubproblemStatus::MaxTime,
+        SolverStatus::NumericalError => SubproblemStatus::NumericalError,
+        SolverStatus::InsufficientProgress => SubproblemStatus::InsufficientProgress,
+        _ => SubproblemStatus::Other,
+    }
+}
+
+fn settings(tolerance: f64, max_iter: u32, robust: bool) -> Result<DefaultSettings<f64>, MpcError> {
+    let tol = if robust {
+        tolerance.min(1e-8)
+    } else {
+        tolerance
+    };
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .equilibrate_enable(true)
+        .iterative_refinement_enable(robust)
+        .tol_gap_abs(tol)
+        .tol_gap_rel(tol)
+        .tol_feas(tol)
+        .max_iter(if robust { max_iter.max(200) } else { max_iter })
+        .build()
+        .map_err(|e| MpcError::Setup(e.to_string()))
+}
+
+/// `out += M · v` for a column-major dense matrix.
+fn mul_add(m: &nalgebra::DMatrix<f64>, v: &[f64], out: &mut [f64]) {
+    for (j, vj) in v.iter().enumerate() {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o += m[(i, j)] * vj;
+        }
+    }
+}
+
+impl ClarabelMpc {
+    /// Validates `spec` and builds the solver's structure.
+    ///
+    /// # Errors
+    /// An invalid spec (see [`MpcSpec::validate`]).
+    pub fn new(spec: MpcSpec) -> Result<Self, MpcError> {
+        spec.validate()?;
+        let nx = spec.dynamics.n_states();
+        let nu = spec.dynamics.n_inputs();
+        let n = spec.horizon;
+        let backoff = spec.settings.hard_backoff;
+        let a_mat = spec.dynamics.state_matrix().clone();
+        let b_mat = spec.dynamics.input_matrix().clone();
+
+        // Variables: u_0..u_{N-1} | x_1..x_N | slacks (slot, k=1..N) | auxiliaries.
+        let x_offset = n * nu;
+        let slack_offset = x_offset + n * nx;
+        let encodings: Vec<Encoding> = spec
+            .keep_outs
+            .iter()
+            .map(|c| match c.penalty.power_of_two() {
+                Some(0) => Encoding::Linear,
+                Some(1) => Encoding::Quadratic,
+                Some(m) => Encoding::Chain(m),
+                None => Encoding::PowerCone(1.0 / c.penalty.power),
+            })
+            .collect();
+        let mut slot_class = Vec::new();
+        let mut class_slots = vec![Vec::new(); spec.keep_outs.len()];
+        for (c, class) in spec.keep_outs.iter().enumerate() {
+            for _ in 0..class.capacity {
+                class_slots[c].push(slot_class.len());
+                slot_class.push(c);
+            }
+        }
+        let n_slots = slot_class.len();
+        let aux_offset = slack_offset + n_slots * n;
+        let mut aux_of_slot = Vec::with_capacity(n_slots);
+        let mut n_vars = aux_offset;
+        for &c in &slot_class {
+            aux_of_slot.push(n_vars);
+            n_vars += encodings[c].n_aux() * n;
+        }
+        let u_col = |k: usize, i: usize| k * nu + i;
+        let x_col = |k: usize, i: usize| x_offset + (k - 1) * nx + i;
+        let slack_col = |slot: usize, k: usize| slack_offset + slot * n + (k - 1);
+        let aux_col =
+            |slot: usize, k: usize, j: usize, per: usize| aux_of_slot[slot] + (k - 1) * per + j;
+
+        // Objective.
+        let mut p = Triplets::default();
+        let mut q = vec![0.0; n_vars];
+        let push_block =
+            |p: &mut Triplets, cols: &dyn Fn(usize) -> usize, m: &nalgebra::DMatrix<f64>| {
+                for j in 0..m.ncols() {
+                    for i in 0..=j {
+                        let v = m[(i, j)] + m[(j, i)];
+                        if v != 0.0 {
+                            p.push(cols(i), cols(j), v);
+                        }
+                    }
+                }
+            };
+        match &spec.objective {
+            Objective::Tracking {
+                output,
+                output_weight,
+                input_weight,
+                terminal_weight,
+            } => {
+                let stage = output.transpose() * output_weight * output;
+                for k in 0..n {
+                    push_block(&mut p, &|i| u_col(k, i), input_weight);
+                }
+                for k in 1..n {
+                    push_block(&mut p, &|i| x_col(k, i), &stage);
+                }
+                if let Some(t) = terminal_weight {
+                    let terminal = output.transpose() * t * output;
+                    push_block(&mut p, &|i| x_col(n, i), &terminal);
+                }
+            }
+            Objective::Shielding {
+                first_input_weight,
+                input_weight,
+            } => {
+                push_block(&mut p, &|i| u_col(0, i), first_input_weight);
+                for k in 1..n {
+                    push_block(&mut p, &|i| u_col(k, i), input_weight);
+                }
+            }
+        }
+        for (slot, &c) in slot_class.iter().enumerate() {
+            let w = spec.keep_outs[c].penalty.weight;
+            let per = encodings[c].n_aux();
+            for k in 1..=n {
+                match encodings[c] {
+                    Encoding::Linear => q[slack_col(slot, k)] = w,
+                    Encoding::Quadratic => {
+                        p.push(slack_col(slot, k), slack_col(slot, k), 2.0 * w);
+                    }
+                    Encoding::Chain(_) => {
+                        let last = aux_col(slot, k, per - 1, per);
+                        p.push(last, last, 2.0 * w);
+                    }
+                    Encoding::PowerCone(_) => q[aux_col(slot, k, 0, per)] = w,
+                }
+            }
+        }
+
+        // Constraints, grouped by cone.
+        let mut a = Triplets::default();
+        let mut b = Vec::new();
+        let mut cones = Vec::new();
+        // Dynamics: x_{k+1} − A x_k − B u_k = 0 (b = A x_0 at k = 0, set per solve).
+        for k in 0..n {
+            for i in 0..nx {
+                let row = b.len();
+                a.push(row, x_col(k + 1, i), 1.0);
+                if k > 0 {
+                    for j in 0..nx {
+                        if a_mat[(i, j)] != 0.0 {
+                            a.push(row, x_col(k, j), -a_mat[(i, j)]);
+                        }
+                    }
+                }
+                for j in 0..nu {
+                    if b_mat[(i, j)] != 0.0 {
+                        a.push(row, u_col(k, j), -b_mat[(i, j)]);
+                    }
+                }
+                b.push(0.0);
+            }
+        }
+        cones.push(SupportedConeT::ZeroConeT(n * nx));
+
+        // Nonnegative rows: keep-outs, linear-penalty slacks, boxes.
+        let nonneg_start = b.len();
+        let [px, py] = spec.position;
+        let mut slots = Vec::with_capacity(n_slots);
+        let mut coefficient_handles = Vec::with_capacity(n_slots);
+        for (slot, &c) in slot_class.iter().enumerate() {
+            let eps = spec.keep_outs[c].penalty.scale;
+            let mut rows = Vec::with_capacity(n);
+            let mut handles = Vec::with_capacity(n);
+            for k in 1..=n {
+                let row = b.len();
+                let hx = a.push(row, x_col(k, px), 0.0);
+                let hy = a.push(row, x_col(k, py), 0.0);
+                a.push(row, slack_col(slot, k), -eps);
+                b.push(1.0);
+                rows.push(row);
+                handles.push([hx, hy]);
+            }
+            slots.push(Slot {
+                class: c,
+                rows,
+                coefficients: Vec::new(),
+            });
+            coefficient_handles.push(handles);
+            if matches!(encodings[c], Encoding::Linear) {
+                for k in 1..=n {
+                    let row = b.len();
+                    a.push(row, slack_col(slot, k), -1.0);
+                    b.push(0.0);
+                }
+            }
+        }
+        // Rows whose constant is a hard bound, with the bound (tightened by the back-off).
+        let mut hard_rows: Vec<(usize, f64)> = Vec::new();
+        for h in &spec.hard {
+            let (lower, upper, is_input) = match h {
+                HardConstraint::InputBox { lower, upper } => (lower, upper, true),
+                HardConstraint::StateBox { lower, upper } => (lower, upper, false),
+                _ => continue,
+            };
+            let steps: Vec<usize> = if is_input {
+                (0..n).collect()
+            } else {
+                (1..=n).collect()
+            };
+            for k in steps {
+                for (i, (lo, hi)) in lower.iter().zip(upper).enumerate() {
+                    let col = if is_input { u_col(k, i) } else { x_col(k, i) };
+                    if hi.is_finite() {
+                        let row = b.len();
+                        a.push(row, col, 1.0);
+                        hard_rows.push((row, *hi));
+                        b.push(hi - backoff);
+                    }
+                    if lo.is_finite() {
+                        let row = b.len();
+                        a.push(row, col, -1.0);
+                        hard_rows.push((row, -lo));
+                        b.push(-(lo + backoff));
+                    }
+                }
+            }
+        }
+        if b.len() > nonneg_start {
+            cones.push(SupportedConeT::NonnegativeConeT(b.len() - nonneg_start));
+        }
+
+        // Second-order cones: norm balls, then penalty chains.
+        for h in &spec.hard {
+            match h {
+                HardConstraint::InputNorm { max } => {
+                    for k in 0..n {
+                        hard_rows.push((b.len(), *max));
+                        b.push((max - backoff).max(0.0));
+                        for i in 0..nu {
+                            let row = b.len();
+                            a.push(row, u_col(k, i), -1.0);
+                            b.push(0.0);
+                        }
+                        cones.push(SupportedConeT::SecondOrderConeT(1 + nu));
+                    }
+                }
+                HardConstraint::StateNorm {
+                    indices,
+                    center,
+                    radius,
+                } => {
+                    for k in 1..=n {
+                        hard_rows.push((b.len(), *radius));
+                        b.push((radius - backoff).max(0.0));
+                        for (&i, c) in indices.iter().zip(center) {
+                            let row = b.len();
+                            a.push(row, x_col(k, i), -1.0);
+                            b.push(-c);
+                        }
+                        cones.push(SupportedConeT::SecondOrderConeT(1 + indices.len()));
+                    }
+                }
+                _ => {}
+            }
+        }
+        for (slot, &c) in slot_class.iter().enumerate() {
+            if let Encoding::Chain(m) = encodings[c] {
+                let per = encodings[c].n_aux();
+                for k in 1..=n {
+                    for j in 0..(m - 1) as usize {
+                        // a_j ≥ y², y = s (j = 0) or a_{j−1}:
+                        // ((a+1)/2, y, (a−1)/2) ∈ SOC.
+                        let a_col = aux_col(slot, k, j, per);
+                        let y_col = if j == 0 {
+                            slack_col(slot, k)
+                        } else {
+                            aux_col(slot, k, j - 1, per)
+                        };
+                        let r = b.len();
+                        a.push(r, a_col, -0.5);
+                        b.push(0.5);
+                        a.push(r + 1, y_col, -1.0);
+                        b.push(0.0);
+                        a.push(r + 2, a_col, -0.5);
+                        b.push(-0.5);
+                        cones.push(SupportedConeT::SecondOrderConeT(3));
+                    }
+                }
+            }
+        }
+        // Power cones: (t, 1, s) ∈ K_α, t ≥ |s|^q.
+        for (slot, &c) in slot_class.iter().enumerate() {
+            if let Encoding::PowerCone(alpha) = encodings[c] {
+                for k in 1..=n {
+                    let r = b.len();
+                    a.push(r, aux_col(slot, k, 0, 1), -1.0);
+                    b.push(0.0);
+                    b.push(1.0);
+                    a.push(r + 2, slack_col(slot, k), -1.0);
+                    b.push(0.0);
+                    cones.push(SupportedConeT::PowerConeT(alpha));
+                }
+            }
+        }
+
+        let m = b.len();
+        let (p_csc, _) = p.build(n_vars, n_vars);
+        let (a_csc, positions) = a.build(m, n_vars);
+        for (slot, handles) in slots.iter_mut().zip(coefficient_handles) {
+            slot.coefficients = handles
+                .iter()
+                .map(|[hx, hy]| [positions[*hx], positions[*hy]])
+                .collect();
+        }
+        let a_values = a_csc.nzval.clone();
+        let default_settings = settings(
+            spec.settings.solver_tolerance,
+            spec.settings.solver_max_iterations,
+            false,
+        )?;
+        let robust_settings = settings(
+            spec.settings.solver_tolerance,
+            spec.settings.solver_max_iterations,
+            true,
+        )?;
+        let solver = DefaultSolver::new(&p_csc, &q, &a_csc, &b, &cones, default_settings.clone())
+            .map_err(|e| MpcError::Setup(e.to_string()))?;
+        let brake_gain = match &spec.fallback {
+            Fallback::Brake { velocity } if !velocity.is_empty() => {
+                // u = −(B_vᵀ B_v)⁺ B_vᵀ A_v x minimises ‖(A x + B u)_v‖.
+                let bv = b_mat.select_rows(velocity.iter());
+                let av = a_mat.select_rows(velocity.iter());
+                let pinv = bv
+                    .clone()
+                    .pseudo_inverse(1e-12)
+                    .map_err(|e| MpcError::Setup(e.to_string()))?;
+                Some(-(pinv * av))
+            }
+            _ => None,
+        };
+        Ok(Self {
+            nx,
+            nu,
+            n,
+            slack_offset,
+            assignment: vec![None; slots.len()],
+            slots,
+            class_slots,
+            encodings,
+            solver,
+            settings: default_settings,
+            robust_settings,
+            a_values,
+            b,
+            q,
+            brake_gain,
+            hard_rows,
+            previous_inputs: None,
+            stats: MpcStats::default(),
+            spec,
+        })
+    }
+
+    /// The spec this solver was built for.
+    pub fn spec(&self) -> &MpcSpec {
+        &self.spec
+    }
+
+    /// Lifetime counters.
+    pub fn stats(&self) -> MpcStats {
+        self.stats
+    }
+
+    /// Forgets the previous plan (the next [`WarmStart::ShiftPrevious`] is cold).
+    pub fn reset(&mut self) {
+        self.previous_inputs = None;
+    }
+
+    fn check_input(&self, input: &MpcInput<'_>) -> Result<(), MpcError> {
+        size("initial state", self.nx, input.initial_state.len())?;
+        all_finite("initial state", input.initial_state)?;
+        let ref_len = self.spec.objective.reference_len(self.nu);
+        size("reference", ref_len, input.reference.len())?;
+        all_finite("reference", input.reference)?;
+        let mut count = vec![0usize; self.spec.keep_outs.len()];
+        for (i, ko) in input.keep_outs.iter().enumerate() {
+            let Some(c) = count.get_mut(ko.class) else {
+                return Err(MpcError::InvalidSpec(format!(
+                    "keep-out {i} names class {}, expected < {}",
+                    ko.class,
+                    self.spec.keep_outs.len()
+                )));
+            };
+            *c += 1;
+            if *c > self.spec.keep_outs[ko.class].capacity {
+                return Err(MpcError::InvalidSpec(format!(
+                    "more than {} keep-outs of class '{}' (its capacity)",
+                    self.spec.keep_outs[ko.class].capacity, self.spec.keep_outs[ko.class].name
+                )));
+            }
+            if !ko.geometry.is_finite() {
+                return Err(MpcError::InvalidParameter {
+                    name: format!("keep-out {i} geometry"),
+                    value: f64::NAN,
+                    expected: "finite coordinates".into(),
+                });
+            }
+            if let crate::KeepOutGeometry::Trajectory(points) = &ko.geometry {
+                size(
+                    &format!("keep-out {i} trajectory"),
+                    self.n + 1,
+                    points.len(),
+                )?;
+            }
+        }
+        if let WarmStart::Inputs(u) = input.warm_start {
+            size("warm-start inputs", self.n * self.nu, u.len())?;
+            all_finite("warm-start inputs", u)?;
+        }
+        Ok(())
+    }
+
+    /// Projects each `u_k` onto the input constraints (box clamp, then norm-ball scaling).
+    fn project_inputs(&self, inputs: &mut [f64]) {
+        for u in inputs.chunks_exact_mut(self.nu) {
+            for v in u.iter_mut() {
+                if !v.is_finite() {
+                    *v = 0.0;
+                }
+            }
+            for h in &self.spec.hard {
+                match h {
+                    HardConstraint::InputBox { lower, upper } => {
+                        for ((v, lo), hi) in u.iter_mut().zip(lower).zip(upper) {
+                            *v = v.clamp(*lo, *hi);
+                        }
+                    }
+                    HardConstraint::InputNorm { max } => {
+                        let norm = u.iter().map(|v| v * v).sum::<f64>().sqrt();
+                        if norm > *max {
+                            u.iter_mut().for_each(|v| *v *= max / norm);
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    /// `x_0 … x_N` from `x_0` and the inputs.
+    fn simulate(&self, x0: &[f64], inputs: &[f64], states: &mut Vec<f64>) {
+        let (nx, nu) = (self.nx, self.nu);
+        states.clear();
+        states.extend_from_slice(x0);
+        for k in 0..self.n {
+            let mut next = vec![0.0; nx];
+            mul_add(
+                self.spec.dynamics.state_matrix(),
+                &states[k * nx..(k + 1) * nx],
+                &mut next,
+            );
+            mul_add(
+                self.spec.dynamics.input_matrix(),
+                &inputs[k * nu..(k + 1) * nu],
+                &mut next,
+            );
+            states.extend_from_slice(&next);
+        }
+    }
+
+    /// The largest violation of any hard constraint by the plan.
+    fn hard_violation(&self, inputs: &[f64], states: &[f64]) -> f64 {
+        let (nx, nu, n) = (self.nx, self.nu, self.n);
+        let mut worst: f64 = 0.0;
+        for h in &self.spec.hard {
+            match h {
+                HardConstraint::InputNorm { max } => {
+                    for u in inputs.chunks_exact(nu) {
+                        worst = worst.max(u.iter().map(|v| v * v).sum::<f64>().sqrt() - max);
+                    }
+                }
+                HardConstraint::StateNorm {
+                    indices,
+                    center,
+                    radius,
+                } => {
+                    for k in 1..=n {
+                        let x = &states[k * nx..(k + 1) * nx];
+                        let d: f64 = indices
+                            .iter()
+                            .zip(center)
+                            .map(|(&i, c)| (x[i] - c).powi(2))
+                            .sum::<f64>()
+                            .sqrt();
+                        worst = worst.max(d - radius);
+                    }
+                }
+                HardConstraint::InputBox { lower, upper } => {
+                    for u in inputs.chunks_exact(nu) {
+                        for ((v, lo), hi) in u.iter().zip(lower).zip(upper) {
+                            worst = worst.max(lo - v).max(v - hi);
+                        }
+                    }
+                }
+                HardConstraint::StateBox { lower, upper } => {
+                    for k in 1..=n {
+                        for ((v, lo), hi) in
+                            states[k * nx..(k + 1) * nx].iter().zip(lower).zip(upper)
+                        {
+                            worst = worst.max(lo - v).max(v - hi);
+                        }
+                    }
+                }
+            }
+        }
+        if inputs.iter().chain(states).any(|v| !v.is_finite()) {
+            f64::INFINITY
+        } else {
+            worst
+        }
+    }
+
+    /// The true objective of a plan and its largest keep-out slack.
+    fn true_objective(&self, input: &MpcInput<'_>, inputs: &[f64], states: &[f64]) -> (f64, f64) {
+        let (nx, nu, n) = (self.nx, self.nu, self.n);
+        let quad = |m: &nalgebra::DMatrix<f64>, v: &[f64]| {
+            let v = nalgebra::DVector::from_column_slice(v);
+            (v.transpose() * m * &v)[(0, 0)]
+        };
+        let mut cost = 0.0;
+        match &self.spec.objective {
+            Objective::Tracking {
+                output,
+                output_weight,
+                input_weight,
+                terminal_weight,
+            } => {
+                let target = nalgebra::DVector::from_column_slice(input.reference);
+                let err = |k: usize| {
+                    output * nalgebra::DVector::from_column_slice(&states[k * nx..(k + 1) * nx])
+                        - &target
+                };
+                for k in 0..n {
+                    cost += quad(output_weight, err(k).as_slice());
+                    cost += quad(input_weight, &inputs[k * nu..(k + 1) * nu]);
+                }
+                if let Some(t) = terminal_weight {
+                    cost += quad(t, err(n).as_slice());
+                }
+            }
+            Objective::Shielding {
+                first_input_weight,
+                input_weight,
+            } => {
+                let d: Vec<f64> = input
+                    .reference
+                    .iter()
+                    .zip(&inputs[..nu])
+                    .map(|(r, u)| r - u)
+                    .collect();
+                cost += quad(first_input_weight, &d);
+                for k in 1..n {
+                    cost += quad(input_weight, &inputs[k * nu..(k + 1) * nu]);
+                }
+            }
+        }
+        let [px, py] = self.spec.position;
+        let mut max_slack: f64 = 0.0;
+        for ko in input.keep_outs {
+            let class = &self.spec.keep_outs[ko.class];
+            for k in 0..=n {
+                let p = [states[k * nx + px], states[k * nx + py]];
+                let (f, _) = ko.geometry.value_and_gradient(k, p);
+                let slack = (class.margin * class.margin - f).max(0.0);
+                max_slack = max_slack.max(slack);
+                cost += class.penalty.value(slack);
+            }
+        }
+        (cost, max_slack)
+    }
+
+    /// Writes the linearisation of every active keep-out about `states` into `A` and `b`.
+    fn linearise(&mut self, keep_outs: &[KeepOut], states: &[f64]) {
+        let nx = self.nx;
+        let [px, py] = self.spec.position;
+        for (slot_idx, slot) in self.slots.iter().enumerate() {
+            let margin = self.spec.keep_outs[slot.class].margin;
+            for k in 1..=self.n {
+                let [cx, cy] = slot.coefficients[k - 1];
+                let row = slot.rows[k - 1];
+                match self.assignment[slot_idx] {
+                    None => {
+                        self.a_values[cx] = 0.0;
+                        self.a_values[cy] = 0.0;
+                        self.b[row] = 1.0;
+                    }
+                    Some(i) => {
+                        let p = [states[k * nx + px], states[k * nx + py]];
+                        let (f, g) = keep_outs[i].geometry.value_and_gradient(k, p);
+                        // g·p + ε s ≥ margin² − f + g·p̄   ⇔   b − A z ≥ 0.
+                        let r = margin * margin - f + g[0] * p[0] + g[1] * p[1];
+                        self.a_values[cx] = -g[0];
+                        self.a_values[cy] = -g[1];
+                        self.b[row] = -r;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Tightens every hard bound by `backoff` inside the solver.
+    fn set_backoff(&mut self, backoff: f64) {
+        for &(row, bound) in &self.hard_rows {
+            self.b[row] = bound - backoff;
+        }
+    }
+
+    /// Solves the current convex subproblem, retrying once with robust settings.
+    fn solve_subproblem(&mut self, retries: &mut u32) -> Result<(), SubproblemStatus> {
+        let update = |s: &mut Self| -> Result<(), SubproblemStatus> {
+            s.solver
+                .update_A(&s.a_values)
+                .map_err(|_| SubproblemStatus::Other)?;
+            s.solver
+                .update_b(&s.b)
+                .map_err(|_| SubproblemStatus::Other)?;
+            s.solver.update_q(&s.q).map_err(|_| SubproblemStatus::Other)
+        };
+        update(self)?;
+        self.solver.solve();
+        self.stats.solver_iterations += u64::from(self.solver.solution.iterations);
+        if self.solver.solution.status == SolverStatus::Solved {
+            return Ok(());
+        }
+        let first = subproblem_status(self.solver.solution.status);
+        if matches!(first, SubproblemStatus::PrimalInfeasible) {
+            return Err(first);
+        }
+        *retries += 1;
+        self.stats.retries += 1;
+        let ok = self
+            .solver
+            .update_settings(self.robust_settings.clone())
+            .is_ok();
+        if ok {
+            self.solver.solve();
+            self.stats.solver_iterations += u64::from(self.solver.solution.iterations);
+        }
+        let status = self.solver.solution.status;
+        let _ = self.solver.update_settings(self.settings.clone());
+        if ok && status == SolverStatus::Solved {
+            Ok(())
+        } else {
+            Err(subproblem_status(status))
+        }
+    }
+
+    /// The fallback plan from `x_0`.
+    fn fallback_inputs(&self, x0: &[f64]) -> Vec<f64> {
+        let (nx, nu) = (self.nx, self.nu);
+        let mut inputs = vec![0.0; self.n * nu];
+        let mut x = x0.to_vec();
+        for k in 0..self.n {
+            let u = &mut inputs[k * nu..(k + 1) * nu];
+            if let Some(gain) = &self.brake_gain {
+                mul_add(gain, &x, u);
+            }
+            self.project_inputs(u);
+            let mut next = vec![0.0; nx];
+            mul_add(self.spec.dynamics.state_matrix(), &x, &mut next);
+            mul_add(self.spec.dynamics.input_matrix(), u, &mut next);
+            x = next;
+        }
+        inputs
+    }
+
+    /// Solves one MPC problem.
+    ///
+    /// Never panics and never returns NaN: if no acceptable plan exists, the solution carries
+    /// the fallback plan and a [`MpcStatus::Fallback`] status.
+    ///
+    /// # Errors
+    /// Bad input only: wrong sizes, non-finite numbers, unknown keep-out classes, more
+    /// keep-outs than a class's capacity.
+    pub fn solve(&mut self, input: &MpcInput<'_>) -> Result<MpcSolution, MpcError> {
+        self.check_input(input)?;
+        let (nx, nu, n) = (self.nx, self.nu, self.n);
+        self.stats.solves += 1;
+
+        // Assign geometries to slots.
+        self.assignment.iter_mut().for_each(|a| *a = None);
+        let mut used = vec![0usize; self.class_slots.len()];
+        for (i, ko) in input.keep_outs.iter().enumerate() {
+            let slot = self.class_slots[ko.class][used[ko.class]];
+            used[ko.class] += 1;
+            self.assignment[slot] = Some(i);
+        }
+
+        // Per-solve data: dynamics right-hand side and the reference in q.
+        let mut ax0 = vec![0.0; nx];
+        mul_add(
+            self.spec.dynamics.state_matrix(),
+            input.initial_state,
+            &mut ax0,
+        );
+        self.b[..nx].copy_from_slice(&ax0);
+        let x_offset = n * nu;
+        match &self.spec.objective {
+            Objective::Tracking {
+                output,
+                output_weight,
+                terminal_weight,
+                ..
+            } => {
+                let target = nalgebra::DVector::from_column_slice(input.reference);
+                let lin = -2.0 * output.transpose() * output_weight * &target;
+                for k in 1..n {
+                    self.q[x_offset + (k - 1) * nx..x_offset + k * nx]
+                        .copy_from_slice(lin.as_slice());
+                }
+                let last = match terminal_weight {
+                    Some(t) => -2.0 * output.transpose() * t * &target,
+                    None => nalgebra::DVector::zeros(nx),
+                };
+                self.q[x_offset + (n - 1) * nx..x_offset + n * nx].copy_from_slice(last.as_slice());
+            }
+            Objective::Shielding {
+                first_input_weight, ..
+            } => {
+                let u_ref = nalgebra::DVector::from_column_slice(input.reference);
+                let lin = -2.0 * first_input_weight * u_ref;
+                self.q[..nu].copy_from_slice(lin.as_slice());
+            }
+        }
+
+        // First linearisation.
+        let mut lin_inputs = match input.warm_start {
+            WarmStart::Cold => vec![0.0; n * nu],
+            WarmStart::Inputs(u) => u.to_vec(),
+            WarmStart::ShiftPrevious => match &self.previous_inputs {
+                Some(prev) => {
+                    let mut u = prev[nu..].to_vec();
+                    u.extend_from_slice(&prev[(n - 1) * nu..]);
+                    u
+                }
+                None => vec![0.0; n * nu],
+            },
+        };
+        self.project_inputs(&mut lin_inputs);
+        let mut lin_states = Vec::with_capacity((n + 1) * nx);
+        self.simulate(input.initial_state, &lin_inputs, &mut lin_states);
+
+        let tolerance = self.spec.settings.tolerance;
+        let check_tol = self.spec.settings.feasibility_check_tolerance;
+        let mut linearisations = 0;
+        let mut retries = 0;
+        let iterations_before = self.stats.solver_iterations;
+        let mut have_plan = false;
+        let mut best_objective = f64::INFINITY;
+        let rel_tol = self.spec.settings.solver_tolerance;
+        let mut status = MpcStatus::NotConverged(ScpStop::IterationLimit);
+        let mut inputs = vec![0.0; n * nu];
+        let mut states = Vec::with_capacity((n + 1) * nx);
+        for _ in 0..self.spec.settings.max_iterations {
+            self.linearise(input.keep_outs, &lin_states);
+            linearisations += 1;
+            if let Err(sub) = self.solve_subproblem(&mut retries) {
+                status = if have_plan {
+                    MpcStatus::NotConverged(ScpStop::Subproblem(sub))
+                } else {
+                    MpcStatus::Fallback(SolveFailure::Subproblem(sub))
+                };
+                break;
+            }
+            inputs.copy_from_slice(&self.solver.solution.x[..n * nu]);
+            self.project_inputs(&mut inputs);
+            self.simulate(input.initial_state, &inputs, &mut states);
+            let mut violation = self.hard_violation(&inputs, &states);
+            // Solver round-off relative to a large problem scale can leave the re-simulated
+            // plan slightly outside a hard bound: tighten the bounds by what was seen, re-solve.
+            let mut backoff = self.spec.settings.hard_backoff;
+            let mut tightenings = 0;
+            while violation > check_tol && tightenings < 3 {
+                tightenings += 1;
+                retries += 1;
+                self.stats.retries += 1;
+                backoff += 2.0 * violation;
+                self.set_backoff(backoff);
+                let solved = self.solve_subproblem(&mut retries);
+                if solved.is_ok() {
+                    inputs.copy_from_slice(&self.solver.solution.x[..n * nu]);
+                    self.project_inputs(&mut inputs);
+                    self.simulate(input.initial_state, &inputs, &mut states);
+                    violation = self.hard_violation(&inputs, &states);
+                }
+            }
+            if tightenings > 0 {
+                self.set_backoff(self.spec.settings.hard_backoff);
+            }
+            if violation > check_tol {
+                status = if have_plan {
+                    MpcStatus::NotConverged(ScpStop::Subproblem(SubproblemStatus::Other))
+                } else {
+                    MpcStatus::Fallback(SolveFailure::HardConstraintViolation { violation })
+                };
+                break;
+            }
+            have_plan = true;
+            let moved = inputs
+                .iter()
+                .zip(&lin_inputs)
+                .chain(states.iter().zip(&lin_states))
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            let (objective, _) = self.true_objective(input, &inputs, &states);
+            // Subproblems are solved to a relative tolerance, so the true objective (which
+            // sequential convex programming never increases in exact arithmetic) is only known
+            // to about that much: a decrease below it means convergence.
+            let stalled = objective > best_objective - rel_tol * objective.abs().max(1.0);
+            if objective < best_objective {
+                best_objective = objective;
+                lin_inputs.copy_from_slice(&inputs);
+                std::mem::swap(&mut lin_states, &mut states);
+            }
+            if moved < tolerance || stalled || self.keep_outs_inactive(input.keep_outs, &lin_states)
+            {
+                status = MpcStatus::Solved;
+                break;
+            }
+        }
+        // `lin_*` hold the last accepted plan.
+        let (inputs, states) = if status.has_plan() {
+            (lin_inputs, lin_states)
+        } else {
+            let fallback = self.fallback_inputs(input.initial_state);
+            let mut states = Vec::with_capacity((n + 1) * nx);
+            self.simulate(input.initial_state, &fallback, &mut states);
+            (fallback, states)
+        };
+        match status {
+            MpcStatus::Solved => self.stats.solved += 1,
+            MpcStatus::NotConverged(_) => self.stats.not_converged += 1,
+            MpcStatus::Fallback(_) => self.stats.fallbacks += 1,
+        }
+        self.stats.linearisations += u64::from(linearisations);
+        let (objective, max_slack) = self.true_objective(input, &inputs, &states);
+        self.previous_inputs = status.has_plan().then(|| inputs.clone());
+        Ok(MpcSolution {
+            status,
+            inputs,
+            states,
+            objective,
+            max_slack,
+            linearisations,
+            solver_iterations: (self.stats.solver_iterations - iterations_before) as u32,
+            retries,
+            horizon: n,
+        })
+    }
+
+    /// Whether the last subproblem's keep-out rows were all slack with zero slack variables
+    /// and the true keep-outs hold along `states`: then the plan is the optimum of the problem
+    /// without keep-outs, feasible for the true one, so SCP has converged.
+    fn keep_outs_inactive(&self, keep_outs: &[KeepOut], states: &[f64]) -> bool {
+        let sol = &self.solver.solution;
+        let [px, py] = self.spec.position;
+        self.slots.iter().enumerate().all(|(slot_idx, slot)| {
+            let Some(i) = self.assignment[slot_idx] else {
+                return true;
+            };
+            let margin2 = self.spec.keep_outs[slot.class].margin.powi(2);
+            (1..=self.n).all(|k| {
+                let slack = sol.x[self.slack_offset + slot_idx * self.n + (k - 1)];
+                let row_slack = sol.s[slot.rows[k - 1]];
+                let p = [states[k * self.nx + px], states[k * self.nx + py]];
+                let (f, _) = keep_outs[i].geometry.value_and_gradient(k, p);
+                slack.abs() < 1e-9 && row_slack > 1e-4 * margin2.max(1.0) && f >= margin2
+            })
+        })
+    }
+
+    /// How each class's slack penalty is encoded, for diagnostics.
+    pub fn penalty_encodings(&self) -> Vec<&'static str> {
+        self.encodings
+            .iter()
+            .map(|e| match e {
+                Encoding::Linear => "linear",
+                Encoding::Quadratic => "quadratic",
+                Encoding::Chain(_) => "chained second-order cones",
+                Encoding::PowerCone(_) => "power cone",
+            })
+            .collect()
+    }
+}

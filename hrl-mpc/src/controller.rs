@@ -1,0 +1,224 @@
+//! The MPCs as `hrl-core` low-level controllers.
+
+use hrl_core::{
+    Command, ControlLimits, ControlOutcome, ControllerConfig, ControllerStats, CoreError,
+    LowLevelController, Scene, Vec2,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::{
+    ClarabelMpc, DoubleIntegratorParams, KeepOut, KeepOutGeometry, MpcError, MpcInput,
+    OBSTACLE_CLASS, SEPARATION_CLASS, WarmStart,
+};
+
+/// Which of the paper's MPCs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MpcKind {
+    /// Track a target point ([`Command::Target`]): the ROI-guided scheme.
+    Tracking,
+    /// Filter a proposed acceleration ([`Command::Acceleration`]): the shielding scheme.
+    Shielding,
+}
+
+/// A per-agent MPC controller on the paper's double integrator, warm-started from its shifted
+/// previous plan.
+///
+/// Neighbours become separation keep-outs (their shared plan if it has `N + 1` points, else
+/// their current position), obstacles become obstacle keep-outs: a disk obstacle by its centre
+/// (the paper's `‖p − p_obs‖ ≥ r_obs`), any other shape by its surface. Beyond a class's
+/// capacity the nearest are kept. A command of the wrong kind, bad scene data or a failed
+/// solve gives the braking fallback, counted in [`stats`](LowLevelController::stats).
+#[derive(Debug)]
+pub struct MpcController {
+    kind: MpcKind,
+    mpc: ClarabelMpc,
+    capacity: [usize; 2],
+    keep_outs: Vec<KeepOut>,
+    planned: Vec<Vec2>,
+    stats: ControllerStats,
+}
+
+impl MpcController {
+    /// A controller of `kind` with `params`, room for `max_neighbours` and `max_obstacles`.
+    ///
+    /// # Errors
+    /// Invalid parameters.
+    pub fn new(
+        kind: MpcKind,
+        params: &DoubleIntegratorParams,
+        max_neighbours: usize,
+        max_obstacles: usize,
+    ) -> Result<Self, MpcError> {
+        let spec = match kind {
+            MpcKind::Tracking => params.tracking_spec(max_neighbours, max_obstacles)?,
+            MpcKind::Shielding => params.shielding_spec(max_neighbours, max_obstacles)?,
+        };
+        Ok(Self {
+            kind,
+            mpc: ClarabelMpc::new(spec)?,
+            capacity: [max_neighbours, max_obstacles],
+            keep_outs: Vec::new(),
+            planned: Vec::new(),
+            stats: ControllerStats::default(),
+        })
+    }
+
+    /// The underlying solver (its spec and detailed statistics).
+    pub fn solver(&self) -> &ClarabelMpc {
+        &self.mpc
+    }
+
+    fn fill_keep_outs(&mut self, scene: &Scene) {
+        let horizon = self.mpc.spec().horizon;
+        let p = scene.agent.position;
+        self.keep_outs.clear();
+        let mut neighbours: Vec<_> = scene.neighbours.iter().collect();
+        neighbours.sort_by(|a, b| {
+            (a.state.position - p)
+                .norm()
+                .total_cmp(&(b.state.position - p).norm())
+        });
+        for nb in neighbours.into_iter().take(self.capacity[0]) {
+            let geometry = if nb.planned_positions.len() == horizon + 1 {
+                KeepOutGeometry::Trajectory(
+                    nb.planned_positions.iter().map(|q| [q.x, q.y]).collect(),
+                )
+            } else {
+                KeepOutGeometry::Point([nb.state.position.x, nb.state.position.y])
+            };
+            self.keep_outs.push(KeepOut {
+                class: SEPARATION_CLASS,
+                geometry,
+            });
+        }
+        let mut obstacles: Vec<_> = scene.obstacles.iter().collect();
+        obstacles.sort_by(|a, b| a.distance_to(p).total_cmp(&b.distance_to(p)));
+        for ob in obstacles.into_iter().take(self.capacity[1]) {
+            let geometry = if ob.disk_radius().is_some() {
+                let c = ob.center();
+                KeepOutGeometry::Point([c.x, c.y])
+            } else {
+                KeepOutGeometry::Shape {
+                    shape: ob.shape.clone(),
+                    pose: ob.pose,
+                }
+            };
+            self.keep_outs.push(KeepOut {
+                class: OBSTACLE_CLASS,
+                geometry,
+            });
+        }
+    }
+
+    fn brake(&mut self, scene: &Scene) -> ControlOutcome {
+        self.stats.fallbacks += 1;
+        self.planned.clear();
+        self.mpc.reset();
+        let v = scene.agent.velocity;
+        let u = if v.x.is_finite() && v.y.is_finite() && scene.dt > 0.0 {
+            -v / scene.dt
+        } else {
+            Vec2::zeros()
+        };
+        ControlOutcome {
+            acceleration: scene.limits.clamp_acceleration(u),
+            fell_back: true,
+        }
+    }
+}
+
+impl LowLevelController for MpcController {
+    fn control(&mut self, scene: &Scene, command: &Command) -> ControlOutcome {
+        self.stats.calls += 1;
+        let reference = match (self.kind, command) {
+            (MpcKind::Tracking, Command::Target(t))
+            | (MpcKind::Shielding, Command::Acceleration(t)) => *t,
+            _ => return self.brake(scene),
+        };
+        self.fill_keep_outs(scene);
+        let x0 = scene.agent.to_array();
+        let result = self.mpc.solve(&MpcInput {
+            initial_state: &x0,
+            reference: &[reference.x, reference.y],
+            keep_outs: &self.keep_outs,
+            warm_start: WarmStart::ShiftPrevious,
+        });
+        let Ok(solution) = result else {
+            return self.brake(scene);
+        };
+        self.stats.iterations += u64::from(solution.solver_iterations);
+        let fell_back = !solution.status.has_plan();
+        if fell_back {
+            self.stats.fallbacks += 1;
+        }
+        self.planned.clear();
+        self.planned.extend(
+            (0..=solution.horizon).map(|k| Vec2::new(solution.state(k)[0], solution.state(k)[1])),
+        );
+        let u = solution.input(0);
+        ControlOutcome {
+            acceleration: scene.limits.clamp_acceleration(Vec2::new(u[0], u[1])),
+            fell_back,
+        }
+    }
+
+    fn reset(&mut self) {
+        self.mpc.reset();
+        self.planned.clear();
+    }
+
+    fn stats(&self) -> ControllerStats {
+        self.stats
+    }
+
+    fn planned_positions(&self) -> &[Vec2] {
+        &self.planned
+    }
+}
+
+/// The serialisable recipe of an [`MpcController`]: `{"type": "mpc", "kind": "tracking", ...}`.
+/// The agent's [`ControlLimits`] override `params.u_max` and `params.v_max`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MpcControllerConfig {
+    /// Tracking or shielding.
+    pub kind: MpcKind,
+    /// MPC parameters (paper defaults).
+    #[serde(default)]
+    pub params: DoubleIntegratorParams,
+    /// Room for this many neighbours.
+    #[serde(default = "one")]
+    pub max_neighbours: usize,
+    /// Room for this many obstacles.
+    #[serde(default = "three")]
+    pub max_obstacles: usize,
+}
+
+fn one() -> usize {
+    1
+}
+fn three() -> usize {
+    3
+}
+
+#[typetag::serde(name = "mpc")]
+impl ControllerConfig for MpcControllerConfig {
+    fn build(
+        &self,
+        _agent_idx: usize,
+        limits: ControlLimits,
+    ) -> Result<Box<dyn LowLevelController + Send>, CoreError> {
+        let params = DoubleIntegratorParams {
+            u_max: limits.max_acceleration,
+            v_max: limits.max_speed,
+            ..self.params
+        };
+        MpcController::new(self.kind, &params, self.max_neighbours, self.max_obstacles)
+            .map(|c| Box::new(c) as Box<dyn LowLevelController + Send>)
+            .map_err(|e| CoreError::Config {
+                plugin: "controller",
+                reason: e.to_string(),
+            })
+    }
+}

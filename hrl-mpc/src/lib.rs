@@ -1,0 +1,54 @@
+//! # hrl-mpc
+//!
+//! Generic finite-horizon MPC for **hrl**: a spec ([`MpcSpec`]: linear dynamics of any size,
+//! a tracking or shielding objective, hard input/state norm balls and boxes, soft keep-outs
+//! from points, moving points or any parry shape with exact `w·(ξ/ε)^q` slack penalties),
+//! solved by [`ClarabelMpc`]: clarabel second-order cone programs inside sequential convex
+//! programming, structure built once and data updated in place, warm-started from the shifted
+//! previous plan. A failed solve is a status ([`MpcStatus::Fallback`]) with a safe braking
+//! plan, never a panic or a NaN.
+//!
+//! [`DoubleIntegratorParams`] holds the paper's parameters (N = 5, Q = 100 I, R = 0.1 I,
+//! R0 = 100 I, R_S = I, d_safe = 3.5 m, r_obs = 2.5 m, r_world = 20 m, predator and prey bounds,
+//! and our documented defaults W = 1000, ε = 1, q = 4). [`MpcController`] plugs the MPCs into
+//! `hrl-core` as a [`LowLevelController`](hrl_core::LowLevelController).
+//!
+//! ```
+//! use hrl_mpc::{ClarabelMpc, DoubleIntegratorParams, KeepOut, KeepOutGeometry, MpcInput,
+//!               WarmStart, OBSTACLE_CLASS};
+//!
+//! let spec = DoubleIntegratorParams::predator().tracking_spec(0, 1)?;
+//! let mut mpc = ClarabelMpc::new(spec)?;
+//! let obstacle = [KeepOut { class: OBSTACLE_CLASS, geometry: KeepOutGeometry::Point([3.0, 0.0]) }];
+//! let solution = mpc.solve(&MpcInput {
+//!     initial_state: &[0.0, 0.0, 0.0, 0.0],
+//!     reference: &[8.0, 0.0],
+//!     keep_outs: &obstacle,
+//!     warm_start: WarmStart::Cold,
+//! })?;
+//! assert!(solution.status.has_plan());
+//! let u0 = solution.input(0);
+//! assert!((u0[0] * u0[0] + u0[1] * u0[1]).sqrt() <= 0.75 + 1e-9);
+//! # Ok::<(), hrl_mpc::MpcError>(())
+//! ```
+
+mod clarabel_scp;
+mod controller;
+mod error;
+pub mod presets;
+mod problem;
+pub mod problem_file;
+mod spec;
+
+pub use clarabel_scp::{ClarabelMpc, MpcStats};
+pub use controller::{MpcController, MpcControllerConfig, MpcKind};
+pub use error::MpcError;
+pub use presets::{DoubleIntegratorParams, OBSTACLE_CLASS, SEPARATION_CLASS};
+pub use problem::{
+    KeepOut, KeepOutGeometry, MpcInput, MpcSolution, MpcStatus, ScpStop, SolveFailure,
+    SubproblemStatus, WarmStart,
+};
+pub use spec::{
+    Fallback, HardConstraint, KeepOutClass, LinearDynamics, MpcSpec, Objective, ScpSettings,
+    SlackPenalty,
+};

@@ -1,0 +1,408 @@
+//! The JSON problem format of the `mpc_solve` program, so that any solver can be compared on
+//! the same problems (see `docs/mpc.md`).
+//!
+//! Input: `{"problems": [P, ...], "sequence": false}`; each `P` has `kind` (`"tracking"` or
+//! `"shield"`), `x0` (`[px, py, vx, vy]`), `target` (tracking) or `u_ref` (shield), and optional
+//! `others` and `obstacles` (lists of `[x, y]`) and parameters (`horizon`, `dt`, `d_safe`,
+//! `r_obs`, `r_world`, `u_max`, `v_max`, `q`, `r`, `r0`, `rs`, `w_sep`, `w_obs`, `eps_sep`,
+//! `eps_obs`, `q_power`), which default to the paper's values with predator bounds.
+//! `"sequence": true` declares consecutive receding-horizon steps of one agent, so warm
+//! starting across them is allowed.
+//!
+//! Output: `{"solutions": [S, ...]}` in input order, each `S` with `status`, `u` (N × 2),
+//! `x` ((N + 1) × 4), `objective`, `iterations` (linearisations), `solver_iterations`
+//! (interior-point iterations), `max_slack` and `solve_time_us` (the solve alone).
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use crate::{
+    ClarabelMpc, DoubleIntegratorParams, KeepOut, KeepOutGeometry, MpcError, MpcInput, MpcStatus,
+    OBSTACLE_CLASS, SEPARATION_CLASS, WarmStart,
+};
+
+/// A whole input file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProblemFile {
+    /// The problems, solved in order.
+    pub problems: Vec<Problem>,
+    /// Whether consecutive problems are receding-horizon steps of one agent (warm start allowed).
+    #[serde(default)]
+    pub sequence: bool,
+}
+
+/// Which objective.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProblemKind {
+    /// Track `target`.
+    Tracking,
+    /// Shield `u_ref`.
+    Shield,
+}
+
+/// One problem. Every field but `kind`, `x0` and `target`/`u_ref` may be omitted.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct Problem {
+    pub kind: ProblemKind,
+    pub x0: [f64; 4],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub u_ref: Option<[f64; 2]>,
+    #[serde(default)]
+    pub others: Vec<[f64; 2]>,
+    #[serde(default)]
+    pub obstacles: Vec<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub d_safe: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub r_obs: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub r_world: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub u_max: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub v_max: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub r: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub r0: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rs: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub w_sep: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub w_obs: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eps_sep: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eps_obs: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q_power: Option<f64>,
+}
+
+impl Problem {
+    /// The MPC parameters, paper defaults where a field is omitted.
+    pub fn params(&self) -> DoubleIntegratorParams {
+        let d = DoubleIntegratorParams::predator();
+        DoubleIntegratorParams {
+            horizon: self.horizon.unwrap_or(d.horizon),
+            dt: self.dt.unwrap_or(d.dt),
+            d_safe: self.d_safe.unwrap_or(d.d_safe),
+            r_obs: self.r_obs.unwrap_or(d.r_obs),
+            r_world: self.r_world.unwrap_or(d.r_world),
+            u_max: self.u_max.unwrap_or(d.u_max),
+            v_max: self.v_max.unwrap_or(d.v_max),
+            q: self.q.unwrap_or(d.q),
+            r: self.r.unwrap_or(d.r),
+            r0: self.r0.unwrap_or(d.r0),
+            rs: self.rs.unwrap_or(d.rs),
+            w_sep: self.w_sep.unwrap_or(d.w_sep),
+            w_obs: self.w_obs.unwrap_or(d.w_obs),
+            eps_sep: self.eps_sep.unwrap_or(d.eps_sep),
+            eps_obs: self.eps_obs.unwrap_or(d.eps_obs),
+            q_power: self.q_power.unwrap_or(d.q_power),
+        }
+    }
+
+    fn reference(&self) -> Result<[f64; 2], String> {
+        match self.kind {
+            ProblemKind::Tracking => self
+                .target
+                .ok_or_else(|| "target: missing, required when kind is \"tracking\"".to_string()),
+            ProblemKind::Shield => self
+                .u_ref
+                .ok_or_else(|| "u_ref: missing, required when kind is \"shield\"".to_string()),
+        }
+    }
+
+    fn keep_outs(&self) -> Vec<KeepOut> {
+        let point = |class: usize| {
+            move |p: &[f64; 2]| KeepOut {
+                class,
+                geometry: KeepOutGeometry::Point(*p),
+            }
+        };
+        self.others
+            .iter()
+            .map(point(SEPARATION_CLASS))
+            .chain(self.obstacles.iter().map(point(OBSTACLE_CLASS)))
+            .collect()
+    }
+}
+
+/// One solution of the output file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolutionRecord {
+    /// `"solved"`, `"not_converged"` or `"fallback"`.
+    pub status: String,
+    /// Why SCP stopped early or fell back, if it did (e.g. `"PrimalInfeasible"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detail: Option<String>,
+    /// `u_0 … u_{N−1}`.
+    pub u: Vec<[f64; 2]>,
+    /// `x_0 … x_N`.
+    pub x: Vec<[f64; 4]>,
+    /// The true objective.
+    pub objective: f64,
+    /// Linearisations (convex subproblems).
+    pub iterations: u32,
+    /// Interior-point iterations over all subproblems.
+    pub solver_iterations: u32,
+    /// Largest keep-out slack.
+    pub max_slack: f64,
+    /// Wall time of the solve alone \[µs\].
+    pub solve_time_us: f64,
+}
+
+/// A whole output file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolutionFile {
+    /// One per problem, in input order.
+    pub solutions: Vec<SolutionRecord>,
+}
+
+/// Parses an input file, with errors that give the path of the bad field
+/// (e.g. `problems[3].x0: invalid length 3, expected an array of length 4`).
+///
+/// # Errors
+/// Malformed JSON or a field of the wrong type.
+pub fn parse(json: &str) -> Result<ProblemFile, String> {
+    let de = &mut serde_json::Deserializer::from_str(json);
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        if path == "." {
+            e.into_inner().to_string()
+        } else {
+            format!("{path}: {}", e.into_inner())
+        }
+    })
+}
+
+/// Solves every problem in order. Solvers are built once per distinct structure (parameters
+/// and keep-out counts) and reused; with `sequence`, each solve warm-starts from the previous
+/// plan of its solver.
+///
+/// # Errors
+/// The first invalid problem, as `problems[i]: ...`.
+pub fn solve_all(file: &ProblemFile) -> Result<SolutionFile, String> {
+    let mut solvers: HashMap<String, ClarabelMpc> = HashMap::new();
+    let mut solutions = Vec::with_capacity(file.problems.len());
+    for (i, problem) in file.problems.iter().enumerate() {
+        let at = |e: String| format!("problems[{i}].{e}");
+        let reference = problem.reference().map_err(at)?;
+        let params = problem.params();
+        let key = format!(
+            "{:?}|{:?}|{}|{}",
+            problem.kind,
+            params,
+            problem.others.len(),
+            problem.obstacles.len()
+        );
+        let mpc = match solvers.entry(key) {
+            std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::hash_map::Entry::Vacant(e) => {
+                let spec = match problem.kind {
+                    ProblemKind::Tracking => {
+                        params.tracking_spec(problem.others.len(), problem.obstacles.len())
+                    }
+                    ProblemKind::Shield => {
+                        params.shielding_spec(problem.others.len(), problem.obstacles.len())
+                    }
+                }
+                .map_err(|e: MpcError| format!("problems[{i}]: {e}"))?;
+                e.insert(ClarabelMpc::new(spec).map_err(|e| format!("problems[{i}]: {e}"))?)
+            }
+        };
+        if !file.sequence {
+            mpc.reset();
+        }
+        let keep_outs = problem.keep_outs();
+        let input = MpcInput {
+            initial_state: &problem.x0,
+            reference: &reference,
+            keep_outs: &keep_outs,
+            warm_start: if file.sequence {
+                WarmStart::ShiftPrevious
+            } else {
+                WarmStart::Cold
+            },
+        };
+        let start = Instant::now();
+        let solution = mpc
+            .solve(&input)
+            .map_err(|e| format!("problems[{i}]: {e}"))?;
+        let elapsed = start.elapsed();
+        let detail = match solution.status {
+            MpcStatus::Solved => None,
+            MpcStatus::NotConverged(stop) => Some(format!("{stop:?}")),
+            MpcStatus::Fallback(failure) => Some(format!("{failure:?}")),
+        };
+        solutions.push(SolutionRecord {
+            status: solution.status.name().to_string(),
+            detail,
+            u: (0..solution.horizon)
+                .map(|k| {
+                    let u = solution.input(k);
+                    [u[0], u[1]]
+                })
+                .collect(),
+            x: (0..=solution.horizon)
+                .map(|k| {
+                    let x = solution.state(k);
+                    [x[0], x[1], x[2], x[3]]
+                })
+                .collect(),
+            objective: solution.objective,
+            iterations: solution.linearisations,
+            solver_iterations: solution.solver_iterations,
+            max_slack: solution.max_slack,
+            solve_time_us: elapsed.as_secs_f64() * 1e6,
+        });
+    }
+    Ok(SolutionFile { solutions })
+}
+
+fn in_disk(rng: &mut impl Rng, radius: f64) -> [f64; 2] {
+    let r = radius * rng.random::<f64>().sqrt();
+    let a = std::f64::consts::TAU * rng.random::<f64>();
+    [r * a.cos(), r * a.sin()]
+}
+
+/// Random problems of the paper's size (predator bounds, 1 neighbour, 3 obstacles), placed so
+/// that keep-outs often matter: the neighbour and obstacles are scattered around the agent's
+/// way to its target (tracking) or along its proposed acceleration (shield). Deterministic in
+/// `seed`.
+pub fn random_problems(kind: ProblemKind, count: usize, seed: u64) -> ProblemFile {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let d = DoubleIntegratorParams::predator();
+    let problems = (0..count)
+        .map(|_| {
+            let p = in_disk(&mut rng, 0.9 * d.r_world);
+            let v = in_disk(&mut rng, d.v_max);
+            let goal = match kind {
+                ProblemKind::Tracking => in_disk(&mut rng, d.r_world),
+                ProblemKind::Shield => {
+                    let u = [
+                        rng.random_range(-d.u_max..d.u_max),
+                        rng.random_range(-d.u_max..d.u_max),
+                    ];
+                    // Where the proposed acceleration would take the agent within the horizon.
+                    [
+                        p[0] + 5.0 * v[0] + 12.5 * u[0],
+                        p[1] + 5.0 * v[1] + 12.5 * u[1],
+                    ]
+                }
+            };
+            let along = |rng: &mut rand_chacha::ChaCha8Rng| {
+                let t: f64 = rng.random_range(0.15..1.0);
+                let jitter = in_disk(rng, 3.0);
+                let t = t
+                    .min(8.0 / ((goal[0] - p[0]).hypot(goal[1] - p[1])).max(1e-9))
+                    .max(0.1);
+                [
+                    p[0] + t * (goal[0] - p[0]) + jitter[0],
+                    p[1] + t * (goal[1] - p[1]) + jitter[1],
+                ]
+            };
+            let others = vec![along(&mut rng)];
+            let obstacles = (0..3).map(|_| along(&mut rng)).collect();
+            let mut problem = Problem {
+                kind,
+                x0: [p[0], p[1], v[0], v[1]],
+                target: None,
+                u_ref: None,
+                others,
+                obstacles,
+                horizon: None,
+                dt: None,
+                d_safe: None,
+                r_obs: None,
+                r_world: None,
+                u_max: None,
+                v_max: None,
+                q: None,
+                r: None,
+                r0: None,
+                rs: None,
+                w_sep: None,
+                w_obs: None,
+                eps_sep: None,
+                eps_obs: None,
+                q_power: None,
+            };
+            match kind {
+                ProblemKind::Tracking => problem.target = Some(goal),
+                ProblemKind::Shield => {
+                    problem.u_ref = Some([
+                        (goal[0] - p[0] - 5.0 * v[0]) / 12.5,
+                        (goal[1] - p[1] - 5.0 * v[1]) / 12.5,
+                    ]);
+                }
+            }
+            problem
+        })
+        .collect();
+    ProblemFile {
+        problems,
+        sequence: false,
+    }
+}
+
+/// Independent check of a solution against its problem, from the problem's own numbers (not
+/// the solver's): the largest dynamics residual and the largest hard-constraint violation
+/// (`‖u_k‖ ≤ u_max` on `k < N`, `‖v_k‖ ≤ v_max` and `‖p_k‖ ≤ r_world` on `k = 1..N`).
+pub fn check_solution(problem: &Problem, solution: &SolutionRecord) -> (f64, f64) {
+    let params = problem.params();
+    let dt = params.dt;
+    let mut dynamics: f64 = 0.0;
+    let mut hard: f64 = 0.0;
+    let all = solution
+        .u
+        .iter()
+        .flatten()
+        .chain(solution.x.iter().flatten());
+    if all.clone().any(|v| !v.is_finite())
+        || solution.u.len() != params.horizon
+        || solution.x.len() != params.horizon + 1
+    {
+        return (f64::INFINITY, f64::INFINITY);
+    }
+    let x0 = solution.x[0];
+    dynamics = dynamics.max(
+        x0.iter()
+            .zip(&problem.x0)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max),
+    );
+    for (k, u) in solution.u.iter().enumerate() {
+        let [px, py, vx, vy] = solution.x[k];
+        let expected = [
+            px + vx * dt + 0.5 * u[0] * dt * dt,
+            py + vy * dt + 0.5 * u[1] * dt * dt,
+            vx + u[0] * dt,
+            vy + u[1] * dt,
+        ];
+        let next = solution.x[k + 1];
+        for (a, b) in expected.iter().zip(next) {
+            dynamics = dynamics.max((a - b).abs());
+        }
+        hard = hard.max(u[0].hypot(u[1]) - params.u_max);
+        hard = hard.max(next[2].hypot(next[3]) - params.v_max);
+        hard = hard.max(next[0].hypot(next[1]) - params.r_world);
+    }
+    (dynamics, hard)
+}

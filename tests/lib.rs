@@ -1,0 +1,1 @@
+//! Cross-crate integration tests of hrl live in this package's test targets.

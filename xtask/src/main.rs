@@ -1,0 +1,315 @@
+//! Project automation for the `hrl` workspace, following the
+//! [cargo-xtask](https://github.com/matklad/cargo-xtask) convention.
+//!
+//! The alias in `.cargo/config.toml` makes `cargo xtask <task>` run this binary:
+//!
+//! ```text
+//! cargo xtask test [ARGS...]   cargo test --workspace [ARGS...]
+//! cargo xtask demo [ARGS...]   cargo run --release --example mpc_demo [ARGS...]
+//! cargo xtask ci               cargo fmt --all -- --check
+//!                              cargo clippy --workspace --all-targets -- -D warnings
+//!                              cargo test --workspace
+//! ```
+//!
+//! Extra arguments are appended verbatim to the cargo command, so `cargo xtask test -- --nocapture`
+//! runs `cargo test --workspace -- --nocapture`. Every command is printed before it runs, from the
+//! workspace root; the exit code of the first failing command is xtask's exit code.
+//!
+//! How cargo is invoked (binary, directory, environment) is decided in one place,
+//! [`toolchain::Toolchain`]; that is also where libtorch provisioning will go.
+#![warn(missing_docs)]
+
+mod toolchain;
+
+use std::ffi::OsString;
+use std::process::ExitCode;
+
+use toolchain::Toolchain;
+
+/// The usage message printed by `--help` and on a usage error.
+const USAGE: &str = "\
+Usage: cargo xtask <TASK> [ARGS...]
+
+Tasks:
+  test [ARGS...]   run all tests: cargo test --workspace [ARGS...]
+  demo [ARGS...]   run the MPC demo: cargo run --release --example mpc_demo [ARGS...]
+  ci               what CI runs: cargo fmt --all -- --check,
+                   cargo clippy --workspace --all-targets -- -D warnings, then `test`
+  help             print this message (also -h, --help)
+
+ARGS are appended verbatim to the cargo command; put program or test-harness arguments
+after `--`, e.g. `cargo xtask test -- --nocapture` or `cargo xtask demo -- --help`.";
+
+/// A task xtask knows how to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Task {
+    /// `cargo xtask test`.
+    Test,
+    /// `cargo xtask demo`.
+    Demo,
+    /// `cargo xtask ci`.
+    Ci,
+}
+
+impl Task {
+    /// Looks a task up by its command-line name.
+    fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "test" => Some(Self::Test),
+            "demo" => Some(Self::Demo),
+            "ci" => Some(Self::Ci),
+            _ => None,
+        }
+    }
+
+    /// The command-line name of the task.
+    fn name(self) -> &'static str {
+        match self {
+            Self::Test => "test",
+            Self::Demo => "demo",
+            Self::Ci => "ci",
+        }
+    }
+
+    /// Whether the task accepts extra arguments to pass through.
+    fn takes_args(self) -> bool {
+        !matches!(self, Self::Ci)
+    }
+
+    /// The cargo argument lists the task runs, in order; `extra` is appended to the last one.
+    fn steps(self, extra: &[OsString]) -> Vec<Vec<OsString>> {
+        let test = |extra: &[OsString]| with_extra(&["test", "--workspace"], extra);
+        match self {
+            Self::Test => vec![test(extra)],
+            Self::Demo => vec![with_extra(
+                &["run", "--release", "--example", "mpc_demo"],
+                extra,
+            )],
+            Self::Ci => vec![
+                with_extra(&["fmt", "--all", "--", "--check"], &[]),
+                with_extra(
+                    &[
+                        "clippy",
+                        "--workspace",
+                        "--all-targets",
+                        "--",
+                        "-D",
+                        "warnings",
+                    ],
+                    &[],
+                ),
+                test(extra),
+            ],
+        }
+    }
+}
+
+/// `base` followed by `extra`, as owned arguments.
+fn with_extra(base: &[&str], extra: &[OsString]) -> Vec<OsString> {
+    base.iter()
+        .map(OsString::from)
+        .chain(extra.iter().cloned())
+        .collect()
+}
+
+/// What the command line asks for.
+#[derive(Debug, PartialEq, Eq)]
+enum Invocation {
+    /// Print the usage message and succeed.
+    Help,
+    /// Run a task with extra arguments for its cargo command.
+    Run {
+        /// The task.
+        task: Task,
+        /// Arguments appended verbatim to the task's (last) cargo command.
+        extra: Vec<OsString>,
+    },
+}
+
+/// Parses the command line (without the program name); the error is a one-line message.
+fn parse(args: impl IntoIterator<Item = OsString>) -> Result<Invocation, String> {
+    let mut args = args.into_iter();
+    let Some(first) = args.next() else {
+        return Err("no task given".to_owned());
+    };
+    let name = first.to_string_lossy();
+    if matches!(name.as_ref(), "help" | "-h" | "--help") {
+        return Ok(Invocation::Help);
+    }
+    let task = Task::from_name(&name).ok_or_else(|| format!("unknown task `{name}`"))?;
+    let extra: Vec<OsString> = args.collect();
+    if extra
+        .first()
+        .is_some_and(|arg| arg == "-h" || arg == "--help")
+    {
+        return Ok(Invocation::Help);
+    }
+    if !task.takes_args() && !extra.is_empty() {
+        return Err(format!(
+            "`{}` takes no arguments, got `{}`",
+            task.name(),
+            display_args(&extra)
+        ));
+    }
+    Ok(Invocation::Run { task, extra })
+}
+
+/// Arguments joined by spaces for display (lossy for non-UTF-8 arguments).
+fn display_args(args: &[OsString]) -> String {
+    args.iter()
+        .map(|arg| arg.to_string_lossy())
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// The exit code for a failed child: its own code where it fits in a byte, else 1.
+fn failure_code(code: Option<i32>) -> u8 {
+    code.and_then(|code| u8::try_from(code).ok())
+        .filter(|&code| code != 0)
+        .unwrap_or(1)
+}
+
+/// Runs the steps of `task` in order, stopping at the first failure.
+fn run(toolchain: &Toolchain, task: Task, extra: &[OsString]) -> ExitCode {
+    let steps = task.steps(extra);
+    let total = steps.len();
+    for (index, args) in steps.iter().enumerate() {
+        let shown = format!("cargo {}", display_args(args));
+        let env: String = toolchain
+            .env()
+            .iter()
+            .map(|(key, value)| format!("{}={} ", key.to_string_lossy(), value.to_string_lossy()))
+            .collect();
+        eprintln!(
+            "xtask {} [{}/{total}]: {env}{shown}    (in {})",
+            task.name(),
+            index + 1,
+            toolchain.root().display()
+        );
+        let status = match toolchain.cargo(args).status() {
+            Ok(status) => status,
+            Err(error) => {
+                eprintln!(
+                    "xtask {}: error: could not start `{shown}`: {error}",
+                    task.name()
+                );
+                return ExitCode::FAILURE;
+            }
+        };
+        if !status.success() {
+            let code = failure_code(status.code());
+            eprintln!(
+                "xtask {}: error: `{shown}` failed ({status}); stopped at step {}/{total}",
+                task.name(),
+                index + 1
+            );
+            return ExitCode::from(code);
+        }
+    }
+    eprintln!("xtask {}: all {total} step(s) succeeded", task.name());
+    ExitCode::SUCCESS
+}
+
+fn main() -> ExitCode {
+    match parse(std::env::args_os().skip(1)) {
+        Ok(Invocation::Help) => {
+            println!("{USAGE}");
+            ExitCode::SUCCESS
+        }
+        Ok(Invocation::Run { task, extra }) => match Toolchain::discover() {
+            Ok(toolchain) => run(&toolchain, task, &extra),
+            Err(error) => {
+                eprintln!("xtask: error: {error}");
+                ExitCode::FAILURE
+            }
+        },
+        Err(error) => {
+            eprintln!("xtask: error: {error}\n\n{USAGE}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(list: &[&str]) -> Vec<OsString> {
+        list.iter().map(OsString::from).collect()
+    }
+
+    #[test]
+    fn help_flags_print_usage() {
+        for flag in ["help", "-h", "--help"] {
+            assert_eq!(parse(args(&[flag])), Ok(Invocation::Help));
+        }
+        assert_eq!(parse(args(&["test", "--help"])), Ok(Invocation::Help));
+    }
+
+    #[test]
+    fn missing_or_unknown_task_is_an_error() {
+        assert!(parse(args(&[])).is_err());
+        let error = parse(args(&["bogus"]));
+        assert_eq!(error, Err("unknown task `bogus`".to_owned()));
+        assert!(parse(args(&["ci", "--release"])).is_err());
+    }
+
+    #[test]
+    fn extra_args_pass_through_verbatim() {
+        let parsed = parse(args(&["test", "-p", "hrl-core", "--", "--nocapture"]));
+        let Ok(Invocation::Run { task, extra }) = parsed else {
+            panic!("expected a task, got {parsed:?}");
+        };
+        assert_eq!(task, Task::Test);
+        assert_eq!(
+            task.steps(&extra),
+            vec![args(&[
+                "test",
+                "--workspace",
+                "-p",
+                "hrl-core",
+                "--",
+                "--nocapture"
+            ])]
+        );
+        // `demo -- --help` reaches the example, not xtask's usage.
+        assert!(matches!(
+            parse(args(&["demo", "--", "--help"])),
+            Ok(Invocation::Run {
+                task: Task::Demo,
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn ci_runs_fmt_clippy_then_test() {
+        assert_eq!(
+            Task::Ci.steps(&[]),
+            vec![
+                args(&["fmt", "--all", "--", "--check"]),
+                args(&[
+                    "clippy",
+                    "--workspace",
+                    "--all-targets",
+                    "--",
+                    "-D",
+                    "warnings"
+                ]),
+                Task::Test.steps(&[]).concat(),
+            ]
+        );
+        assert_eq!(
+            Task::Demo.steps(&[]),
+            vec![args(&["run", "--release", "--example", "mpc_demo"])]
+        );
+    }
+
+    #[test]
+    fn failure_code_is_never_zero() {
+        assert_eq!(failure_code(Some(101)), 101);
+        assert_eq!(failure_code(Some(0)), 1);
+        assert_eq!(failure_code(Some(256)), 1);
+        assert_eq!(failure_code(None), 1);
+    }
+}
