@@ -12,6 +12,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use hrl_mpc::problem_file::{self, ProblemKind};
+use hrl_mpc::{PenaltyEncoding, ScpSettings, SolverProfile};
 
 /// Solve MPC problems given as JSON (or generate random ones of the paper's size).
 #[derive(Debug, Parser)]
@@ -33,6 +34,31 @@ struct Args {
     /// Seed of the generator.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Clarabel settings for each subproblem.
+    #[arg(long, value_enum, default_value_t = Profile::Tuned)]
+    solver_profile: Profile,
+    /// Cone encoding of the slack penalties.
+    #[arg(long, value_enum, default_value_t = Encoding::Auto)]
+    penalty_encoding: Encoding,
+    /// Interior-point tolerance of each subproblem (tuned profile).
+    #[arg(long, default_value_t = 1e-6)]
+    solver_tolerance: f64,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Profile {
+    /// Tolerance --solver-tolerance, iterative refinement off, equilibration on.
+    Tuned,
+    /// Clarabel's defaults.
+    ClarabelDefault,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Encoding {
+    /// Chained second-order cones for q = 2^m, power cone otherwise.
+    Auto,
+    /// The power cone for every q > 1.
+    PowerCone,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -68,7 +94,19 @@ fn run(args: Args) -> Result<(), String> {
     let text = std::fs::read_to_string(&input)
         .map_err(|e| format!("cannot read {}: {e}", input.display()))?;
     let file = problem_file::parse(&text).map_err(|e| format!("{}: {e}", input.display()))?;
-    let solutions = problem_file::solve_all(&file)?;
+    let settings = ScpSettings {
+        solver_profile: match args.solver_profile {
+            Profile::Tuned => SolverProfile::Tuned,
+            Profile::ClarabelDefault => SolverProfile::ClarabelDefault,
+        },
+        penalty_encoding: match args.penalty_encoding {
+            Encoding::Auto => PenaltyEncoding::Auto,
+            Encoding::PowerCone => PenaltyEncoding::PowerCone,
+        },
+        solver_tolerance: args.solver_tolerance,
+        ..ScpSettings::default()
+    };
+    let solutions = problem_file::solve_all_with(&file, &settings)?;
     let json = serde_json::to_string(&solutions).map_err(|e| e.to_string())?;
     std::fs::write(&args.output, json)
         .map_err(|e| format!("cannot write {}: {e}", args.output.display()))?;
@@ -117,6 +155,19 @@ fn run(args: Args) -> Result<(), String> {
         args.output.display()
     );
     eprintln!("  status: {counts:?}");
+    let retried: u32 = solutions.solutions.iter().map(|s| s.retries).sum();
+    let tightened: u32 = solutions.solutions.iter().map(|s| s.tightenings).sum();
+    let details: std::collections::BTreeMap<&str, usize> = solutions
+        .solutions
+        .iter()
+        .filter_map(|s| s.detail.as_deref())
+        .fold(std::collections::BTreeMap::new(), |mut m, d| {
+            *m.entry(d).or_insert(0) += 1;
+            m
+        });
+    eprintln!(
+        "  subproblems not solved at the first attempt (retried): {retried}; re-solved with tightened bounds: {tightened}; non-solved details: {details:?}"
+    );
     eprintln!(
         "  linearisations: median {} p90 {} max {}",
         percentile(&lins, 0.5),

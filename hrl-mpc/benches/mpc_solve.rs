@@ -22,7 +22,10 @@ fn bench_kind(c: &mut Criterion, name: &str, kind: ProblemKind, seed: u64) {
         .problems
         .iter()
         .map(|p| {
-            let reference = p.target.or(p.u_ref).expect("generated problems have a reference");
+            let reference = p
+                .target
+                .or(p.u_ref)
+                .expect("generated problems have a reference");
             let keep_outs = p
                 .others
                 .iter()
@@ -55,7 +58,12 @@ fn bench_kind(c: &mut Criterion, name: &str, kind: ProblemKind, seed: u64) {
 }
 
 fn benches(c: &mut Criterion) {
-    bench_kind(c, "clarabel_scp/tracking_1nb_3obs", ProblemKind::Tracking, 1);
+    bench_kind(
+        c,
+        "clarabel_scp/tracking_1nb_3obs",
+        ProblemKind::Tracking,
+        1,
+    );
     bench_kind(c, "clarabel_scp/shield_1nb_3obs", ProblemKind::Shield, 2);
 }
 

@@ -22,7 +22,7 @@ use crate::error::{MpcError, all_finite, size};
 use crate::problem::{
     KeepOut, MpcInput, MpcSolution, MpcStatus, ScpStop, SolveFailure, SubproblemStatus, WarmStart,
 };
-use crate::spec::{Fallback, HardConstraint, MpcSpec, Objective};
+use crate::spec::{Fallback, HardConstraint, MpcSpec, Objective, PenaltyEncoding, SolverProfile};
 
 /// Lifetime counters of a solver.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -35,8 +35,12 @@ pub struct MpcStats {
     pub not_converged: u64,
     /// Solves that fell back.
     pub fallbacks: u64,
-    /// Subproblems retried with robust settings.
+    /// Subproblems that did not end `Solved` at the first attempt and were retried with robust
+    /// settings.
     pub retries: u64,
+    /// Subproblems re-solved with tightened hard bounds because the plan broke one by more
+    /// than the check tolerance.
+    pub tightenings: u64,
     /// Subproblems solved (linearisations).
     pub linearisations: u64,
     /// Interior-point iterations.
@@ -166,24 +170,33 @@ fn subproblem_status(status: SolverStatus) -> SubproblemStatus {
     }
 }
 
-fn settings(tolerance: f64, max_iter: u32, robust: bool) -> Result<DefaultSettings<f64>, MpcError> {
-    let tol = if robust {
-        tolerance.min(1e-8)
-    } else {
-        tolerance
-    };
-    DefaultSettingsBuilder::default()
+fn settings(
+    profile: SolverProfile,
+    tolerance: f64,
+    max_iter: u32,
+    robust: bool,
+) -> Result<DefaultSettings<f64>, MpcError> {
+    // Data updates in place need presolve off and structural zeros kept, whatever the profile.
+    let mut builder = DefaultSettingsBuilder::default();
+    builder
         .verbose(false)
         .presolve_enable(false)
-        .input_sparse_dropzeros(false)
-        .equilibrate_enable(true)
-        .iterative_refinement_enable(robust)
-        .tol_gap_abs(tol)
-        .tol_gap_rel(tol)
-        .tol_feas(tol)
-        .max_iter(if robust { max_iter.max(200) } else { max_iter })
-        .build()
-        .map_err(|e| MpcError::Setup(e.to_string()))
+        .input_sparse_dropzeros(false);
+    if profile == SolverProfile::Tuned || robust {
+        let tol = if robust {
+            tolerance.min(1e-8)
+        } else {
+            tolerance
+        };
+        builder
+            .equilibrate_enable(true)
+            .iterative_refinement_enable(robust)
+            .tol_gap_abs(tol)
+            .tol_gap_rel(tol)
+            .tol_feas(tol)
+            .max_iter(if robust { max_iter.max(200) } else { max_iter });
+    }
+    builder.build().map_err(|e| MpcError::Setup(e.to_string()))
 }
 
 /// `out += M · v` for a column-major dense matrix.
@@ -216,6 +229,11 @@ impl ClarabelMpc {
             .keep_outs
             .iter()
             .map(|c| match c.penalty.power_of_two() {
+                _ if spec.settings.penalty_encoding == PenaltyEncoding::PowerCone
+                    && c.penalty.power > 1.0 =>
+                {
+                    Encoding::PowerCone(1.0 / c.penalty.power)
+                }
                 Some(0) => Encoding::Linear,
                 Some(1) => Encoding::Quadratic,
                 Some(m) => Encoding::Chain(m),
@@ -483,11 +501,13 @@ impl ClarabelMpc {
         }
         let a_values = a_csc.nzval.clone();
         let default_settings = settings(
+            spec.settings.solver_profile,
             spec.settings.solver_tolerance,
             spec.settings.solver_max_iterations,
             false,
         )?;
         let robust_settings = settings(
+            spec.settings.solver_profile,
             spec.settings.solver_tolerance,
             spec.settings.solver_max_iterations,
             true,
@@ -923,6 +943,7 @@ impl ClarabelMpc {
         let check_tol = self.spec.settings.feasibility_check_tolerance;
         let mut linearisations = 0;
         let mut retries = 0;
+        let mut total_tightenings = 0;
         let iterations_before = self.stats.solver_iterations;
         let mut have_plan = false;
         let mut best_objective = f64::INFINITY;
@@ -951,8 +972,8 @@ impl ClarabelMpc {
             let mut tightenings = 0;
             while violation > check_tol && tightenings < 3 {
                 tightenings += 1;
-                retries += 1;
-                self.stats.retries += 1;
+                total_tightenings += 1;
+                self.stats.tightenings += 1;
                 backoff += 2.0 * violation;
                 self.set_backoff(backoff);
                 let solved = self.solve_subproblem(&mut retries);
@@ -1023,6 +1044,7 @@ impl ClarabelMpc {
             linearisations,
             solver_iterations: (self.stats.solver_iterations - iterations_before) as u32,
             retries,
+            tightenings: total_tightenings,
             horizon: n,
         })
     }

@@ -49,6 +49,6 @@ pub use problem::{
     SubproblemStatus, WarmStart,
 };
 pub use spec::{
-    Fallback, HardConstraint, KeepOutClass, LinearDynamics, MpcSpec, Objective, ScpSettings,
-    SlackPenalty,
+    Fallback, HardConstraint, KeepOutClass, LinearDynamics, MpcSpec, Objective, PenaltyEncoding,
+    ScpSettings, SlackPenalty, SolverProfile,
 };

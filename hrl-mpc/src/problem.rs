@@ -195,8 +195,11 @@ pub struct MpcSolution {
     pub linearisations: u32,
     /// Total interior-point iterations.
     pub solver_iterations: u32,
-    /// Number of subproblems that were retried with robust settings.
+    /// Number of subproblems that did not end `Solved` at the first attempt and were retried
+    /// with robust settings.
     pub retries: u32,
+    /// Number of re-solves with tightened hard bounds (solver round-off broke a bound).
+    pub tightenings: u32,
     /// The horizon `N`.
     pub horizon: usize,
 }

@@ -20,8 +20,8 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    ClarabelMpc, DoubleIntegratorParams, KeepOut, KeepOutGeometry, MpcError, MpcInput, MpcStatus,
-    OBSTACLE_CLASS, SEPARATION_CLASS, WarmStart,
+    ClarabelMpc, DoubleIntegratorParams, KeepOut, KeepOutGeometry, MpcError, MpcInput, MpcSpec,
+    MpcStatus, OBSTACLE_CLASS, SEPARATION_CLASS, ScpSettings, WarmStart,
 };
 
 /// A whole input file.
@@ -164,6 +164,12 @@ pub struct SolutionRecord {
     pub solver_iterations: u32,
     /// Largest keep-out slack.
     pub max_slack: f64,
+    /// Subproblems that did not end `Solved` at the first attempt (retried with robust settings).
+    #[serde(default)]
+    pub retries: u32,
+    /// Re-solves with tightened hard bounds.
+    #[serde(default)]
+    pub tightenings: u32,
     /// Wall time of the solve alone \[µs\].
     pub solve_time_us: f64,
 }
@@ -199,6 +205,14 @@ pub fn parse(json: &str) -> Result<ProblemFile, String> {
 /// # Errors
 /// The first invalid problem, as `problems[i]: ...`.
 pub fn solve_all(file: &ProblemFile) -> Result<SolutionFile, String> {
+    solve_all_with(file, &ScpSettings::default())
+}
+
+/// [`solve_all`] with non-default solver settings (for experiments and comparisons).
+///
+/// # Errors
+/// The first invalid problem, as `problems[i]: ...`, or invalid settings.
+pub fn solve_all_with(file: &ProblemFile, settings: &ScpSettings) -> Result<SolutionFile, String> {
     let mut solvers: HashMap<String, ClarabelMpc> = HashMap::new();
     let mut solutions = Vec::with_capacity(file.problems.len());
     for (i, problem) in file.problems.iter().enumerate() {
@@ -224,6 +238,10 @@ pub fn solve_all(file: &ProblemFile) -> Result<SolutionFile, String> {
                     }
                 }
                 .map_err(|e: MpcError| format!("problems[{i}]: {e}"))?;
+                let spec = MpcSpec {
+                    settings: *settings,
+                    ..spec
+                };
                 e.insert(ClarabelMpc::new(spec).map_err(|e| format!("problems[{i}]: {e}"))?)
             }
         };
@@ -270,6 +288,8 @@ pub fn solve_all(file: &ProblemFile) -> Result<SolutionFile, String> {
             iterations: solution.linearisations,
             solver_iterations: solution.solver_iterations,
             max_slack: solution.max_slack,
+            retries: solution.retries,
+            tightenings: solution.tightenings,
             solve_time_us: elapsed.as_secs_f64() * 1e6,
         });
     }

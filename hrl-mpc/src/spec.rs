@@ -240,6 +240,31 @@ pub enum Fallback {
     ZeroInput,
 }
 
+/// Which clarabel settings each subproblem is solved with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolverProfile {
+    /// `solver_tolerance` for gap and feasibility, iterative refinement off, equilibration on:
+    /// measured fastest on the paper's problems (see `docs/mpc.md`).
+    #[default]
+    Tuned,
+    /// clarabel's own defaults (tolerances 1e-8, iterative refinement on), for comparison;
+    /// `solver_tolerance` and `solver_max_iterations` are ignored.
+    ClarabelDefault,
+}
+
+/// How slack penalties `w·(s)^q` are written as cones.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PenaltyEncoding {
+    /// Second-order cones for `q ∈ {1, 2, 4, 8, 16}` (a chain `a_1 ≥ s², a_2 ≥ a_1², …`), the
+    /// power cone otherwise.
+    #[default]
+    Auto,
+    /// The power cone `(t, 1, s) ∈ K_{1/q}` for every `q > 1` (measured less robust).
+    PowerCone,
+}
+
 /// Settings of the clarabel + sequential convex programming backend.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -257,6 +282,10 @@ pub struct ScpSettings {
     pub hard_backoff: f64,
     /// Tolerance of the final check that a plan meets every hard constraint.
     pub feasibility_check_tolerance: f64,
+    /// Clarabel settings profile.
+    pub solver_profile: SolverProfile,
+    /// Cone encoding of the slack penalties.
+    pub penalty_encoding: PenaltyEncoding,
 }
 
 impl Default for ScpSettings {
@@ -266,8 +295,10 @@ impl Default for ScpSettings {
             max_iterations: 100,
             solver_tolerance: 1e-6,
             solver_max_iterations: 100,
-            hard_backoff: 1e-5,
+            hard_backoff: 1e-4,
             feasibility_check_tolerance: 1e-6,
+            solver_profile: SolverProfile::Tuned,
+            penalty_encoding: PenaltyEncoding::Auto,
         }
     }
 }

@@ -8,6 +8,7 @@
 //! cargo xtask demo [ARGS...]   cargo run --release --example mpc_demo [ARGS...]
 //! cargo xtask ci               cargo fmt --all -- --check
 //!                              cargo clippy --workspace --all-targets -- -D warnings
+//!                              cargo doc --workspace --no-deps
 //!                              cargo test --workspace
 //! ```
 //!
@@ -34,7 +35,8 @@ Tasks:
   test [ARGS...]   run all tests: cargo test --workspace [ARGS...]
   demo [ARGS...]   run the MPC demo: cargo run --release --example mpc_demo [ARGS...]
   ci               what CI runs: cargo fmt --all -- --check,
-                   cargo clippy --workspace --all-targets -- -D warnings, then `test`
+                   cargo clippy --workspace --all-targets -- -D warnings,
+                   cargo doc --workspace --no-deps, then `test`
   help             print this message (also -h, --help)
 
 ARGS are appended verbatim to the cargo command; put program or test-harness arguments
@@ -98,6 +100,7 @@ impl Task {
                     ],
                     &[],
                 ),
+                with_extra(&["doc", "--workspace", "--no-deps"], &[]),
                 test(extra),
             ],
         }
@@ -283,7 +286,7 @@ mod tests {
     }
 
     #[test]
-    fn ci_runs_fmt_clippy_then_test() {
+    fn ci_runs_fmt_clippy_doc_then_test() {
         assert_eq!(
             Task::Ci.steps(&[]),
             vec![
@@ -296,6 +299,7 @@ mod tests {
                     "-D",
                     "warnings"
                 ]),
+                args(&["doc", "--workspace", "--no-deps"]),
                 Task::Test.steps(&[]).concat(),
             ]
         );
