@@ -138,6 +138,15 @@ pub struct ClarabelMpc {
     a_values: Vec<f64>,
     b: Vec<f64>,
     q: Vec<f64>,
+    /// Sparsity pattern of `A` (values live in `a_values`) and the upper triangle of `P`.
+    a_pattern: CscMatrix<f64>,
+    p_upper: CscMatrix<f64>,
+    /// The point each subproblem is written around (the linearisation plan; slacks 0): the
+    /// solver works on the deviation `δ = z − origin`, so that its objective and residuals are
+    /// on the scale of the change, not of the (large) constants of the problem.
+    origin: Vec<f64>,
+    shifted_b: Vec<f64>,
+    shifted_q: Vec<f64>,
     /// Per slot, the index into the current input's keep-outs (None: switched off).
     assignment: Vec<Option<usize>>,
     brake_gain: Option<nalgebra::DMatrix<f64>>,
@@ -183,20 +192,39 @@ fn settings(
         .presolve_enable(false)
         .input_sparse_dropzeros(false);
     if profile == SolverProfile::Tuned || robust {
-        let tol = if robust {
-            tolerance.min(1e-8)
-        } else {
-            tolerance
-        };
         builder
             .equilibrate_enable(true)
             .iterative_refinement_enable(robust)
-            .tol_gap_abs(tol)
-            .tol_gap_rel(tol)
-            .tol_feas(tol)
+            .tol_gap_abs(tolerance)
+            .tol_gap_rel(tolerance)
+            .tol_feas(tolerance)
             .max_iter(if robust { max_iter.max(200) } else { max_iter });
     }
     builder.build().map_err(|e| MpcError::Setup(e.to_string()))
+}
+
+/// Euclidean norm without overflow for huge components.
+fn stable_norm(v: &[f64]) -> f64 {
+    let scale = v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+    if scale == 0.0 || !scale.is_finite() {
+        return scale;
+    }
+    scale * v.iter().map(|x| (x / scale).powi(2)).sum::<f64>().sqrt()
+}
+
+/// Largest magnitude accepted in solve data: beyond it the problem is numerically meaningless.
+const MAX_MAGNITUDE: f64 = 1e12;
+
+fn bounded(what: &str, values: &[f64]) -> Result<(), MpcError> {
+    all_finite(what, values)?;
+    match values.iter().position(|v| v.abs() > MAX_MAGNITUDE) {
+        None => Ok(()),
+        Some(i) => Err(MpcError::InvalidParameter {
+            name: format!("{what}[{i}]"),
+            value: values[i],
+            expected: format!("a magnitude ≤ {MAX_MAGNITUDE:e}"),
+        }),
+    }
 }
 
 /// `out += M · v` for a column-major dense matrix.
@@ -394,19 +422,24 @@ impl ClarabelMpc {
             } else {
                 (1..=n).collect()
             };
+            let backoff = if is_input { 0.0 } else { backoff };
             for k in steps {
                 for (i, (lo, hi)) in lower.iter().zip(upper).enumerate() {
                     let col = if is_input { u_col(k, i) } else { x_col(k, i) };
                     if hi.is_finite() {
                         let row = b.len();
                         a.push(row, col, 1.0);
-                        hard_rows.push((row, *hi));
+                        if !is_input {
+                            hard_rows.push((row, *hi));
+                        }
                         b.push(hi - backoff);
                     }
                     if lo.is_finite() {
                         let row = b.len();
                         a.push(row, col, -1.0);
-                        hard_rows.push((row, -lo));
+                        if !is_input {
+                            hard_rows.push((row, -lo));
+                        }
                         b.push(-(lo + backoff));
                     }
                 }
@@ -420,9 +453,10 @@ impl ClarabelMpc {
         for h in &spec.hard {
             match h {
                 HardConstraint::InputNorm { max } => {
+                    // Input bounds are met exactly by projecting the inputs after each solve,
+                    // so they need no back-off.
                     for k in 0..n {
-                        hard_rows.push((b.len(), *max));
-                        b.push((max - backoff).max(0.0));
+                        b.push(*max);
                         for i in 0..nu {
                             let row = b.len();
                             a.push(row, u_col(k, i), -1.0);
@@ -539,9 +573,14 @@ impl ClarabelMpc {
             solver,
             settings: default_settings,
             robust_settings,
+            origin: vec![0.0; q.len()],
+            shifted_b: b.clone(),
+            shifted_q: q.clone(),
             a_values,
             b,
             q,
+            a_pattern: a_csc,
+            p_upper: p_csc,
             brake_gain,
             hard_rows,
             previous_inputs: None,
@@ -567,10 +606,10 @@ impl ClarabelMpc {
 
     fn check_input(&self, input: &MpcInput<'_>) -> Result<(), MpcError> {
         size("initial state", self.nx, input.initial_state.len())?;
-        all_finite("initial state", input.initial_state)?;
+        bounded("initial state", input.initial_state)?;
         let ref_len = self.spec.objective.reference_len(self.nu);
         size("reference", ref_len, input.reference.len())?;
-        all_finite("reference", input.reference)?;
+        bounded("reference", input.reference)?;
         let mut count = vec![0usize; self.spec.keep_outs.len()];
         for (i, ko) in input.keep_outs.iter().enumerate() {
             let Some(c) = count.get_mut(ko.class) else {
@@ -587,11 +626,13 @@ impl ClarabelMpc {
                     self.spec.keep_outs[ko.class].capacity, self.spec.keep_outs[ko.class].name
                 )));
             }
-            if !ko.geometry.is_finite() {
+            if !ko.geometry.is_valid(MAX_MAGNITUDE) {
                 return Err(MpcError::InvalidParameter {
                     name: format!("keep-out {i} geometry"),
                     value: f64::NAN,
-                    expected: "finite coordinates".into(),
+                    expected: format!(
+                        "finite coordinates, rotation and extents of magnitude ≤ {MAX_MAGNITUDE:e}"
+                    ),
                 });
             }
             if let crate::KeepOutGeometry::Trajectory(points) = &ko.geometry {
@@ -604,7 +645,7 @@ impl ClarabelMpc {
         }
         if let WarmStart::Inputs(u) = input.warm_start {
             size("warm-start inputs", self.n * self.nu, u.len())?;
-            all_finite("warm-start inputs", u)?;
+            bounded("warm-start inputs", u)?;
         }
         Ok(())
     }
@@ -625,7 +666,7 @@ impl ClarabelMpc {
                         }
                     }
                     HardConstraint::InputNorm { max } => {
-                        let norm = u.iter().map(|v| v * v).sum::<f64>().sqrt();
+                        let norm = stable_norm(u);
                         if norm > *max {
                             u.iter_mut().for_each(|v| *v *= max / norm);
                         }
@@ -769,7 +810,12 @@ impl ClarabelMpc {
     }
 
     /// Writes the linearisation of every active keep-out about `states` into `A` and `b`.
-    fn linearise(&mut self, keep_outs: &[KeepOut], states: &[f64]) {
+    ///
+    /// With `break_symmetry`, each linearisation point is first moved sideways (counter-clockwise
+    /// around the keep-out) by 2 % of the margin. Any linearisation point gives a conservative
+    /// constraint (`f` is convex), so this stays safe; it only keeps SCP from stalling on a
+    /// symmetric head-on approach, where the untouched linearisation can only push back.
+    fn linearise(&mut self, keep_outs: &[KeepOut], states: &[f64], break_symmetry: bool) {
         let nx = self.nx;
         let [px, py] = self.spec.position;
         for (slot_idx, slot) in self.slots.iter().enumerate() {
@@ -784,7 +830,15 @@ impl ClarabelMpc {
                         self.b[row] = 1.0;
                     }
                     Some(i) => {
-                        let p = [states[k * nx + px], states[k * nx + py]];
+                        let mut p = [states[k * nx + px], states[k * nx + py]];
+                        if break_symmetry {
+                            let (_, g) = keep_outs[i].geometry.value_and_gradient(k, p);
+                            let norm = g[0].hypot(g[1]);
+                            if norm > 0.0 {
+                                let shift = 0.02 * margin / norm;
+                                p = [p[0] - g[1] * shift, p[1] + g[0] * shift];
+                            }
+                        }
                         let (f, g) = keep_outs[i].geometry.value_and_gradient(k, p);
                         // g·p + ε s ≥ margin² − f + g·p̄   ⇔   b − A z ≥ 0.
                         let r = margin * margin - f + g[0] * p[0] + g[1] * p[1];
@@ -805,15 +859,58 @@ impl ClarabelMpc {
     }
 
     /// Solves the current convex subproblem, retrying once with robust settings.
-    fn solve_subproblem(&mut self, retries: &mut u32) -> Result<(), SubproblemStatus> {
+    ///
+    /// The solver works on deviations from the origin, whose objective is near zero, so its
+    /// relative gap test would be an absolute one; the absolute gap tolerance is therefore
+    /// scaled by `objective_scale` (the true objective at the origin), making the subproblem
+    /// accuracy relative to the problem's objective as intended.
+    fn solve_subproblem(
+        &mut self,
+        retries: &mut u32,
+        objective_scale: f64,
+    ) -> Result<(), SubproblemStatus> {
+        if self.spec.settings.solver_profile == SolverProfile::Tuned {
+            let tol_abs = self.spec.settings.solver_tolerance * objective_scale.abs().max(1.0);
+            if (self.settings.tol_gap_abs - tol_abs).abs() > 1e-3 * tol_abs {
+                self.settings.tol_gap_abs = tol_abs;
+                self.robust_settings.tol_gap_abs = tol_abs;
+                self.solver
+                    .update_settings(self.settings.clone())
+                    .map_err(|_| SubproblemStatus::Other)?;
+            }
+        }
+        // Around the origin z̄: q' = q + P z̄, b' = b − A z̄.
+        self.shifted_q.copy_from_slice(&self.q);
+        let p = &self.p_upper;
+        for j in 0..p.n {
+            for idx in p.colptr[j]..p.colptr[j + 1] {
+                let (i, v) = (p.rowval[idx], p.nzval[idx]);
+                self.shifted_q[i] += v * self.origin[j];
+                if i != j {
+                    self.shifted_q[j] += v * self.origin[i];
+                }
+            }
+        }
+        self.shifted_b.copy_from_slice(&self.b);
+        let a = &self.a_pattern;
+        for j in 0..a.n {
+            let zj = self.origin[j];
+            if zj != 0.0 {
+                for idx in a.colptr[j]..a.colptr[j + 1] {
+                    self.shifted_b[a.rowval[idx]] -= self.a_values[idx] * zj;
+                }
+            }
+        }
         let update = |s: &mut Self| -> Result<(), SubproblemStatus> {
             s.solver
                 .update_A(&s.a_values)
                 .map_err(|_| SubproblemStatus::Other)?;
             s.solver
-                .update_b(&s.b)
+                .update_b(&s.shifted_b)
                 .map_err(|_| SubproblemStatus::Other)?;
-            s.solver.update_q(&s.q).map_err(|_| SubproblemStatus::Other)
+            s.solver
+                .update_q(&s.shifted_q)
+                .map_err(|_| SubproblemStatus::Other)
         };
         update(self)?;
         self.solver.solve();
@@ -841,6 +938,17 @@ impl ClarabelMpc {
             Ok(())
         } else {
             Err(subproblem_status(status))
+        }
+    }
+
+    /// The subproblem's inputs: origin plus deviation.
+    fn read_inputs(&self, inputs: &mut [f64]) {
+        for ((u, o), d) in inputs
+            .iter_mut()
+            .zip(&self.origin)
+            .zip(&self.solver.solution.x)
+        {
+            *u = o + d;
         }
     }
 
@@ -947,14 +1055,23 @@ impl ClarabelMpc {
         let iterations_before = self.stats.solver_iterations;
         let mut have_plan = false;
         let mut best_objective = f64::INFINITY;
+        let mut first_linearisation = true;
         let rel_tol = self.spec.settings.solver_tolerance;
         let mut status = MpcStatus::NotConverged(ScpStop::IterationLimit);
         let mut inputs = vec![0.0; n * nu];
         let mut states = Vec::with_capacity((n + 1) * nx);
         for _ in 0..self.spec.settings.max_iterations {
-            self.linearise(input.keep_outs, &lin_states);
+            self.linearise(input.keep_outs, &lin_states, first_linearisation);
+            self.origin[..n * nu].copy_from_slice(&lin_inputs);
+            self.origin[x_offset..x_offset + n * nx].copy_from_slice(&lin_states[nx..]);
+            let origin_objective = if best_objective.is_finite() {
+                best_objective
+            } else {
+                self.true_objective(input, &lin_inputs, &lin_states).0
+            };
+            first_linearisation = false;
             linearisations += 1;
-            if let Err(sub) = self.solve_subproblem(&mut retries) {
+            if let Err(sub) = self.solve_subproblem(&mut retries, origin_objective) {
                 status = if have_plan {
                     MpcStatus::NotConverged(ScpStop::Subproblem(sub))
                 } else {
@@ -962,7 +1079,7 @@ impl ClarabelMpc {
                 };
                 break;
             }
-            inputs.copy_from_slice(&self.solver.solution.x[..n * nu]);
+            self.read_inputs(&mut inputs);
             self.project_inputs(&mut inputs);
             self.simulate(input.initial_state, &inputs, &mut states);
             let mut violation = self.hard_violation(&inputs, &states);
@@ -976,9 +1093,9 @@ impl ClarabelMpc {
                 self.stats.tightenings += 1;
                 backoff += 2.0 * violation;
                 self.set_backoff(backoff);
-                let solved = self.solve_subproblem(&mut retries);
+                let solved = self.solve_subproblem(&mut retries, origin_objective);
                 if solved.is_ok() {
-                    inputs.copy_from_slice(&self.solver.solution.x[..n * nu]);
+                    self.read_inputs(&mut inputs);
                     self.project_inputs(&mut inputs);
                     self.simulate(input.initial_state, &inputs, &mut states);
                     violation = self.hard_violation(&inputs, &states);
@@ -1060,12 +1177,15 @@ impl ClarabelMpc {
                 return true;
             };
             let margin2 = self.spec.keep_outs[slot.class].margin.powi(2);
+            let eps = self.spec.keep_outs[slot.class].penalty.scale;
             (1..=self.n).all(|k| {
+                // The row's slack without the slack variable's contribution: positive means the
+                // linearised keep-out holds with room to spare even at zero slack.
                 let slack = sol.x[self.slack_offset + slot_idx * self.n + (k - 1)];
-                let row_slack = sol.s[slot.rows[k - 1]];
+                let row_slack = sol.s[slot.rows[k - 1]] - eps * slack;
                 let p = [states[k * self.nx + px], states[k * self.nx + py]];
                 let (f, _) = keep_outs[i].geometry.value_and_gradient(k, p);
-                slack.abs() < 1e-9 && row_slack > 1e-4 * margin2.max(1.0) && f >= margin2
+                row_slack > 1e-4 * margin2.max(1.0) && f >= margin2
             })
         })
     }

@@ -32,6 +32,7 @@ pub enum MpcKind {
 #[derive(Debug)]
 pub struct MpcController {
     kind: MpcKind,
+    params: DoubleIntegratorParams,
     mpc: ClarabelMpc,
     capacity: [usize; 2],
     keep_outs: Vec<KeepOut>,
@@ -56,12 +57,38 @@ impl MpcController {
         };
         Ok(Self {
             kind,
+            params: *params,
             mpc: ClarabelMpc::new(spec)?,
             capacity: [max_neighbours, max_obstacles],
             keep_outs: Vec::new(),
             planned: Vec::new(),
             stats: ControllerStats::default(),
         })
+    }
+
+    /// Rebuilds the solver if the scene's time step or limits differ from the ones it was built
+    /// for (the plan must use the scene's model).
+    fn adapt_to(&mut self, scene: &Scene) -> Result<(), MpcError> {
+        let p = &self.params;
+        let same = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(1.0);
+        if same(p.dt, scene.dt)
+            && same(p.u_max, scene.limits.max_acceleration)
+            && same(p.v_max, scene.limits.max_speed)
+        {
+            return Ok(());
+        }
+        let params = DoubleIntegratorParams {
+            dt: scene.dt,
+            u_max: scene.limits.max_acceleration,
+            v_max: scene.limits.max_speed,
+            ..self.params
+        };
+        *self =
+            Self::new(self.kind, &params, self.capacity[0], self.capacity[1]).map(|mut c| {
+                c.stats = self.stats;
+                c
+            })?;
+        Ok(())
     }
 
     /// The underlying solver (its spec and detailed statistics).
@@ -136,6 +163,9 @@ impl LowLevelController for MpcController {
             | (MpcKind::Shielding, Command::Acceleration(t)) => *t,
             _ => return self.brake(scene),
         };
+        if self.adapt_to(scene).is_err() {
+            return self.brake(scene);
+        }
         self.fill_keep_outs(scene);
         let x0 = scene.agent.to_array();
         let result = self.mpc.solve(&MpcInput {

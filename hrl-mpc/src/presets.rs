@@ -110,6 +110,19 @@ impl DoubleIntegratorParams {
         positive("r_world", self.r_world)?;
         positive("u_max", self.u_max)?;
         positive("v_max", self.v_max)?;
+        positive("d_safe", self.d_safe)?;
+        positive("r_obs", self.r_obs)?;
+        positive("w_sep", self.w_sep)?;
+        positive("w_obs", self.w_obs)?;
+        positive("eps_sep", self.eps_sep)?;
+        positive("eps_obs", self.eps_obs)?;
+        if !(self.q_power.is_finite() && self.q_power >= 1.0) {
+            return Err(MpcError::InvalidParameter {
+                name: "q_power".into(),
+                value: self.q_power,
+                expected: "a finite number ≥ 1".into(),
+            });
+        }
         let spec = MpcSpec {
             dynamics: LinearDynamics::double_integrator_2d(self.dt)?,
             horizon: self.horizon,

@@ -56,12 +56,19 @@ impl KeepOutGeometry {
         }
     }
 
-    pub(crate) fn is_finite(&self) -> bool {
+    /// Whether every number of the geometry is finite and at most `max` in magnitude.
+    pub(crate) fn is_valid(&self, max: f64) -> bool {
+        let ok = |v: f64| v.is_finite() && v.abs() <= max;
         match self {
-            KeepOutGeometry::Point(o) => o.iter().all(|v| v.is_finite()),
-            KeepOutGeometry::Trajectory(points) => points.iter().flatten().all(|v| v.is_finite()),
-            KeepOutGeometry::Shape { pose, .. } => {
-                pose.translation.x.is_finite() && pose.translation.y.is_finite()
+            KeepOutGeometry::Point(o) => o.iter().all(|v| ok(*v)),
+            KeepOutGeometry::Trajectory(points) => points.iter().flatten().all(|v| ok(*v)),
+            KeepOutGeometry::Shape { shape, pose } => {
+                let aabb = shape.compute_aabb(pose);
+                [aabb.mins.x, aabb.mins.y, aabb.maxs.x, aabb.maxs.y]
+                    .into_iter()
+                    .chain([pose.translation.x, pose.translation.y])
+                    .all(ok)
+                    && pose.rotation.angle().is_finite()
             }
         }
     }
