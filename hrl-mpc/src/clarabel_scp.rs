@@ -18,11 +18,12 @@ use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 
-use crate::error::{MpcError, all_finite, size};
+use crate::error::MpcError;
+use crate::plan::{Model, mul_add};
 use crate::problem::{
-    KeepOut, MpcInput, MpcSolution, MpcStatus, ScpStop, SolveFailure, SubproblemStatus, WarmStart,
+    KeepOut, MpcInput, MpcSolution, MpcStatus, ScpStop, SolveFailure, SubproblemStatus,
 };
-use crate::spec::{Fallback, HardConstraint, MpcSpec, Objective, PenaltyEncoding, SolverProfile};
+use crate::spec::{HardConstraint, MpcSpec, Objective, PenaltyEncoding, SolverProfile};
 
 /// Lifetime counters of a solver.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -123,10 +124,7 @@ impl Triplets {
 
 /// The clarabel + SCP solver for one [`MpcSpec`]. Build once, solve many times.
 pub struct ClarabelMpc {
-    spec: MpcSpec,
-    nx: usize,
-    nu: usize,
-    n: usize,
+    model: Model,
     slack_offset: usize,
     slots: Vec<Slot>,
     /// Per class: its slot indices.
@@ -149,7 +147,6 @@ pub struct ClarabelMpc {
     shifted_q: Vec<f64>,
     /// Per slot, the index into the current input's keep-outs (None: switched off).
     assignment: Vec<Option<usize>>,
-    brake_gain: Option<nalgebra::DMatrix<f64>>,
     hard_rows: Vec<(usize, f64)>,
     previous_inputs: Option<Vec<f64>>,
     stats: MpcStats,
@@ -158,7 +155,7 @@ pub struct ClarabelMpc {
 impl std::fmt::Debug for ClarabelMpc {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ClarabelMpc")
-            .field("spec", &self.spec)
+            .field("spec", &self.model.spec)
             .field("stats", &self.stats)
             .finish_non_exhaustive()
     }
@@ -201,39 +198,6 @@ fn settings(
             .max_iter(if robust { max_iter.max(200) } else { max_iter });
     }
     builder.build().map_err(|e| MpcError::Setup(e.to_string()))
-}
-
-/// Euclidean norm without overflow for huge components.
-fn stable_norm(v: &[f64]) -> f64 {
-    let scale = v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
-    if scale == 0.0 || !scale.is_finite() {
-        return scale;
-    }
-    scale * v.iter().map(|x| (x / scale).powi(2)).sum::<f64>().sqrt()
-}
-
-/// Largest magnitude accepted in solve data: beyond it the problem is numerically meaningless.
-const MAX_MAGNITUDE: f64 = 1e12;
-
-fn bounded(what: &str, values: &[f64]) -> Result<(), MpcError> {
-    all_finite(what, values)?;
-    match values.iter().position(|v| v.abs() > MAX_MAGNITUDE) {
-        None => Ok(()),
-        Some(i) => Err(MpcError::InvalidParameter {
-            name: format!("{what}[{i}]"),
-            value: values[i],
-            expected: format!("a magnitude ≤ {MAX_MAGNITUDE:e}"),
-        }),
-    }
-}
-
-/// `out += M · v` for a column-major dense matrix.
-fn mul_add(m: &nalgebra::DMatrix<f64>, v: &[f64], out: &mut [f64]) {
-    for (j, vj) in v.iter().enumerate() {
-        for (i, o) in out.iter_mut().enumerate() {
-            *o += m[(i, j)] * vj;
-        }
-    }
 }
 
 impl ClarabelMpc {
@@ -548,23 +512,8 @@ impl ClarabelMpc {
         )?;
         let solver = DefaultSolver::new(&p_csc, &q, &a_csc, &b, &cones, default_settings.clone())
             .map_err(|e| MpcError::Setup(e.to_string()))?;
-        let brake_gain = match &spec.fallback {
-            Fallback::Brake { velocity } if !velocity.is_empty() => {
-                // u = −(B_vᵀ B_v)⁺ B_vᵀ A_v x minimises ‖(A x + B u)_v‖.
-                let bv = b_mat.select_rows(velocity.iter());
-                let av = a_mat.select_rows(velocity.iter());
-                let pinv = bv
-                    .clone()
-                    .pseudo_inverse(1e-12)
-                    .map_err(|e| MpcError::Setup(e.to_string()))?;
-                Some(-(pinv * av))
-            }
-            _ => None,
-        };
         Ok(Self {
-            nx,
-            nu,
-            n,
+            model: Model::new(spec)?,
             slack_offset,
             assignment: vec![None; slots.len()],
             slots,
@@ -581,17 +530,15 @@ impl ClarabelMpc {
             q,
             a_pattern: a_csc,
             p_upper: p_csc,
-            brake_gain,
             hard_rows,
             previous_inputs: None,
             stats: MpcStats::default(),
-            spec,
         })
     }
 
     /// The spec this solver was built for.
     pub fn spec(&self) -> &MpcSpec {
-        &self.spec
+        &self.model.spec
     }
 
     /// Lifetime counters.
@@ -604,211 +551,6 @@ impl ClarabelMpc {
         self.previous_inputs = None;
     }
 
-    fn check_input(&self, input: &MpcInput<'_>) -> Result<(), MpcError> {
-        size("initial state", self.nx, input.initial_state.len())?;
-        bounded("initial state", input.initial_state)?;
-        let ref_len = self.spec.objective.reference_len(self.nu);
-        size("reference", ref_len, input.reference.len())?;
-        bounded("reference", input.reference)?;
-        let mut count = vec![0usize; self.spec.keep_outs.len()];
-        for (i, ko) in input.keep_outs.iter().enumerate() {
-            let Some(c) = count.get_mut(ko.class) else {
-                return Err(MpcError::InvalidSpec(format!(
-                    "keep-out {i} names class {}, expected < {}",
-                    ko.class,
-                    self.spec.keep_outs.len()
-                )));
-            };
-            *c += 1;
-            if *c > self.spec.keep_outs[ko.class].capacity {
-                return Err(MpcError::InvalidSpec(format!(
-                    "more than {} keep-outs of class '{}' (its capacity)",
-                    self.spec.keep_outs[ko.class].capacity, self.spec.keep_outs[ko.class].name
-                )));
-            }
-            if !ko.geometry.is_valid(MAX_MAGNITUDE) {
-                return Err(MpcError::InvalidParameter {
-                    name: format!("keep-out {i} geometry"),
-                    value: f64::NAN,
-                    expected: format!(
-                        "finite coordinates, rotation and extents of magnitude ≤ {MAX_MAGNITUDE:e}"
-                    ),
-                });
-            }
-            if let crate::KeepOutGeometry::Trajectory(points) = &ko.geometry {
-                size(
-                    &format!("keep-out {i} trajectory"),
-                    self.n + 1,
-                    points.len(),
-                )?;
-            }
-        }
-        if let WarmStart::Inputs(u) = input.warm_start {
-            size("warm-start inputs", self.n * self.nu, u.len())?;
-            bounded("warm-start inputs", u)?;
-        }
-        Ok(())
-    }
-
-    /// Projects each `u_k` onto the input constraints (box clamp, then norm-ball scaling).
-    fn project_inputs(&self, inputs: &mut [f64]) {
-        for u in inputs.chunks_exact_mut(self.nu) {
-            for v in u.iter_mut() {
-                if !v.is_finite() {
-                    *v = 0.0;
-                }
-            }
-            for h in &self.spec.hard {
-                match h {
-                    HardConstraint::InputBox { lower, upper } => {
-                        for ((v, lo), hi) in u.iter_mut().zip(lower).zip(upper) {
-                            *v = v.clamp(*lo, *hi);
-                        }
-                    }
-                    HardConstraint::InputNorm { max } => {
-                        let norm = stable_norm(u);
-                        if norm > *max {
-                            u.iter_mut().for_each(|v| *v *= max / norm);
-                        }
-                    }
-                    _ => {}
-                }
-            }
-        }
-    }
-
-    /// `x_0 … x_N` from `x_0` and the inputs.
-    fn simulate(&self, x0: &[f64], inputs: &[f64], states: &mut Vec<f64>) {
-        let (nx, nu) = (self.nx, self.nu);
-        states.clear();
-        states.extend_from_slice(x0);
-        for k in 0..self.n {
-            let mut next = vec![0.0; nx];
-            mul_add(
-                self.spec.dynamics.state_matrix(),
-                &states[k * nx..(k + 1) * nx],
-                &mut next,
-            );
-            mul_add(
-                self.spec.dynamics.input_matrix(),
-                &inputs[k * nu..(k + 1) * nu],
-                &mut next,
-            );
-            states.extend_from_slice(&next);
-        }
-    }
-
-    /// The largest violation of any hard constraint by the plan.
-    fn hard_violation(&self, inputs: &[f64], states: &[f64]) -> f64 {
-        let (nx, nu, n) = (self.nx, self.nu, self.n);
-        let mut worst: f64 = 0.0;
-        for h in &self.spec.hard {
-            match h {
-                HardConstraint::InputNorm { max } => {
-                    for u in inputs.chunks_exact(nu) {
-                        worst = worst.max(u.iter().map(|v| v * v).sum::<f64>().sqrt() - max);
-                    }
-                }
-                HardConstraint::StateNorm {
-                    indices,
-                    center,
-                    radius,
-                } => {
-                    for k in 1..=n {
-                        let x = &states[k * nx..(k + 1) * nx];
-                        let d: f64 = indices
-                            .iter()
-                            .zip(center)
-                            .map(|(&i, c)| (x[i] - c).powi(2))
-                            .sum::<f64>()
-                            .sqrt();
-                        worst = worst.max(d - radius);
-                    }
-                }
-                HardConstraint::InputBox { lower, upper } => {
-                    for u in inputs.chunks_exact(nu) {
-                        for ((v, lo), hi) in u.iter().zip(lower).zip(upper) {
-                            worst = worst.max(lo - v).max(v - hi);
-                        }
-                    }
-                }
-                HardConstraint::StateBox { lower, upper } => {
-                    for k in 1..=n {
-                        for ((v, lo), hi) in
-                            states[k * nx..(k + 1) * nx].iter().zip(lower).zip(upper)
-                        {
-                            worst = worst.max(lo - v).max(v - hi);
-                        }
-                    }
-                }
-            }
-        }
-        if inputs.iter().chain(states).any(|v| !v.is_finite()) {
-            f64::INFINITY
-        } else {
-            worst
-        }
-    }
-
-    /// The true objective of a plan and its largest keep-out slack.
-    fn true_objective(&self, input: &MpcInput<'_>, inputs: &[f64], states: &[f64]) -> (f64, f64) {
-        let (nx, nu, n) = (self.nx, self.nu, self.n);
-        let quad = |m: &nalgebra::DMatrix<f64>, v: &[f64]| {
-            let v = nalgebra::DVector::from_column_slice(v);
-            (v.transpose() * m * &v)[(0, 0)]
-        };
-        let mut cost = 0.0;
-        match &self.spec.objective {
-            Objective::Tracking {
-                output,
-                output_weight,
-                input_weight,
-                terminal_weight,
-            } => {
-                let target = nalgebra::DVector::from_column_slice(input.reference);
-                let err = |k: usize| {
-                    output * nalgebra::DVector::from_column_slice(&states[k * nx..(k + 1) * nx])
-                        - &target
-                };
-                for k in 0..n {
-                    cost += quad(output_weight, err(k).as_slice());
-                    cost += quad(input_weight, &inputs[k * nu..(k + 1) * nu]);
-                }
-                if let Some(t) = terminal_weight {
-                    cost += quad(t, err(n).as_slice());
-                }
-            }
-            Objective::Shielding {
-                first_input_weight,
-                input_weight,
-            } => {
-                let d: Vec<f64> = input
-                    .reference
-                    .iter()
-                    .zip(&inputs[..nu])
-                    .map(|(r, u)| r - u)
-                    .collect();
-                cost += quad(first_input_weight, &d);
-                for k in 1..n {
-                    cost += quad(input_weight, &inputs[k * nu..(k + 1) * nu]);
-                }
-            }
-        }
-        let [px, py] = self.spec.position;
-        let mut max_slack: f64 = 0.0;
-        for ko in input.keep_outs {
-            let class = &self.spec.keep_outs[ko.class];
-            for k in 0..=n {
-                let p = [states[k * nx + px], states[k * nx + py]];
-                let (f, _) = ko.geometry.value_and_gradient(k, p);
-                let slack = (class.margin * class.margin - f).max(0.0);
-                max_slack = max_slack.max(slack);
-                cost += class.penalty.value(slack);
-            }
-        }
-        (cost, max_slack)
-    }
-
     /// Writes the linearisation of every active keep-out about `states` into `A` and `b`.
     ///
     /// With `break_symmetry`, each linearisation point is first moved sideways (counter-clockwise
@@ -816,11 +558,11 @@ impl ClarabelMpc {
     /// constraint (`f` is convex), so this stays safe; it only keeps SCP from stalling on a
     /// symmetric head-on approach, where the untouched linearisation can only push back.
     fn linearise(&mut self, keep_outs: &[KeepOut], states: &[f64], break_symmetry: bool) {
-        let nx = self.nx;
-        let [px, py] = self.spec.position;
+        let nx = self.model.nx;
+        let [px, py] = self.model.spec.position;
         for (slot_idx, slot) in self.slots.iter().enumerate() {
-            let margin = self.spec.keep_outs[slot.class].margin;
-            for k in 1..=self.n {
+            let margin = self.model.spec.keep_outs[slot.class].margin;
+            for k in 1..=self.model.n {
                 let [cx, cy] = slot.coefficients[k - 1];
                 let row = slot.rows[k - 1];
                 match self.assignment[slot_idx] {
@@ -869,8 +611,9 @@ impl ClarabelMpc {
         retries: &mut u32,
         objective_scale: f64,
     ) -> Result<(), SubproblemStatus> {
-        if self.spec.settings.solver_profile == SolverProfile::Tuned {
-            let tol_abs = self.spec.settings.solver_tolerance * objective_scale.abs().max(1.0);
+        if self.model.spec.settings.solver_profile == SolverProfile::Tuned {
+            let tol_abs =
+                self.model.spec.settings.solver_tolerance * objective_scale.abs().max(1.0);
             if (self.settings.tol_gap_abs - tol_abs).abs() > 1e-3 * tol_abs {
                 self.settings.tol_gap_abs = tol_abs;
                 self.robust_settings.tol_gap_abs = tol_abs;
@@ -952,25 +695,6 @@ impl ClarabelMpc {
         }
     }
 
-    /// The fallback plan from `x_0`.
-    fn fallback_inputs(&self, x0: &[f64]) -> Vec<f64> {
-        let (nx, nu) = (self.nx, self.nu);
-        let mut inputs = vec![0.0; self.n * nu];
-        let mut x = x0.to_vec();
-        for k in 0..self.n {
-            let u = &mut inputs[k * nu..(k + 1) * nu];
-            if let Some(gain) = &self.brake_gain {
-                mul_add(gain, &x, u);
-            }
-            self.project_inputs(u);
-            let mut next = vec![0.0; nx];
-            mul_add(self.spec.dynamics.state_matrix(), &x, &mut next);
-            mul_add(self.spec.dynamics.input_matrix(), u, &mut next);
-            x = next;
-        }
-        inputs
-    }
-
     /// Solves one MPC problem.
     ///
     /// Never panics and never returns NaN: if no acceptable plan exists, the solution carries
@@ -980,8 +704,8 @@ impl ClarabelMpc {
     /// Bad input only: wrong sizes, non-finite numbers, unknown keep-out classes, more
     /// keep-outs than a class's capacity.
     pub fn solve(&mut self, input: &MpcInput<'_>) -> Result<MpcSolution, MpcError> {
-        self.check_input(input)?;
-        let (nx, nu, n) = (self.nx, self.nu, self.n);
+        self.model.check_input(input)?;
+        let (nx, nu, n) = (self.model.nx, self.model.nu, self.model.n);
         self.stats.solves += 1;
 
         // Assign geometries to slots.
@@ -996,13 +720,13 @@ impl ClarabelMpc {
         // Per-solve data: dynamics right-hand side and the reference in q.
         let mut ax0 = vec![0.0; nx];
         mul_add(
-            self.spec.dynamics.state_matrix(),
+            self.model.spec.dynamics.state_matrix(),
             input.initial_state,
             &mut ax0,
         );
         self.b[..nx].copy_from_slice(&ax0);
         let x_offset = n * nu;
-        match &self.spec.objective {
+        match &self.model.spec.objective {
             Objective::Tracking {
                 output,
                 output_weight,
@@ -1031,24 +755,15 @@ impl ClarabelMpc {
         }
 
         // First linearisation.
-        let mut lin_inputs = match input.warm_start {
-            WarmStart::Cold => vec![0.0; n * nu],
-            WarmStart::Inputs(u) => u.to_vec(),
-            WarmStart::ShiftPrevious => match &self.previous_inputs {
-                Some(prev) => {
-                    let mut u = prev[nu..].to_vec();
-                    u.extend_from_slice(&prev[(n - 1) * nu..]);
-                    u
-                }
-                None => vec![0.0; n * nu],
-            },
-        };
-        self.project_inputs(&mut lin_inputs);
+        let mut lin_inputs = self
+            .model
+            .initial_inputs(input.warm_start, self.previous_inputs.as_deref());
         let mut lin_states = Vec::with_capacity((n + 1) * nx);
-        self.simulate(input.initial_state, &lin_inputs, &mut lin_states);
+        self.model
+            .simulate(input.initial_state, &lin_inputs, &mut lin_states);
 
-        let tolerance = self.spec.settings.tolerance;
-        let check_tol = self.spec.settings.feasibility_check_tolerance;
+        let tolerance = self.model.spec.settings.tolerance;
+        let check_tol = self.model.spec.settings.feasibility_check_tolerance;
         let mut linearisations = 0;
         let mut retries = 0;
         let mut total_tightenings = 0;
@@ -1056,18 +771,18 @@ impl ClarabelMpc {
         let mut have_plan = false;
         let mut best_objective = f64::INFINITY;
         let mut first_linearisation = true;
-        let rel_tol = self.spec.settings.solver_tolerance;
+        let rel_tol = self.model.spec.settings.solver_tolerance;
         let mut status = MpcStatus::NotConverged(ScpStop::IterationLimit);
         let mut inputs = vec![0.0; n * nu];
         let mut states = Vec::with_capacity((n + 1) * nx);
-        for _ in 0..self.spec.settings.max_iterations {
+        for _ in 0..self.model.spec.settings.max_iterations {
             self.linearise(input.keep_outs, &lin_states, first_linearisation);
             self.origin[..n * nu].copy_from_slice(&lin_inputs);
             self.origin[x_offset..x_offset + n * nx].copy_from_slice(&lin_states[nx..]);
             let origin_objective = if best_objective.is_finite() {
                 best_objective
             } else {
-                self.true_objective(input, &lin_inputs, &lin_states).0
+                self.model.true_objective(input, &lin_inputs, &lin_states).0
             };
             first_linearisation = false;
             linearisations += 1;
@@ -1080,12 +795,13 @@ impl ClarabelMpc {
                 break;
             }
             self.read_inputs(&mut inputs);
-            self.project_inputs(&mut inputs);
-            self.simulate(input.initial_state, &inputs, &mut states);
-            let mut violation = self.hard_violation(&inputs, &states);
+            self.model.project_inputs(&mut inputs);
+            self.model
+                .simulate(input.initial_state, &inputs, &mut states);
+            let mut violation = self.model.hard_violation(&inputs, &states);
             // Solver round-off relative to a large problem scale can leave the re-simulated
             // plan slightly outside a hard bound: tighten the bounds by what was seen, re-solve.
-            let mut backoff = self.spec.settings.hard_backoff;
+            let mut backoff = self.model.spec.settings.hard_backoff;
             let mut tightenings = 0;
             while violation > check_tol && tightenings < 3 {
                 tightenings += 1;
@@ -1096,13 +812,14 @@ impl ClarabelMpc {
                 let solved = self.solve_subproblem(&mut retries, origin_objective);
                 if solved.is_ok() {
                     self.read_inputs(&mut inputs);
-                    self.project_inputs(&mut inputs);
-                    self.simulate(input.initial_state, &inputs, &mut states);
-                    violation = self.hard_violation(&inputs, &states);
+                    self.model.project_inputs(&mut inputs);
+                    self.model
+                        .simulate(input.initial_state, &inputs, &mut states);
+                    violation = self.model.hard_violation(&inputs, &states);
                 }
             }
             if tightenings > 0 {
-                self.set_backoff(self.spec.settings.hard_backoff);
+                self.set_backoff(self.model.spec.settings.hard_backoff);
             }
             if violation > check_tol {
                 status = if have_plan {
@@ -1119,7 +836,7 @@ impl ClarabelMpc {
                 .chain(states.iter().zip(&lin_states))
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0, f64::max);
-            let (objective, _) = self.true_objective(input, &inputs, &states);
+            let (objective, _) = self.model.true_objective(input, &inputs, &states);
             // Subproblems are solved to a relative tolerance, so the true objective (which
             // sequential convex programming never increases in exact arithmetic) is only known
             // to about that much: a decrease below it means convergence.
@@ -1139,9 +856,10 @@ impl ClarabelMpc {
         let (inputs, states) = if status.has_plan() {
             (lin_inputs, lin_states)
         } else {
-            let fallback = self.fallback_inputs(input.initial_state);
+            let fallback = self.model.fallback_inputs(input.initial_state);
             let mut states = Vec::with_capacity((n + 1) * nx);
-            self.simulate(input.initial_state, &fallback, &mut states);
+            self.model
+                .simulate(input.initial_state, &fallback, &mut states);
             (fallback, states)
         };
         match status {
@@ -1150,7 +868,7 @@ impl ClarabelMpc {
             MpcStatus::Fallback(_) => self.stats.fallbacks += 1,
         }
         self.stats.linearisations += u64::from(linearisations);
-        let (objective, max_slack) = self.true_objective(input, &inputs, &states);
+        let (objective, max_slack) = self.model.true_objective(input, &inputs, &states);
         self.previous_inputs = status.has_plan().then(|| inputs.clone());
         Ok(MpcSolution {
             status,
@@ -1171,19 +889,22 @@ impl ClarabelMpc {
     /// without keep-outs, feasible for the true one, so SCP has converged.
     fn keep_outs_inactive(&self, keep_outs: &[KeepOut], states: &[f64]) -> bool {
         let sol = &self.solver.solution;
-        let [px, py] = self.spec.position;
+        let [px, py] = self.model.spec.position;
         self.slots.iter().enumerate().all(|(slot_idx, slot)| {
             let Some(i) = self.assignment[slot_idx] else {
                 return true;
             };
-            let margin2 = self.spec.keep_outs[slot.class].margin.powi(2);
-            let eps = self.spec.keep_outs[slot.class].penalty.scale;
-            (1..=self.n).all(|k| {
+            let margin2 = self.model.spec.keep_outs[slot.class].margin.powi(2);
+            let eps = self.model.spec.keep_outs[slot.class].penalty.scale;
+            (1..=self.model.n).all(|k| {
                 // The row's slack without the slack variable's contribution: positive means the
                 // linearised keep-out holds with room to spare even at zero slack.
-                let slack = sol.x[self.slack_offset + slot_idx * self.n + (k - 1)];
+                let slack = sol.x[self.slack_offset + slot_idx * self.model.n + (k - 1)];
                 let row_slack = sol.s[slot.rows[k - 1]] - eps * slack;
-                let p = [states[k * self.nx + px], states[k * self.nx + py]];
+                let p = [
+                    states[k * self.model.nx + px],
+                    states[k * self.model.nx + py],
+                ];
                 let (f, _) = keep_outs[i].geometry.value_and_gradient(k, p);
                 row_slack > 1e-4 * margin2.max(1.0) && f >= margin2
             })

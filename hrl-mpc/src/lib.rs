@@ -35,6 +35,7 @@
 mod clarabel_scp;
 mod controller;
 mod error;
+mod plan;
 pub mod presets;
 mod problem;
 pub mod problem_file;

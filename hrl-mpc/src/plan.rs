@@ -1,0 +1,325 @@
+//! What both backends share: the spec with its derived sizes, input checks, projection onto the
+//! input constraints, exact simulation, hard-constraint checks, the true objective and the
+//! fallback plan.
+
+use crate::error::{MpcError, all_finite, size};
+use crate::problem::{MpcInput, WarmStart};
+use crate::spec::{Fallback, HardConstraint, MpcSpec, Objective};
+
+/// Largest magnitude accepted in solve data: beyond it the problem is numerically meaningless.
+pub(crate) const MAX_MAGNITUDE: f64 = 1e12;
+
+fn bounded(what: &str, values: &[f64]) -> Result<(), MpcError> {
+    all_finite(what, values)?;
+    match values.iter().position(|v| v.abs() > MAX_MAGNITUDE) {
+        None => Ok(()),
+        Some(i) => Err(MpcError::InvalidParameter {
+            name: format!("{what}[{i}]"),
+            value: values[i],
+            expected: format!("a magnitude ≤ {MAX_MAGNITUDE:e}"),
+        }),
+    }
+}
+
+/// Euclidean norm without overflow for huge components.
+pub(crate) fn stable_norm(v: &[f64]) -> f64 {
+    let scale = v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+    if scale == 0.0 || !scale.is_finite() {
+        return scale;
+    }
+    scale * v.iter().map(|x| (x / scale).powi(2)).sum::<f64>().sqrt()
+}
+
+/// `out += M · v` for a column-major dense matrix.
+pub(crate) fn mul_add(m: &nalgebra::DMatrix<f64>, v: &[f64], out: &mut [f64]) {
+    for (j, vj) in v.iter().enumerate() {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o += m[(i, j)] * vj;
+        }
+    }
+}
+
+/// A validated spec with its sizes and the braking gain of its fallback.
+#[derive(Debug, Clone)]
+pub(crate) struct Model {
+    pub(crate) spec: MpcSpec,
+    pub(crate) nx: usize,
+    pub(crate) nu: usize,
+    pub(crate) n: usize,
+    brake_gain: Option<nalgebra::DMatrix<f64>>,
+}
+
+impl Model {
+    /// Validates `spec`.
+    pub(crate) fn new(spec: MpcSpec) -> Result<Self, MpcError> {
+        spec.validate()?;
+        let brake_gain = match &spec.fallback {
+            Fallback::Brake { velocity } if !velocity.is_empty() => {
+                // u = −(B_vᵀ B_v)⁺ B_vᵀ A_v x minimises ‖(A x + B u)_v‖.
+                let bv = spec.dynamics.input_matrix().select_rows(velocity.iter());
+                let av = spec.dynamics.state_matrix().select_rows(velocity.iter());
+                let pinv = bv
+                    .pseudo_inverse(1e-12)
+                    .map_err(|e| MpcError::Setup(e.to_string()))?;
+                Some(-(pinv * av))
+            }
+            _ => None,
+        };
+        Ok(Self {
+            nx: spec.dynamics.n_states(),
+            nu: spec.dynamics.n_inputs(),
+            n: spec.horizon,
+            brake_gain,
+            spec,
+        })
+    }
+
+    /// The first inputs to linearise or iterate from.
+    pub(crate) fn initial_inputs(
+        &self,
+        warm_start: WarmStart<'_>,
+        previous: Option<&[f64]>,
+    ) -> Vec<f64> {
+        let (n, nu) = (self.n, self.nu);
+        let mut u = match (warm_start, previous) {
+            (WarmStart::Inputs(u), _) => u.to_vec(),
+            (WarmStart::ShiftPrevious, Some(prev)) => {
+                let mut u = prev[nu..].to_vec();
+                u.extend_from_slice(&prev[(n - 1) * nu..]);
+                u
+            }
+            _ => vec![0.0; n * nu],
+        };
+        self.project_inputs(&mut u);
+        u
+    }
+
+    pub(crate) fn check_input(&self, input: &MpcInput<'_>) -> Result<(), MpcError> {
+        size("initial state", self.nx, input.initial_state.len())?;
+        bounded("initial state", input.initial_state)?;
+        let ref_len = self.spec.objective.reference_len(self.nu);
+        size("reference", ref_len, input.reference.len())?;
+        bounded("reference", input.reference)?;
+        let mut count = vec![0usize; self.spec.keep_outs.len()];
+        for (i, ko) in input.keep_outs.iter().enumerate() {
+            let Some(c) = count.get_mut(ko.class) else {
+                return Err(MpcError::InvalidSpec(format!(
+                    "keep-out {i} names class {}, expected < {}",
+                    ko.class,
+                    self.spec.keep_outs.len()
+                )));
+            };
+            *c += 1;
+            if *c > self.spec.keep_outs[ko.class].capacity {
+                return Err(MpcError::InvalidSpec(format!(
+                    "more than {} keep-outs of class '{}' (its capacity)",
+                    self.spec.keep_outs[ko.class].capacity, self.spec.keep_outs[ko.class].name
+                )));
+            }
+            if !ko.geometry.is_valid(MAX_MAGNITUDE) {
+                return Err(MpcError::InvalidParameter {
+                    name: format!("keep-out {i} geometry"),
+                    value: f64::NAN,
+                    expected: format!(
+                        "finite coordinates, rotation and extents of magnitude ≤ {MAX_MAGNITUDE:e}"
+                    ),
+                });
+            }
+            if let crate::KeepOutGeometry::Trajectory(points) = &ko.geometry {
+                size(
+                    &format!("keep-out {i} trajectory"),
+                    self.n + 1,
+                    points.len(),
+                )?;
+            }
+        }
+        if let WarmStart::Inputs(u) = input.warm_start {
+            size("warm-start inputs", self.n * self.nu, u.len())?;
+            bounded("warm-start inputs", u)?;
+        }
+        Ok(())
+    }
+
+    /// Projects each `u_k` onto the input constraints (box clamp, then norm-ball scaling).
+    pub(crate) fn project_inputs(&self, inputs: &mut [f64]) {
+        for u in inputs.chunks_exact_mut(self.nu) {
+            for v in u.iter_mut() {
+                if !v.is_finite() {
+                    *v = 0.0;
+                }
+            }
+            for h in &self.spec.hard {
+                match h {
+                    HardConstraint::InputBox { lower, upper } => {
+                        for ((v, lo), hi) in u.iter_mut().zip(lower).zip(upper) {
+                            *v = v.clamp(*lo, *hi);
+                        }
+                    }
+                    HardConstraint::InputNorm { max } => {
+                        let norm = stable_norm(u);
+                        if norm > *max {
+                            u.iter_mut().for_each(|v| *v *= max / norm);
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    /// `x_0 … x_N` from `x_0` and the inputs.
+    pub(crate) fn simulate(&self, x0: &[f64], inputs: &[f64], states: &mut Vec<f64>) {
+        let (nx, nu) = (self.nx, self.nu);
+        states.clear();
+        states.extend_from_slice(x0);
+        for k in 0..self.n {
+            let mut next = vec![0.0; nx];
+            mul_add(
+                self.spec.dynamics.state_matrix(),
+                &states[k * nx..(k + 1) * nx],
+                &mut next,
+            );
+            mul_add(
+                self.spec.dynamics.input_matrix(),
+                &inputs[k * nu..(k + 1) * nu],
+                &mut next,
+            );
+            states.extend_from_slice(&next);
+        }
+    }
+
+    /// The largest violation of any hard constraint by the plan.
+    pub(crate) fn hard_violation(&self, inputs: &[f64], states: &[f64]) -> f64 {
+        let (nx, nu, n) = (self.nx, self.nu, self.n);
+        let mut worst: f64 = 0.0;
+        for h in &self.spec.hard {
+            match h {
+                HardConstraint::InputNorm { max } => {
+                    for u in inputs.chunks_exact(nu) {
+                        worst = worst.max(u.iter().map(|v| v * v).sum::<f64>().sqrt() - max);
+                    }
+                }
+                HardConstraint::StateNorm {
+                    indices,
+                    center,
+                    radius,
+                } => {
+                    for k in 1..=n {
+                        let x = &states[k * nx..(k + 1) * nx];
+                        let d: f64 = indices
+                            .iter()
+                            .zip(center)
+                            .map(|(&i, c)| (x[i] - c).powi(2))
+                            .sum::<f64>()
+                            .sqrt();
+                        worst = worst.max(d - radius);
+                    }
+                }
+                HardConstraint::InputBox { lower, upper } => {
+                    for u in inputs.chunks_exact(nu) {
+                        for ((v, lo), hi) in u.iter().zip(lower).zip(upper) {
+                            worst = worst.max(lo - v).max(v - hi);
+                        }
+                    }
+                }
+                HardConstraint::StateBox { lower, upper } => {
+                    for k in 1..=n {
+                        for ((v, lo), hi) in
+                            states[k * nx..(k + 1) * nx].iter().zip(lower).zip(upper)
+                        {
+                            worst = worst.max(lo - v).max(v - hi);
+                        }
+                    }
+                }
+            }
+        }
+        if inputs.iter().chain(states).any(|v| !v.is_finite()) {
+            f64::INFINITY
+        } else {
+            worst
+        }
+    }
+
+    /// The true objective of a plan and its largest keep-out slack.
+    pub(crate) fn true_objective(
+        &self,
+        input: &MpcInput<'_>,
+        inputs: &[f64],
+        states: &[f64],
+    ) -> (f64, f64) {
+        let (nx, nu, n) = (self.nx, self.nu, self.n);
+        let quad = |m: &nalgebra::DMatrix<f64>, v: &[f64]| {
+            let v = nalgebra::DVector::from_column_slice(v);
+            (v.transpose() * m * &v)[(0, 0)]
+        };
+        let mut cost = 0.0;
+        match &self.spec.objective {
+            Objective::Tracking {
+                output,
+                output_weight,
+                input_weight,
+                terminal_weight,
+            } => {
+                let target = nalgebra::DVector::from_column_slice(input.reference);
+                let err = |k: usize| {
+                    output * nalgebra::DVector::from_column_slice(&states[k * nx..(k + 1) * nx])
+                        - &target
+                };
+                for k in 0..n {
+                    cost += quad(output_weight, err(k).as_slice());
+                    cost += quad(input_weight, &inputs[k * nu..(k + 1) * nu]);
+                }
+                if let Some(t) = terminal_weight {
+                    cost += quad(t, err(n).as_slice());
+                }
+            }
+            Objective::Shielding {
+                first_input_weight,
+                input_weight,
+            } => {
+                let d: Vec<f64> = input
+                    .reference
+                    .iter()
+                    .zip(&inputs[..nu])
+                    .map(|(r, u)| r - u)
+                    .collect();
+                cost += quad(first_input_weight, &d);
+                for k in 1..n {
+                    cost += quad(input_weight, &inputs[k * nu..(k + 1) * nu]);
+                }
+            }
+        }
+        let [px, py] = self.spec.position;
+        let mut max_slack: f64 = 0.0;
+        for ko in input.keep_outs {
+            let class = &self.spec.keep_outs[ko.class];
+            for k in 0..=n {
+                let p = [states[k * nx + px], states[k * nx + py]];
+                let (f, _) = ko.geometry.value_and_gradient(k, p);
+                let slack = (class.margin * class.margin - f).max(0.0);
+                max_slack = max_slack.max(slack);
+                cost += class.penalty.value(slack);
+            }
+        }
+        (cost, max_slack)
+    }
+
+    /// The fallback plan from `x_0`.
+    pub(crate) fn fallback_inputs(&self, x0: &[f64]) -> Vec<f64> {
+        let (nx, nu) = (self.nx, self.nu);
+        let mut inputs = vec![0.0; self.n * nu];
+        let mut x = x0.to_vec();
+        for k in 0..self.n {
+            let u = &mut inputs[k * nu..(k + 1) * nu];
+            if let Some(gain) = &self.brake_gain {
+                mul_add(gain, &x, u);
+            }
+            self.project_inputs(u);
+            let mut next = vec![0.0; nx];
+            mul_add(self.spec.dynamics.state_matrix(), &x, &mut next);
+            mul_add(self.spec.dynamics.input_matrix(), u, &mut next);
+            x = next;
+        }
+        inputs
+    }
+}
