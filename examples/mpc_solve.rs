@@ -168,6 +168,13 @@ fn run(args: Args) -> Result<(), String> {
     eprintln!(
         "  subproblems not solved at the first attempt (retried): {retried}; re-solved with tightened bounds: {tightened}; non-solved details: {details:?}"
     );
+    let mut by: std::collections::BTreeMap<String, usize> = std::collections::BTreeMap::new();
+    for s in &solutions.solutions {
+        if let Some(c) = s.converged_by {
+            *by.entry(format!("{c:?}")).or_insert(0) += 1;
+        }
+    }
+    eprintln!("  SCP converged by: {by:?}");
     eprintln!(
         "  linearisations: median {} p90 {} max {}",
         percentile(&lins, 0.5),

@@ -21,7 +21,7 @@ use clarabel::solver::{
 use crate::error::MpcError;
 use crate::plan::{Model, mul_add};
 use crate::problem::{
-    KeepOut, MpcInput, MpcSolution, MpcStatus, ScpStop, SolveFailure, SubproblemStatus,
+    Convergence, KeepOut, MpcInput, MpcSolution, MpcStatus, ScpStop, SolveFailure, SubproblemStatus,
 };
 use crate::spec::{HardConstraint, MpcSpec, Objective, PenaltyEncoding, SolverProfile};
 
@@ -773,6 +773,7 @@ impl ClarabelMpc {
         let mut first_linearisation = true;
         let rel_tol = self.model.spec.settings.solver_tolerance;
         let mut status = MpcStatus::NotConverged(ScpStop::IterationLimit);
+        let mut converged_by = None;
         let mut inputs = vec![0.0; n * nu];
         let mut states = Vec::with_capacity((n + 1) * nx);
         for _ in 0..self.model.spec.settings.max_iterations {
@@ -846,8 +847,16 @@ impl ClarabelMpc {
                 lin_inputs.copy_from_slice(&inputs);
                 std::mem::swap(&mut lin_states, &mut states);
             }
-            if moved < tolerance || stalled || self.keep_outs_inactive(input.keep_outs, &lin_states)
-            {
+            converged_by = if moved < tolerance {
+                Some(Convergence::StepBelowTolerance)
+            } else if stalled {
+                Some(Convergence::ObjectiveStalled)
+            } else if self.keep_outs_inactive(input.keep_outs, &lin_states) {
+                Some(Convergence::KeepOutsInactive)
+            } else {
+                None
+            };
+            if converged_by.is_some() {
                 status = MpcStatus::Solved;
                 break;
             }
@@ -880,6 +889,7 @@ impl ClarabelMpc {
             solver_iterations: (self.stats.solver_iterations - iterations_before) as u32,
             retries,
             tightenings: total_tightenings,
+            converged_by,
             horizon: n,
         })
     }

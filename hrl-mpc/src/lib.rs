@@ -46,7 +46,7 @@ pub use controller::{MpcController, MpcControllerConfig, MpcKind};
 pub use error::MpcError;
 pub use presets::{DoubleIntegratorParams, OBSTACLE_CLASS, SEPARATION_CLASS};
 pub use problem::{
-    KeepOut, KeepOutGeometry, MpcInput, MpcSolution, MpcStatus, ScpStop, SolveFailure,
+    Convergence, KeepOut, KeepOutGeometry, MpcInput, MpcSolution, MpcStatus, ScpStop, SolveFailure,
     SubproblemStatus, WarmStart,
 };
 pub use spec::{

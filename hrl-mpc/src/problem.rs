@@ -156,6 +156,19 @@ pub enum ScpStop {
     Subproblem(SubproblemStatus),
 }
 
+/// Which test ended a converged SCP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Convergence {
+    /// No input or state moved by more than the SCP tolerance.
+    StepBelowTolerance,
+    /// The true objective decreased by less than the subproblems resolve (their relative
+    /// tolerance).
+    ObjectiveStalled,
+    /// No keep-out was active and all held: the plan is optimal for every later linearisation.
+    KeepOutsInactive,
+}
+
 /// The status of a solve. Only [`Solved`](Self::Solved) and [`NotConverged`](Self::NotConverged)
 /// carry an optimised plan; both plans meet every hard constraint.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -207,6 +220,8 @@ pub struct MpcSolution {
     pub retries: u32,
     /// Number of re-solves with tightened hard bounds (solver round-off broke a bound).
     pub tightenings: u32,
+    /// Which test ended SCP, when it converged.
+    pub converged_by: Option<Convergence>,
     /// The horizon `N`.
     pub horizon: usize,
 }

@@ -170,6 +170,9 @@ pub struct SolutionRecord {
     /// Re-solves with tightened hard bounds.
     #[serde(default)]
     pub tightenings: u32,
+    /// Which test ended SCP (`step_below_tolerance`, `objective_stalled`, `keep_outs_inactive`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub converged_by: Option<crate::Convergence>,
     /// Wall time of the solve alone \[µs\].
     pub solve_time_us: f64,
 }
@@ -290,6 +293,7 @@ pub fn solve_all_with(file: &ProblemFile, settings: &ScpSettings) -> Result<Solu
             max_slack: solution.max_slack,
             retries: solution.retries,
             tightenings: solution.tightenings,
+            converged_by: solution.converged_by,
             solve_time_us: elapsed.as_secs_f64() * 1e6,
         });
     }
