@@ -12,7 +12,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use hrl_mpc::problem_file::{self, ProblemKind};
-use hrl_mpc::{PenaltyEncoding, ScpSettings, SolverProfile};
+use hrl_mpc::{Backend, PenaltyEncoding, ScpSettings, SolverProfile};
 
 /// Solve MPC problems given as JSON (or generate random ones of the paper's size).
 #[derive(Debug, Parser)]
@@ -40,9 +40,22 @@ struct Args {
     /// Cone encoding of the slack penalties.
     #[arg(long, value_enum, default_value_t = Encoding::Auto)]
     penalty_encoding: Encoding,
+    /// Which solver: the fast path where it fits (else or on failure clarabel), one of them only.
+    #[arg(long, value_enum, default_value_t = BackendArg::Clarabel)]
+    backend: BackendArg,
     /// Interior-point tolerance of each subproblem (tuned profile).
     #[arg(long, default_value_t = 1e-6)]
     solver_tolerance: f64,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum BackendArg {
+    /// The fast path where the problem fits it, clarabel otherwise or on failure.
+    Auto,
+    /// The fast path only.
+    Fast,
+    /// Clarabel with sequential convex programming only.
+    Clarabel,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -106,7 +119,12 @@ fn run(args: Args) -> Result<(), String> {
         solver_tolerance: args.solver_tolerance,
         ..ScpSettings::default()
     };
-    let solutions = problem_file::solve_all_with(&file, &settings)?;
+    let backend = match args.backend {
+        BackendArg::Auto => Backend::Auto,
+        BackendArg::Fast => Backend::Fast,
+        BackendArg::Clarabel => Backend::Clarabel,
+    };
+    let solutions = problem_file::solve_all_with(&file, &settings, backend)?;
     let json = serde_json::to_string(&solutions).map_err(|e| e.to_string())?;
     std::fs::write(&args.output, json)
         .map_err(|e| format!("cannot write {}: {e}", args.output.display()))?;

@@ -32,18 +32,22 @@
 //! # Ok::<(), hrl_mpc::MpcError>(())
 //! ```
 
+mod backend;
 mod clarabel_scp;
 mod controller;
 mod error;
+mod fast;
 mod plan;
 pub mod presets;
 mod problem;
 pub mod problem_file;
 mod spec;
 
+pub use backend::{Backend, Mpc};
 pub use clarabel_scp::{ClarabelMpc, MpcStats};
 pub use controller::{MpcController, MpcControllerConfig, MpcKind};
 pub use error::MpcError;
+pub use fast::{FastMpc, Unsupported};
 pub use presets::{DoubleIntegratorParams, OBSTACLE_CLASS, SEPARATION_CLASS};
 pub use problem::{
     Convergence, KeepOut, KeepOutGeometry, MpcInput, MpcSolution, MpcStatus, ScpStop, SolveFailure,

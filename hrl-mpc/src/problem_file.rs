@@ -20,7 +20,7 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    ClarabelMpc, DoubleIntegratorParams, KeepOut, KeepOutGeometry, MpcError, MpcInput, MpcSpec,
+    Backend, DoubleIntegratorParams, KeepOut, KeepOutGeometry, Mpc, MpcError, MpcInput, MpcSpec,
     MpcStatus, OBSTACLE_CLASS, SEPARATION_CLASS, ScpSettings, WarmStart,
 };
 
@@ -208,15 +208,19 @@ pub fn parse(json: &str) -> Result<ProblemFile, String> {
 /// # Errors
 /// The first invalid problem, as `problems[i]: ...`.
 pub fn solve_all(file: &ProblemFile) -> Result<SolutionFile, String> {
-    solve_all_with(file, &ScpSettings::default())
+    solve_all_with(file, &ScpSettings::default(), Backend::Clarabel)
 }
 
 /// [`solve_all`] with non-default solver settings (for experiments and comparisons).
 ///
 /// # Errors
 /// The first invalid problem, as `problems[i]: ...`, or invalid settings.
-pub fn solve_all_with(file: &ProblemFile, settings: &ScpSettings) -> Result<SolutionFile, String> {
-    let mut solvers: HashMap<String, ClarabelMpc> = HashMap::new();
+pub fn solve_all_with(
+    file: &ProblemFile,
+    settings: &ScpSettings,
+    backend: Backend,
+) -> Result<SolutionFile, String> {
+    let mut solvers: HashMap<String, Mpc> = HashMap::new();
     let mut solutions = Vec::with_capacity(file.problems.len());
     for (i, problem) in file.problems.iter().enumerate() {
         let at = |e: String| format!("problems[{i}].{e}");
@@ -245,7 +249,7 @@ pub fn solve_all_with(file: &ProblemFile, settings: &ScpSettings) -> Result<Solu
                     settings: *settings,
                     ..spec
                 };
-                e.insert(ClarabelMpc::new(spec).map_err(|e| format!("problems[{i}]: {e}"))?)
+                e.insert(Mpc::new(spec, backend).map_err(|e| format!("problems[{i}]: {e}"))?)
             }
         };
         if !file.sequence {
