@@ -1,15 +1,16 @@
-//! Criterion benches of one MPC solve with the clarabel backend at the paper's size
-//! (N = 5, 1 neighbour, 3 obstacles): tracking and shielding, cold start, cycling over 64
-//! random instances from `problem_file::random_problems` (seeds 1 and 2, as in docs/mpc.md).
+//! Criterion benches of one MPC solve at the paper's size (N = 5, 1 neighbour, 3 obstacles):
+//! tracking and shielding, cold start, cycling over 64 random instances from
+//! `problem_file::random_problems` (seeds 1 and 2, as in docs/mpc.md), on each backend
+//! (clarabel-SCP, the fast path, and `Auto`: fast with clarabel on its failures).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use hrl_mpc::problem_file::{ProblemFile, ProblemKind, random_problems};
 use hrl_mpc::{
-    ClarabelMpc, DoubleIntegratorParams, KeepOut, KeepOutGeometry, MpcInput, OBSTACLE_CLASS,
+    Backend, DoubleIntegratorParams, KeepOut, KeepOutGeometry, Mpc, MpcInput, OBSTACLE_CLASS,
     SEPARATION_CLASS, WarmStart,
 };
 
-fn bench_kind(c: &mut Criterion, name: &str, kind: ProblemKind, seed: u64) {
+fn bench_kind(c: &mut Criterion, name: &str, kind: ProblemKind, seed: u64, backend: Backend) {
     let file: ProblemFile = random_problems(kind, 64, seed);
     let params = DoubleIntegratorParams::predator();
     let spec = match kind {
@@ -17,7 +18,7 @@ fn bench_kind(c: &mut Criterion, name: &str, kind: ProblemKind, seed: u64) {
         ProblemKind::Shield => params.shielding_spec(1, 3),
     }
     .expect("paper spec is valid");
-    let mut mpc = ClarabelMpc::new(spec).expect("solver builds");
+    let mut mpc = Mpc::new(spec, backend).expect("solver builds");
     let data: Vec<([f64; 4], [f64; 2], Vec<KeepOut>)> = file
         .problems
         .iter()
@@ -58,13 +59,13 @@ fn bench_kind(c: &mut Criterion, name: &str, kind: ProblemKind, seed: u64) {
 }
 
 fn benches(c: &mut Criterion) {
-    bench_kind(
-        c,
-        "clarabel_scp/tracking_1nb_3obs",
-        ProblemKind::Tracking,
-        1,
-    );
-    bench_kind(c, "clarabel_scp/shield_1nb_3obs", ProblemKind::Shield, 2);
+    use Backend::{Auto, Clarabel, Fast};
+    for (name, backend) in [("clarabel_scp", Clarabel), ("fast", Fast), ("auto", Auto)] {
+        let tracking = format!("{name}/tracking_1nb_3obs");
+        bench_kind(c, &tracking, ProblemKind::Tracking, 1, backend);
+        let shield = format!("{name}/shield_1nb_3obs");
+        bench_kind(c, &shield, ProblemKind::Shield, 2, backend);
+    }
 }
 
 criterion_group!(mpc, benches);

@@ -847,7 +847,13 @@ impl ClarabelMpc {
                 lin_inputs.copy_from_slice(&inputs);
                 std::mem::swap(&mut lin_states, &mut states);
             }
-            converged_by = if moved < tolerance {
+            // The subproblem was solved to a tolerance relative to the objective at its origin;
+            // when the plan's objective is far below that, solve again around the plan before
+            // trusting any convergence test.
+            let accurate = origin_objective.abs().max(1.0) <= 10.0 * objective.abs().max(1.0);
+            converged_by = if !accurate {
+                None
+            } else if moved < tolerance {
                 Some(Convergence::StepBelowTolerance)
             } else if stalled {
                 Some(Convergence::ObjectiveStalled)

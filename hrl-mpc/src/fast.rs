@@ -5,19 +5,19 @@
 //! are the `N·n_u` inputs alone (10 for the paper's problem). For a penalty power `q > 1` the
 //! optimal slack of a keep-out is `ξ = max(0, margin² − f(p_k))` in closed form, so every soft
 //! keep-out becomes the smooth hinge-power penalty `w·(ξ/ε)^q` of the inputs. Hard norm balls
-//! `‖G U + h‖ ≤ r` and boxes are inequality constraints handled by a primal–dual barrier with
-//! slacks (infeasible start), exact Hessians, a dense Cholesky of the small Newton matrix with
-//! inertia correction (the penalties are non-convex), and a backtracking line search on a
-//! barrier merit function.
+//! `‖G U + h‖ ≤ r` and boxes are inequality constraints handled by a feasible primal–dual
+//! barrier method: exact Hessians, a dense Cholesky of the small Newton matrix with inertia
+//! correction (the penalties are non-convex), a backtracking line search on the barrier
+//! function, and a monotone barrier-parameter update. Everything after construction works in
+//! preallocated buffers.
 //!
-//! It returns the same [`MpcSolution`] as [`ClarabelMpc`](crate::ClarabelMpc), and the same
-//! guarantees: plans are re-simulated exactly and checked against every hard constraint; a
-//! solve that does not converge, or whose plan fails the check, is a
-//! [`MpcStatus::Fallback`] (the [`Mpc`](crate::Mpc) front end then asks clarabel).
-
+//! It returns the same [`MpcSolution`] as [`ClarabelMpc`](crate::ClarabelMpc) and keeps the same
+//! guarantees: plans are re-simulated exactly and checked against every hard constraint; a solve
+//! that does not converge, or whose plan fails the check, is a [`MpcStatus::Fallback`] (the
+//! [`Mpc`](crate::Mpc) front end then hands it to clarabel).
 #![allow(clippy::needless_range_loop)] // step-indexed maths reads better with indices
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 
 use crate::MpcStats;
 use crate::error::MpcError;
@@ -28,29 +28,84 @@ use crate::problem::{
 };
 use crate::spec::{HardConstraint, MpcSpec, Objective};
 
+/// How far each `λ_i s_i` may stray from `μ` (IPOPT's value; a tight band of 10 was measured to
+/// fail twice as often on the paper's problems).
+const KAPPA: f64 = 1e10;
+
 /// Why a spec cannot use the fast path.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Unsupported(pub String);
 
-/// A norm-ball constraint `‖G U + h‖ ≤ r`, normalised as `(‖G U + h‖² − r²) / (2 r) ≤ 0`.
+/// One inequality constraint, normalised to about distance units:
+/// a ball `(‖G U + h‖² − r²) / (2r) ≤ 0` or a linear `aᵀU + offset ≤ 0`.
 #[derive(Debug, Clone)]
-struct Ball {
-    g: DMatrix<f64>,
-    gtg: DMatrix<f64>,
-    radius: f64,
-    /// For state balls: step and the state indices and centre (h = x̄_k[idx] − centre).
-    state: Option<(usize, Vec<usize>, Vec<f64>)>,
-    h: DVector<f64>,
+enum Constraint {
+    Ball {
+        /// The columns where `G` may be non-zero.
+        cols: (usize, usize),
+        /// Rows of `G`, each `nv` long (row-major).
+        g: Vec<f64>,
+        rows: usize,
+        /// `GᵀG / r` (the Hessian of the normalised constraint), `nv × nv`.
+        hessian: Vec<f64>,
+        radius: f64,
+        /// For state balls: `(k, indices, centre)`; `h = x̄_k[idx] − centre` per solve.
+        state: Option<(usize, Vec<usize>, Vec<f64>)>,
+        h: Vec<f64>,
+    },
+    Linear {
+        /// The columns where `a` may be non-zero.
+        cols: (usize, usize),
+        a: Vec<f64>,
+        /// For state boxes: `(k, index, sign, bound)`; offset `= sign·(x̄_k[i] − bound)` per solve.
+        state: Option<(usize, usize, f64, f64)>,
+        offset: f64,
+    },
 }
 
-/// A linear constraint `aᵀ U + offset ≤ 0`.
-#[derive(Debug, Clone)]
-struct Linear {
-    a: DVector<f64>,
-    /// `(step, state index, sign, bound)` for state boxes (offset depends on x̄), or the
-    /// constant offset for input boxes.
-    state: Option<(usize, usize, f64, f64)>,
-    offset: f64,
+impl Constraint {
+    fn cols(&self) -> (usize, usize) {
+        match self {
+            Constraint::Ball { cols, .. } | Constraint::Linear { cols, .. } => *cols,
+        }
+    }
+
+    fn is_state(&self) -> bool {
+        match self {
+            Constraint::Ball { state, .. } => state.is_some(),
+            Constraint::Linear { state, .. } => state.is_some(),
+        }
+    }
+}
+
+/// Preallocated buffers of one solve.
+#[derive(Debug, Clone, Default)]
+struct Work {
+    u: Vec<f64>,
+    u_try: Vec<f64>,
+    du: Vec<f64>,
+    grad: Vec<f64>,
+    hess: Vec<f64>,
+    /// The Hessian without the keep-outs' negative curvature (positive semidefinite).
+    hess_convex: Vec<f64>,
+    kkt: Vec<f64>,
+    factor: Vec<f64>,
+    rhs: Vec<f64>,
+    grad_b: Vec<f64>,
+    gf: Vec<f64>,
+    c: Vec<f64>,
+    c_try: Vec<f64>,
+    jac: Vec<f64>,
+    s: Vec<f64>,
+    s_try: Vec<f64>,
+    lambda: Vec<f64>,
+    dlambda: Vec<f64>,
+    backoff: Vec<f64>,
+    tmp: Vec<f64>,
+    /// `x̄_k = A^k x_0`, flat `(N + 1) × n_x`.
+    free: Vec<f64>,
+    /// Gradient of the quadratic cost at `U = 0`.
+    grad0: Vec<f64>,
 }
 
 /// The fast backend for one spec. Build once, solve many times.
@@ -58,38 +113,109 @@ struct Linear {
 pub struct FastMpc {
     model: Model,
     nv: usize,
-    /// `A^k`, k = 0..=N.
+    /// `A^k`, k = 0..=N, column-major `n_x × n_x`.
     powers: Vec<DMatrix<f64>>,
-    /// `S_k` (n_x × nv), k = 0..=N.
+    /// `S_k`, k = 0..=N, `n_x × nv`.
     sens: Vec<DMatrix<f64>>,
-    /// Hessian of the quadratic cost (constant).
-    hess_quad: DMatrix<f64>,
-    balls: Vec<Ball>,
-    linears: Vec<Linear>,
-    /// Position rows of `S_k` (2 × nv), k = 0..=N.
-    pos_sens: Vec<DMatrix<f64>>,
+    /// Position rows of `S_k`, row-major `2 × nv`.
+    pos_sens: Vec<Vec<f64>>,
+    /// `P_kᵀ P_k` (the Hessian of `‖p_k‖²` is twice it), `nv × nv`.
+    pos_gram: Vec<Vec<f64>>,
+    /// Hessian of the quadratic cost (constant), `nv × nv`.
+    hess_quad: Vec<f64>,
+    constraints: Vec<Constraint>,
+    work: Work,
     previous_inputs: Option<Vec<f64>>,
     stats: MpcStats,
     max_iterations: u32,
 }
 
-/// Free response and per-solve data.
-struct Data {
-    /// `x̄_k = A^k x_0`, k = 0..=N.
-    free: Vec<DVector<f64>>,
-    /// Gradient of the quadratic cost at `U = 0`.
-    grad0: DVector<f64>,
+/// `out[i] = Σ_j m[i·cols + j] v[j]` (row-major `rows × cols`).
+fn mat_vec(m: &[f64], rows: usize, v: &[f64], out: &mut [f64]) {
+    let cols = v.len();
+    for i in 0..rows {
+        out[i] = m[i * cols..(i + 1) * cols]
+            .iter()
+            .zip(v)
+            .map(|(a, b)| a * b)
+            .sum();
+    }
 }
 
-/// Values of one evaluation at `U`.
-struct Eval {
-    cost: f64,
-    grad: DVector<f64>,
-    /// Full Hessian (may be indefinite).
-    hess: DMatrix<f64>,
-    /// The positive semidefinite part of the Hessian (negative curvature of the keep-outs left
-    /// out): the fallback when the full one cannot be factorised.
-    hess_convex: DMatrix<f64>,
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0_f64, |m, x| m.max(x.abs()))
+}
+
+/// `m += alpha · v vᵀ` on the lower triangle (`n × n`, row-major), for the entries of `v` in
+/// `range` (the others are zero).
+fn rank_one(m: &mut [f64], n: usize, alpha: f64, v: &[f64], range: (usize, usize)) {
+    for i in range.0..range.1 {
+        let a = alpha * v[i];
+        if a != 0.0 {
+            let row = &mut m[i * n..i * n + i + 1];
+            for j in range.0..=i {
+                row[j] += a * v[j];
+            }
+        }
+    }
+}
+
+/// `m += alpha · other` on the lower triangle, rows and columns in `range`.
+fn add_scaled(m: &mut [f64], n: usize, alpha: f64, other: &[f64], range: (usize, usize)) {
+    for i in range.0..range.1 {
+        for j in range.0..=i {
+            m[i * n + j] += alpha * other[i * n + j];
+        }
+    }
+}
+
+/// Solves `K x = b` in place (`b` becomes `x`) by a Cholesky factorisation of `K` (overwritten);
+/// `false` if `K` is not numerically positive definite.
+fn cholesky_solve(k: &mut [f64], n: usize, b: &mut [f64]) -> bool {
+    for j in 0..n {
+        let mut d = k[j * n + j];
+        for p in 0..j {
+            d -= k[j * n + p] * k[j * n + p];
+        }
+        if d.is_nan() || d <= 1e-14 * k[j * n + j].abs().max(1e-300) || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        k[j * n + j] = d;
+        for i in j + 1..n {
+            let mut v = k[i * n + j];
+            for p in 0..j {
+                v -= k[i * n + p] * k[j * n + p];
+            }
+            k[i * n + j] = v / d;
+        }
+    }
+    for i in 0..n {
+        let mut v = b[i];
+        for p in 0..i {
+            v -= k[i * n + p] * b[p];
+        }
+        b[i] = v / k[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut v = b[i];
+        for p in i + 1..n {
+            v -= k[p * n + i] * b[p];
+        }
+        b[i] = v / k[i * n + i];
+    }
+    true
+}
+
+fn to_flat(m: &DMatrix<f64>) -> Vec<f64> {
+    // Row-major flattening (symmetric matrices are the same either way).
+    (0..m.nrows())
+        .flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)]))
+        .collect()
 }
 
 impl FastMpc {
@@ -126,15 +252,12 @@ impl FastMpc {
             sens.push(s);
         }
         let [px, py] = model.spec.position;
-        let pos_sens = sens
+        let pos: Vec<DMatrix<f64>> = sens
             .iter()
-            .map(|s| {
-                let mut p = DMatrix::zeros(2, nv);
-                p.row_mut(0).copy_from(&s.row(px));
-                p.row_mut(1).copy_from(&s.row(py));
-                p
-            })
+            .map(|s| s.select_rows([px, py].iter()))
             .collect();
+        let pos_sens = pos.iter().map(to_flat).collect();
+        let pos_gram = pos.iter().map(|p| to_flat(&(p.transpose() * p))).collect();
         let mut hess_quad = DMatrix::zeros(nv, nv);
         let add_input_block = |h: &mut DMatrix<f64>, k: usize, w: &DMatrix<f64>| {
             let mut blk = h.view_mut((k * nu, k * nu), (nu, nu));
@@ -151,8 +274,8 @@ impl FastMpc {
                     add_input_block(&mut hess_quad, k, input_weight);
                 }
                 let stage = output.transpose() * output_weight * output;
-                for s in sens.iter().take(n).skip(1) {
-                    hess_quad += 2.0 * s.transpose() * &stage * s;
+                for k in 1..n {
+                    hess_quad += 2.0 * sens[k].transpose() * &stage * &sens[k];
                 }
                 if let Some(t) = terminal_weight {
                     let terminal = output.transpose() * t * output;
@@ -169,12 +292,25 @@ impl FastMpc {
                 }
             }
         }
-        let mut balls = Vec::new();
-        let mut linears = Vec::new();
-        let select_input = |k: usize, i: usize| {
-            let mut row = DVector::zeros(nv);
-            row[k * nu + i] = 1.0;
+        let mut constraints = Vec::new();
+        let select_input = |k: usize, i: usize, sign: f64| {
+            let mut row = vec![0.0; nv];
+            row[k * nu + i] = sign;
             row
+        };
+        let ball = |g: DMatrix<f64>,
+                    radius: f64,
+                    state: Option<(usize, Vec<usize>, Vec<f64>)>,
+                    cols: (usize, usize)| {
+            Constraint::Ball {
+                cols,
+                hessian: to_flat(&(g.transpose() * &g / radius)),
+                rows: g.nrows(),
+                h: vec![0.0; g.nrows()],
+                g: to_flat(&g),
+                radius,
+                state,
+            }
         };
         for h in &model.spec.hard {
             match h {
@@ -184,13 +320,7 @@ impl FastMpc {
                         for i in 0..nu {
                             g[(i, k * nu + i)] = 1.0;
                         }
-                        balls.push(Ball {
-                            gtg: g.transpose() * &g,
-                            g,
-                            radius: *max,
-                            state: None,
-                            h: DVector::zeros(nu),
-                        });
+                        constraints.push(ball(g, *max, None, (k * nu, (k + 1) * nu)));
                     }
                 }
                 HardConstraint::StateNorm {
@@ -200,28 +330,29 @@ impl FastMpc {
                 } => {
                     for k in 1..=n {
                         let g = sens[k].select_rows(indices.iter());
-                        balls.push(Ball {
-                            gtg: g.transpose() * &g,
+                        constraints.push(ball(
                             g,
-                            radius: *radius,
-                            state: Some((k, indices.clone(), center.clone())),
-                            h: DVector::zeros(indices.len()),
-                        });
+                            *radius,
+                            Some((k, indices.clone(), center.clone())),
+                            (0, k * nu),
+                        ));
                     }
                 }
                 HardConstraint::InputBox { lower, upper } => {
                     for k in 0..n {
                         for (i, (lo, hi)) in lower.iter().zip(upper).enumerate() {
                             if hi.is_finite() {
-                                linears.push(Linear {
-                                    a: select_input(k, i),
+                                constraints.push(Constraint::Linear {
+                                    cols: (k * nu, (k + 1) * nu),
+                                    a: select_input(k, i, 1.0),
                                     state: None,
                                     offset: -hi,
                                 });
                             }
                             if lo.is_finite() {
-                                linears.push(Linear {
-                                    a: -select_input(k, i),
+                                constraints.push(Constraint::Linear {
+                                    cols: (k * nu, (k + 1) * nu),
+                                    a: select_input(k, i, -1.0),
                                     state: None,
                                     offset: *lo,
                                 });
@@ -232,17 +363,19 @@ impl FastMpc {
                 HardConstraint::StateBox { lower, upper } => {
                     for k in 1..=n {
                         for (i, (lo, hi)) in lower.iter().zip(upper).enumerate() {
-                            let row = sens[k].row(i).transpose();
+                            let row: Vec<f64> = sens[k].row(i).iter().copied().collect();
                             if hi.is_finite() {
-                                linears.push(Linear {
+                                constraints.push(Constraint::Linear {
+                                    cols: (0, k * nu),
                                     a: row.clone(),
                                     state: Some((k, i, 1.0, *hi)),
                                     offset: 0.0,
                                 });
                             }
                             if lo.is_finite() {
-                                linears.push(Linear {
-                                    a: -row,
+                                constraints.push(Constraint::Linear {
+                                    cols: (0, k * nu),
+                                    a: row.iter().map(|v| -v).collect(),
                                     state: Some((k, i, -1.0, *lo)),
                                     offset: 0.0,
                                 });
@@ -252,19 +385,51 @@ impl FastMpc {
                 }
             }
         }
+        let m = constraints.len();
+        let hard_backoff = model.spec.settings.hard_backoff;
+        let work = Work {
+            u: vec![0.0; nv],
+            u_try: vec![0.0; nv],
+            du: vec![0.0; nv],
+            grad: vec![0.0; nv],
+            hess: vec![0.0; nv * nv],
+            hess_convex: vec![0.0; nv * nv],
+            kkt: vec![0.0; nv * nv],
+            factor: vec![0.0; nv * nv],
+            rhs: vec![0.0; nv],
+            grad_b: vec![0.0; nv],
+            gf: vec![0.0; nv],
+            c: vec![0.0; m],
+            c_try: vec![0.0; m],
+            jac: vec![0.0; m * nv],
+            s: vec![0.0; m],
+            s_try: vec![0.0; m],
+            lambda: vec![0.0; m],
+            dlambda: vec![0.0; m],
+            // State constraints are tightened by the back-off; input constraints are met exactly
+            // by projecting the inputs afterwards.
+            backoff: constraints
+                .iter()
+                .map(|c| if c.is_state() { hard_backoff } else { 0.0 })
+                .collect(),
+            tmp: vec![0.0; nv.max(nx).max(4)],
+            free: vec![0.0; (n + 1) * nx],
+            grad0: vec![0.0; nv],
+        };
         let max_iterations = model.spec.settings.solver_max_iterations.max(50);
         Ok(Self {
-            model,
             nv,
             powers,
             sens,
-            hess_quad,
-            balls,
-            linears,
             pos_sens,
+            pos_gram,
+            hess_quad: to_flat(&hess_quad),
+            constraints,
+            work,
             previous_inputs: None,
             stats: MpcStats::default(),
             max_iterations,
+            model,
         })
     }
 
@@ -287,7 +452,7 @@ impl FastMpc {
         &self.model.spec
     }
 
-    /// Lifetime counters (`linearisations` counts Newton iterations here).
+    /// Lifetime counters (`solver_iterations` counts Newton iterations).
     pub fn stats(&self) -> MpcStats {
         self.stats
     }
@@ -297,11 +462,16 @@ impl FastMpc {
         self.previous_inputs = None;
     }
 
-    fn data(&self, input: &MpcInput<'_>) -> Data {
-        let (nx, n) = (self.model.nx, self.model.n);
-        let x0 = DVector::from_column_slice(input.initial_state);
-        let free: Vec<DVector<f64>> = self.powers.iter().map(|p| p * &x0).collect();
-        let mut grad0 = DVector::zeros(self.nv);
+    /// Free response, cost gradient at zero and constraint offsets for this solve.
+    fn prepare(&mut self, input: &MpcInput<'_>) {
+        let (nx, n, nv) = (self.model.nx, self.model.n, self.nv);
+        let w = &mut self.work;
+        for k in 0..=n {
+            let out = &mut w.free[k * nx..(k + 1) * nx];
+            out.fill(0.0);
+            crate::plan::mul_add(&self.powers[k], input.initial_state, out);
+        }
+        w.grad0.fill(0.0);
         match &self.model.spec.objective {
             Objective::Tracking {
                 output,
@@ -309,37 +479,69 @@ impl FastMpc {
                 terminal_weight,
                 ..
             } => {
-                let target = DVector::from_column_slice(input.reference);
+                let target = nalgebra::DVector::from_column_slice(input.reference);
+                let mut add = |k: usize, weight: &DMatrix<f64>| {
+                    let x = nalgebra::DVector::from_column_slice(&w.free[k * nx..(k + 1) * nx]);
+                    let g = 2.0
+                        * self.sens[k].transpose()
+                        * output.transpose()
+                        * weight
+                        * (output * x - &target);
+                    for (a, b) in w.grad0.iter_mut().zip(g.iter()) {
+                        *a += b;
+                    }
+                };
                 for k in 1..n {
-                    let err = output * &free[k] - &target;
-                    grad0 +=
-                        2.0 * self.sens[k].transpose() * output.transpose() * output_weight * err;
+                    add(k, output_weight);
                 }
                 if let Some(t) = terminal_weight {
-                    let err = output * &free[n] - &target;
-                    grad0 += 2.0 * self.sens[n].transpose() * output.transpose() * t * err;
+                    add(n, t);
                 }
             }
             Objective::Shielding {
                 first_input_weight, ..
             } => {
-                let u_ref = DVector::from_column_slice(input.reference);
+                let u_ref = nalgebra::DVector::from_column_slice(input.reference);
                 let g = -2.0 * first_input_weight * u_ref;
-                grad0.rows_mut(0, g.len()).copy_from(&g);
+                w.grad0[..g.len()].copy_from_slice(g.as_slice());
             }
         }
-        debug_assert_eq!(free[0].len(), nx);
-        Data { free, grad0 }
+        debug_assert_eq!(w.grad0.len(), nv);
+        for c in &mut self.constraints {
+            match c {
+                Constraint::Ball {
+                    state: Some((k, idx, center)),
+                    h,
+                    ..
+                } => {
+                    for (j, (&i, c)) in idx.iter().zip(center.iter()).enumerate() {
+                        h[j] = w.free[*k * nx + i] - c;
+                    }
+                }
+                Constraint::Linear {
+                    state: Some((k, i, sign, bound)),
+                    offset,
+                    ..
+                } => *offset = *sign * (w.free[*k * nx + *i] - *bound),
+                _ => {}
+            }
+        }
     }
 
-    /// Cost (quadratic part without constants, plus penalties on k = 1..N), gradient, Hessians.
-    fn evaluate(&self, data: &Data, keep_outs: &[KeepOut], u: &DVector<f64>) -> Eval {
-        let hu = &self.hess_quad * u;
-        let mut cost = 0.5 * u.dot(&hu) + data.grad0.dot(u);
-        let mut grad = hu + &data.grad0;
-        let mut hess = self.hess_quad.clone();
-        let mut hess_convex = self.hess_quad.clone();
+    /// The cost at `u` (quadratic part without constants, plus penalties on `k = 1..N`); with
+    /// `derivatives`, also writes the gradient and both Hessians into the work buffers.
+    fn cost(&self, keep_outs: &[KeepOut], u: &[f64], work: &mut Work, derivatives: bool) -> f64 {
+        let (nx, nv) = (self.model.nx, self.nv);
         let [px, py] = self.model.spec.position;
+        mat_vec(&self.hess_quad, nv, u, &mut work.tmp[..nv]);
+        let mut cost = 0.5 * dot(u, &work.tmp[..nv]) + dot(&work.grad0, u);
+        if derivatives {
+            for i in 0..nv {
+                work.grad[i] = work.tmp[i] + work.grad0[i];
+            }
+            work.hess.copy_from_slice(&self.hess_quad);
+            work.hess_convex.copy_from_slice(&self.hess_quad);
+        }
         for ko in keep_outs {
             let class = &self.model.spec.keep_outs[ko.class];
             let (w, eps, q) = (
@@ -350,67 +552,95 @@ impl FastMpc {
             let m2 = class.margin * class.margin;
             for k in 1..=self.model.n {
                 let ps = &self.pos_sens[k];
-                let pv = ps * u;
-                let p = [data.free[k][px] + pv[0], data.free[k][py] + pv[1]];
+                let p = [
+                    work.free[k * nx + px] + dot(&ps[..nv], u),
+                    work.free[k * nx + py] + dot(&ps[nv..], u),
+                ];
                 let (f, gp) = ko.geometry.value_and_gradient(k, p);
                 let xi = m2 - f;
                 if xi <= 0.0 {
                     continue;
                 }
                 let t = xi / eps;
-                cost += w * t.powf(q);
-                // ∇f in U, then the chain rule through ξ = m² − f.
-                let gf = ps.transpose() * nalgebra::Vector2::new(gp[0], gp[1]);
-                let d1 = w * q * t.powf(q - 1.0) / eps; // dφ/dξ
-                let d2 = w * q * (q - 1.0) * t.powf(q - 2.0) / (eps * eps); // d²φ/dξ²
-                grad -= d1 * &gf;
-                let outer = &gf * gf.transpose();
-                hess += d2 * &outer;
-                hess_convex += d2 * &outer;
-                // −dφ/dξ · ∇²f, with ∇²_p f = 2 I for points (the exact value), 2 n nᵀ for shapes.
-                let hp = match &ko.geometry {
+                let tq2 = t.powf(q - 2.0);
+                cost += w * tq2 * t * t;
+                if !derivatives {
+                    continue;
+                }
+                // ∇f in U (Pᵀ ∇_p f), then the chain rule through ξ = m² − f.
+                let gf = &mut work.gf;
+                for j in 0..nv {
+                    gf[j] = ps[j] * gp[0] + ps[nv + j] * gp[1];
+                }
+                let d1 = w * q * tq2 * t / eps; // dφ/dξ
+                let d2 = w * q * (q - 1.0) * tq2 / (eps * eps); // d²φ/dξ²
+                for j in 0..nv {
+                    work.grad[j] -= d1 * gf[j];
+                }
+                let range = (0, k * self.model.nu);
+                rank_one(&mut work.hess, nv, d2, gf, range);
+                rank_one(&mut work.hess_convex, nv, d2, gf, range);
+                // −dφ/dξ · Pᵀ ∇²_p f P, with ∇²_p f = 2 I for points (exact), 2 n nᵀ for shapes.
+                match &ko.geometry {
                     KeepOutGeometry::Shape { .. } => {
                         let norm = gp[0].hypot(gp[1]).max(1e-12);
-                        let n = nalgebra::Vector2::new(gp[0] / norm, gp[1] / norm);
-                        2.0 * n * n.transpose()
+                        for j in 0..nv {
+                            gf[j] /= norm;
+                        }
+                        rank_one(&mut work.hess, nv, -2.0 * d1, gf, range);
                     }
-                    _ => 2.0 * nalgebra::Matrix2::identity(),
-                };
-                hess -= d1 * ps.transpose() * hp * ps;
+                    _ => add_scaled(&mut work.hess, nv, -2.0 * d1, &self.pos_gram[k], range),
+                }
             }
         }
-        Eval {
-            cost,
-            grad,
-            hess,
-            hess_convex,
-        }
+        cost
     }
 
-    /// Constraint values `c(U)` (normalised), their gradients (rows) and the λ-weighted Hessian.
-    fn constraints(
+    /// Constraint values at `u` into `c`; with `jac`, also their gradients (rows of `nv`).
+    fn constraint_values(
         &self,
-        u: &DVector<f64>,
-        lambda: Option<&DVector<f64>>,
-        values: &mut DVector<f64>,
-        jac: &mut DMatrix<f64>,
-        hess: &mut DMatrix<f64>,
+        u: &[f64],
+        c: &mut [f64],
+        mut jac: Option<&mut [f64]>,
+        tmp: &mut [f64],
     ) {
-        hess.fill(0.0);
-        for (i, ball) in self.balls.iter().enumerate() {
-            let r = &ball.g * u + &ball.h;
-            let scale = 1.0 / (2.0 * ball.radius);
-            values[i] = (r.norm_squared() - ball.radius * ball.radius) * scale;
-            let g = 2.0 * scale * ball.g.transpose() * r;
-            jac.row_mut(i).copy_from(&g.transpose());
-            if let Some(l) = lambda {
-                *hess += (2.0 * scale * l[i]) * &ball.gtg;
+        let nv = self.nv;
+        for (i, con) in self.constraints.iter().enumerate() {
+            match con {
+                Constraint::Ball {
+                    g,
+                    rows,
+                    radius,
+                    h,
+                    cols,
+                    ..
+                } => {
+                    let r = &mut tmp[..*rows];
+                    for (l, rl) in r.iter_mut().enumerate() {
+                        *rl = dot(&g[l * nv + cols.0..l * nv + cols.1], &u[cols.0..cols.1]);
+                    }
+                    for (ri, hi) in r.iter_mut().zip(h) {
+                        *ri += hi;
+                    }
+                    c[i] = (dot(r, r) - radius * radius) / (2.0 * radius);
+                    if let Some(jac) = jac.as_deref_mut() {
+                        let row = &mut jac[i * nv..(i + 1) * nv];
+                        row.fill(0.0);
+                        for (l, rl) in r.iter().enumerate() {
+                            let gl = &g[l * nv..(l + 1) * nv];
+                            for j in cols.0..cols.1 {
+                                row[j] += gl[j] * rl / radius;
+                            }
+                        }
+                    }
+                }
+                Constraint::Linear { a, offset, .. } => {
+                    c[i] = dot(a, u) + offset;
+                    if let Some(jac) = jac.as_deref_mut() {
+                        jac[i * nv..(i + 1) * nv].copy_from_slice(a);
+                    }
+                }
             }
-        }
-        let nb = self.balls.len();
-        for (j, lin) in self.linears.iter().enumerate() {
-            values[nb + j] = lin.a.dot(u) + lin.offset;
-            jac.row_mut(nb + j).copy_from(&lin.a.transpose());
         }
     }
 
@@ -420,72 +650,47 @@ impl FastMpc {
     /// Bad input only, as [`ClarabelMpc::solve`](crate::ClarabelMpc::solve).
     pub fn solve(&mut self, input: &MpcInput<'_>) -> Result<MpcSolution, MpcError> {
         self.model.check_input(input)?;
-        let (nx, nu, n) = (self.model.nx, self.model.nu, self.model.n);
+        let (nx, n) = (self.model.nx, self.model.n);
         self.stats.solves += 1;
-        // Per-solve constraint offsets from the free response.
-        let data = self.data(input);
-        for ball in &mut self.balls {
-            if let Some((k, idx, center)) = &ball.state {
-                for (j, (&i, c)) in idx.iter().zip(center).enumerate() {
-                    ball.h[j] = data.free[*k][i] - c;
-                }
-            }
-        }
-        for lin in &mut self.linears {
-            if let Some((k, i, sign, bound)) = lin.state {
-                lin.offset = sign * (data.free[k][i] - bound);
-            }
-        }
-        let m = self.balls.len() + self.linears.len();
-        let hard_backoff = self.model.spec.settings.hard_backoff;
-        // State constraints are tightened by the back-off; input constraints are met exactly by
-        // projecting the inputs afterwards.
-        let backoff = DVector::from_iterator(
-            m,
-            self.balls
-                .iter()
-                .map(|b| b.state.is_some())
-                .chain(self.linears.iter().map(|l| l.state.is_some()))
-                .map(|is_state| if is_state { hard_backoff } else { 0.0 }),
-        );
+        self.prepare(input);
         // The first strictly feasible start among: the warm start (or zero inputs), the same
-        // shrunk into the input constraints' interior, the braking plan.
+        // shrunk into the input constraints' interior, the braking plan shrunk likewise.
         let first = self
             .model
             .initial_inputs(input.warm_start, self.previous_inputs.as_deref());
         let brake = self.model.fallback_inputs(input.initial_state);
-        let candidates = [
+        let mut work = std::mem::take(&mut self.work);
+        let mut start = None;
+        for candidate in [
             first.clone(),
             first.iter().map(|v| 0.98 * v).collect(),
-            brake.iter().map(|v| 0.98 * v).collect(),
-        ];
-        let mut c = DVector::zeros(m);
-        let mut jac = DMatrix::zeros(m, self.nv);
-        let mut hc = DMatrix::zeros(self.nv, self.nv);
-        let start = candidates.into_iter().map(DVector::from_vec).find(|u| {
-            self.constraints(u, None, &mut c, &mut jac, &mut hc);
-            (&c + &backoff).iter().all(|v| *v < -1e-12)
-        });
+            brake.iter().map(|v| 0.98 * v).collect::<Vec<f64>>(),
+        ] {
+            self.constraint_values(&candidate, &mut work.c, None, &mut work.tmp);
+            if work
+                .c
+                .iter()
+                .zip(&work.backoff)
+                .all(|(c, b)| c + b < -1e-12)
+            {
+                start = Some(candidate);
+                break;
+            }
+        }
         let outcome = match start {
-            Some(u) => self.interior_point(&data, input.keep_outs, u, &backoff),
+            Some(u) => {
+                work.u.copy_from_slice(&u);
+                self.interior_point(input.keep_outs, &mut work)
+            }
             None => Err((SubproblemStatus::PrimalInfeasible, 0)),
         };
-        let mut iterations = 0;
-        let (status, mut inputs) = match outcome {
-            Ok((u, its)) => {
-                iterations = its;
-                (MpcStatus::Solved, u.as_slice().to_vec())
-            }
-            Err((status, its)) => {
-                iterations = iterations.max(its);
-                (
-                    MpcStatus::Fallback(SolveFailure::Subproblem(status)),
-                    Vec::new(),
-                )
-            }
+        let (mut status, iterations) = match outcome {
+            Ok(its) => (MpcStatus::Solved, its),
+            Err((sub, its)) => (MpcStatus::Fallback(SolveFailure::Subproblem(sub)), its),
         };
+        let mut inputs = work.u.clone();
+        self.work = work;
         let mut states = Vec::with_capacity((n + 1) * nx);
-        let mut status = status;
         if status.has_plan() {
             self.model.project_inputs(&mut inputs);
             self.model
@@ -495,19 +700,17 @@ impl FastMpc {
                 status = MpcStatus::Fallback(SolveFailure::HardConstraintViolation { violation });
             }
         }
-        if !status.has_plan() {
-            inputs = self.model.fallback_inputs(input.initial_state);
+        if status.has_plan() {
+            self.stats.solved += 1;
+        } else {
+            inputs = brake;
             self.model
                 .simulate(input.initial_state, &inputs, &mut states);
             self.stats.fallbacks += 1;
-        } else {
-            self.stats.solved += 1;
         }
         self.stats.solver_iterations += u64::from(iterations);
-        self.stats.linearisations += u64::from(iterations);
         let (objective, max_slack) = self.model.true_objective(input, &inputs, &states);
         self.previous_inputs = status.has_plan().then(|| inputs.clone());
-        debug_assert_eq!(inputs.len(), n * nu);
         Ok(MpcSolution {
             status,
             inputs,
@@ -523,145 +726,180 @@ impl FastMpc {
         })
     }
 
-    /// The primal–dual interior-point iteration from a strictly feasible `u` (feasible
-    /// variant: every iterate keeps `c(U) + backoff < 0`, the line search is on the barrier
-    /// function `B(U) = J(U) − μ Σ ln(−c(U) − backoff)`, and the Newton direction with the
-    /// primal–dual matrix is `−K⁻¹ ∇B`).
+    /// The feasible primal–dual iteration from the strictly feasible `work.u`: every iterate keeps
+    /// `c(U) + backoff < 0`, the line search is on the barrier function
+    /// `B(U) = γ J(U) − μ Σ ln(−c(U) − backoff)` (γ scales the cost's gradient to at most 100, as
+    /// IPOPT does), and the Newton direction with the primal–dual matrix is `−K⁻¹ ∇B`.
     fn interior_point(
         &self,
-        data: &Data,
         keep_outs: &[KeepOut],
-        mut u: DVector<f64>,
-        backoff: &DVector<f64>,
-    ) -> Result<(DVector<f64>, u32), (SubproblemStatus, u32)> {
+        w: &mut Work,
+    ) -> Result<u32, (SubproblemStatus, u32)> {
         let nv = self.nv;
-        let m = self.balls.len() + self.linears.len();
-        let mut c = DVector::zeros(m);
-        let mut jac = DMatrix::zeros(m, nv);
-        let mut hc = DMatrix::zeros(nv, nv);
-        self.constraints(&u, None, &mut c, &mut jac, &mut hc);
-        let mut s = -(&c + backoff);
-        if s.iter().any(|v| *v <= 0.0) {
-            return Err((SubproblemStatus::PrimalInfeasible, 0));
-        }
-        // Gradient-based scaling of the cost (as IPOPT does): the barrier parameter and the
-        // tolerances then mean the same on every problem.
-        let raw = self.evaluate(data, keep_outs, &u);
-        let gamma = 100.0 / raw.grad.amax().max(100.0);
-        let scaled = |mut e: Eval| {
-            e.cost *= gamma;
-            e.grad *= gamma;
-            e.hess *= gamma;
-            e.hess_convex *= gamma;
-            e
-        };
-        let mut eval = scaled(raw);
+        let m = self.constraints.len();
+        // Scaled dual residual (the cost gradient is scaled to at most 100, so this is 1e-8
+        // relative) and complementarity.
+        let (tol_dual, tol) = (1e-6, 1e-8);
+        let u0 = w.u.clone();
+        let mut cost = self.cost(keep_outs, &u0, w, true);
+        let gamma = 100.0 / max_abs(&w.grad).max(100.0);
         let mut mu: f64 = 0.1;
-        let mut lambda = s.map(|si| mu / si);
+        self.constraint_values(&u0, &mut w.c, Some(&mut w.jac), &mut w.tmp);
+        for i in 0..m {
+            w.s[i] = -(w.c[i] + w.backoff[i]);
+        }
+        // Initial duals: the least-squares multipliers of the scaled cost gradient
+        // (argmin ‖γ∇J + Jᵀλ‖), kept at least μ/s, so that the first Newton matrices already
+        // carry the curvature of the constraints the cost pushes against.
+        let jm = DMatrix::from_row_slice(m, nv, &w.jac);
+        let g = nalgebra::DVector::from_iterator(nv, w.grad.iter().map(|v| -gamma * v));
+        let least_squares = (&jm * jm.transpose() + DMatrix::identity(m, m) * 1e-8)
+            .cholesky()
+            .map(|c| c.solve(&(&jm * g)));
+        for i in 0..m {
+            let floor = mu / w.s[i];
+            w.lambda[i] = match &least_squares {
+                Some(l) if l[i].is_finite() => l[i].max(floor),
+                _ => floor,
+            };
+        }
         let mut iterations = 0;
-        let mut c_try = DVector::zeros(m);
-        let mut jac_try = DMatrix::zeros(m, nv);
-        let mut hc_try = DMatrix::zeros(nv, nv);
-        let tol = 1e-8;
         while iterations < self.max_iterations {
             iterations += 1;
-            self.constraints(&u, Some(&lambda), &mut c, &mut jac, &mut hc);
-            s = -(&c + backoff);
-            let r_d = &eval.grad + jac.transpose() * &lambda;
-            let comp = s.component_mul(&lambda);
-            let dual_err = r_d.amax();
-            if dual_err.max(comp.amax()) <= tol {
-                return Ok((u, iterations));
+            // Dual residual γ∇J + Jᵀλ and complementarity.
+            for j in 0..nv {
+                w.rhs[j] = gamma * w.grad[j];
             }
-            // Monotone barrier update: decrease μ once the barrier problem is solved well enough.
-            while dual_err.max(comp.add_scalar(-mu).amax()) <= 10.0 * mu && mu > tol / 10.0 {
-                mu = (0.2 * mu).min(mu.powf(1.5)).max(tol / 10.0);
+            for i in 0..m {
+                let row = &w.jac[i * nv..(i + 1) * nv];
+                for j in 0..nv {
+                    w.rhs[j] += w.lambda[i] * row[j];
+                }
             }
-            if std::env::var_os("HRL_TRACE").is_some() {
-                eprintln!(
-                    "it {iterations} cost {:.9e} |rd| {dual_err:.3e} mu {mu:.3e} comp {:.3e} min s {:.3e} max lam {:.3e}",
-                    eval.cost / gamma,
-                    comp.amax(),
-                    s.min(),
-                    lambda.amax()
-                );
+            let dual_err = max_abs(&w.rhs);
+            let comp = (0..m).fold(0.0_f64, |a, i| a.max(w.s[i] * w.lambda[i]));
+            if dual_err <= tol_dual && comp <= tol {
+                return Ok(iterations);
             }
-            let d = lambda.component_div(&s);
-            let mut jd = jac.clone();
-            for (i, mut row) in jd.row_iter_mut().enumerate() {
-                row *= d[i].sqrt();
+            // Monotone barrier update once the barrier problem is solved well enough.
+            loop {
+                let comp_mu = (0..m).fold(0.0_f64, |a, i| a.max((w.s[i] * w.lambda[i] - mu).abs()));
+                if dual_err.max(comp_mu) <= 10.0 * mu && mu > tol / 10.0 {
+                    mu = (0.2 * mu).min(mu.powf(1.5)).max(tol / 10.0);
+                } else {
+                    break;
+                }
             }
-            let jtdj = jd.transpose() * &jd;
-            let barrier_weights = s.map(|si| mu / si);
-            let grad_b = &eval.grad + jac.transpose() * &barrier_weights;
-            let mut du = None;
-            for h in [&eval.hess, &eval.hess_convex] {
-                let k = h + &hc + &jtdj;
+            // ∇B = γ∇J + Jᵀ(μ/s); K = γ∇²J + Σ λ_i ∇²c_i + Jᵀ diag(λ/s) J.
+            for j in 0..nv {
+                w.rhs[j] = gamma * w.grad[j];
+            }
+            w.kkt.fill(0.0);
+            for (i, con) in self.constraints.iter().enumerate() {
+                let row = &w.jac[i * nv..(i + 1) * nv];
+                let weight = mu / w.s[i];
+                for j in 0..nv {
+                    w.rhs[j] += weight * row[j];
+                }
+                let range = con.cols();
+                rank_one(&mut w.kkt, nv, w.lambda[i] / w.s[i], row, range);
+                if let Constraint::Ball { hessian, .. } = con {
+                    add_scaled(&mut w.kkt, nv, w.lambda[i], hessian, range);
+                }
+            }
+            w.grad_b.copy_from_slice(&w.rhs);
+            let mut solved = false;
+            for convex in [false, true] {
+                let h = if convex { &w.hess_convex } else { &w.hess };
+                let diag_max = (0..nv).fold(1.0_f64, |a, j| {
+                    a.max((gamma * h[j * nv + j] + w.kkt[j * nv + j]).abs())
+                });
                 let mut delta = 0.0;
                 for _ in 0..8 {
-                    let mut kk = k.clone();
-                    for i in 0..nv {
-                        kk[(i, i)] += delta;
+                    w.factor.copy_from_slice(&w.kkt);
+                    add_scaled(&mut w.factor, nv, gamma, h, (0, nv));
+                    for j in 0..nv {
+                        w.factor[j * nv + j] += delta;
                     }
-                    if let Some(chol) = kk.cholesky() {
-                        du = Some(-chol.solve(&grad_b));
+                    w.du.copy_from_slice(&w.grad_b);
+                    if cholesky_solve(&mut w.factor, nv, &mut w.du) {
+                        solved = true;
                         break;
                     }
                     delta = if delta == 0.0 {
-                        1e-8 * k.diagonal().amax().max(1.0)
+                        1e-8 * diag_max
                     } else {
                         delta * 100.0
                     };
                 }
-                if du.is_some() {
+                if solved {
                     break;
                 }
             }
-            let Some(du) = du else {
+            if !solved {
                 return Err((SubproblemStatus::NumericalError, iterations));
-            };
-            let dlambda = d.component_mul(&(&jac * &du)) + &barrier_weights - &lambda;
-            let slope = grad_b.dot(&du);
-            let barrier =
-                |cost: f64, s: &DVector<f64>| cost - mu * s.iter().map(|v| v.ln()).sum::<f64>();
-            let b0 = barrier(eval.cost, &s);
-            // Fraction to the boundary, then backtracking on the barrier function.
+            }
+            for v in w.du.iter_mut() {
+                *v = -*v;
+            }
+            let slope = dot(&w.grad_b, &w.du);
+            // Dual direction Δλ = diag(λ/s) J Δu + μ/s − λ.
+            for i in 0..m {
+                let jd = dot(&w.jac[i * nv..(i + 1) * nv], &w.du);
+                w.dlambda[i] = w.lambda[i] / w.s[i] * jd + mu / w.s[i] - w.lambda[i];
+            }
+            let log_sum = |s: &[f64]| s.iter().map(|v| v.ln()).sum::<f64>();
+            let b0 = gamma * cost - mu * log_sum(&w.s);
             let mut alpha = 1.0_f64;
             let mut accepted = None;
             for _ in 0..40 {
-                let u_try = &u + alpha * &du;
-                self.constraints(&u_try, None, &mut c_try, &mut jac_try, &mut hc_try);
-                let s_try = -(&c_try + backoff);
-                if s_try
-                    .iter()
-                    .zip(s.iter())
-                    .all(|(new, old)| *new >= 0.005 * old)
-                {
-                    let e_try = scaled(self.evaluate(data, keep_outs, &u_try));
-                    if barrier(e_try.cost, &s_try) <= b0 + 1e-4 * alpha * slope.min(0.0) {
-                        accepted = Some((u_try, e_try));
-                        break;
+                for j in 0..nv {
+                    w.u_try[j] = w.u[j] + alpha * w.du[j];
+                }
+                let u_try = std::mem::take(&mut w.u_try);
+                self.constraint_values(&u_try, &mut w.c_try, None, &mut w.tmp);
+                let mut interior = true;
+                for i in 0..m {
+                    w.s_try[i] = -(w.c_try[i] + w.backoff[i]);
+                    interior &= w.s_try[i] >= 0.005 * w.s[i];
+                }
+                if interior {
+                    let c_try = self.cost(keep_outs, &u_try, w, false);
+                    if gamma * c_try - mu * log_sum(&w.s_try) <= b0 + 1e-4 * alpha * slope.min(0.0)
+                    {
+                        accepted = Some(c_try);
                     }
+                }
+                w.u_try = u_try;
+                if accepted.is_some() {
+                    break;
                 }
                 alpha *= 0.5;
             }
-            let Some((u_new, e_new)) = accepted else {
+            let Some(_) = accepted else {
                 return Err((SubproblemStatus::InsufficientProgress, iterations));
             };
-            let alpha_d = dlambda
-                .iter()
-                .zip(lambda.iter())
-                .filter(|(dl, _)| **dl < 0.0)
-                .map(|(dl, l)| -0.995 * l / dl)
+            let step = alpha * max_abs(&w.du);
+            std::mem::swap(&mut w.u, &mut w.u_try);
+            // Stagnation at the smallest barrier parameter: converged to what double precision
+            // resolves.
+            if step <= 1e-13 * max_abs(&w.u).max(1.0) && mu <= tol && dual_err <= 100.0 * tol_dual {
+                return Ok(iterations);
+            }
+            let alpha_d = (0..m)
+                .filter(|&i| w.dlambda[i] < 0.0)
+                .map(|i| -0.995 * w.lambda[i] / w.dlambda[i])
                 .fold(1.0_f64, f64::min);
-            lambda += alpha_d * &dlambda;
-            u = u_new;
-            eval = e_new;
-            // Keep each λ_i s_i within a factor of μ (IPOPT's safeguard).
-            self.constraints(&u, None, &mut c, &mut jac, &mut hc);
-            for ((l, ci), b) in lambda.iter_mut().zip(c.iter()).zip(backoff.iter()) {
-                let si = -(ci + b);
-                *l = l.clamp(mu / (1e10 * si), 1e10 * mu / si);
+            for i in 0..m {
+                w.lambda[i] += alpha_d * w.dlambda[i];
+            }
+            let u = w.u.clone();
+            cost = self.cost(keep_outs, &u, w, true);
+            self.constraint_values(&u, &mut w.c, Some(&mut w.jac), &mut w.tmp);
+            for i in 0..m {
+                w.s[i] = -(w.c[i] + w.backoff[i]);
+                // Keep each λ_i s_i within a factor of μ (IPOPT's safeguard).
+                w.lambda[i] = w.lambda[i].clamp(mu / (KAPPA * w.s[i]), KAPPA * mu / w.s[i]);
             }
         }
         Err((SubproblemStatus::MaxIterations, iterations))
@@ -672,6 +910,16 @@ impl FastMpc {
 mod tests {
     use super::*;
     use crate::{ClarabelMpc, DoubleIntegratorParams, OBSTACLE_CLASS, SEPARATION_CLASS, WarmStart};
+
+    #[test]
+    fn cholesky_solves_a_small_system() {
+        let mut k = vec![4.0, 2.0, 2.0, 3.0];
+        let mut b = vec![2.0, 1.0];
+        assert!(cholesky_solve(&mut k, 2, &mut b));
+        assert!((b[0] - 0.5).abs() < 1e-12 && b[1].abs() < 1e-12, "{b:?}");
+        let mut indefinite = vec![1.0, 2.0, 2.0, 1.0];
+        assert!(!cholesky_solve(&mut indefinite, 2, &mut [1.0, 1.0]));
+    }
 
     #[test]
     fn fast_path_matches_clarabel_on_a_keep_out_instance() {

@@ -1,0 +1,242 @@
+//! The fast path against clarabel: agreement on convex instances, hard constraints on random
+//! non-convex ones, determinism, and the `Mpc` front end's hand-over.
+
+use hrl_mpc::{
+    Backend, ClarabelMpc, DoubleIntegratorParams, FastMpc, KeepOut, KeepOutGeometry, Mpc, MpcInput,
+    MpcSolution, OBSTACLE_CLASS, SEPARATION_CLASS, WarmStart,
+};
+use proptest::prelude::*;
+
+fn solve(
+    mpc: &mut impl FnMut(&MpcInput<'_>) -> MpcSolution,
+    x0: &[f64; 4],
+    reference: &[f64; 2],
+    keep_outs: &[KeepOut],
+) -> MpcSolution {
+    mpc(&MpcInput {
+        initial_state: x0,
+        reference,
+        keep_outs,
+        warm_start: WarmStart::Cold,
+    })
+}
+
+/// Independent check of the double-integrator dynamics and the paper's hard constraints.
+fn assert_valid(s: &MpcSolution, p: &DoubleIntegratorParams) {
+    for k in 0..s.horizon {
+        let (x, u, next) = (s.state(k), s.input(k), s.state(k + 1));
+        let dt = p.dt;
+        let expected = [
+            x[0] + x[2] * dt + 0.5 * u[0] * dt * dt,
+            x[1] + x[3] * dt + 0.5 * u[1] * dt * dt,
+            x[2] + u[0] * dt,
+            x[3] + u[1] * dt,
+        ];
+        for (a, b) in expected.iter().zip(next) {
+            assert!((a - b).abs() < 1e-9, "dynamics at k={k}");
+        }
+        assert!(u[0].hypot(u[1]) <= p.u_max + 1e-6, "input norm at k={k}");
+        assert!(
+            next[2].hypot(next[3]) <= p.v_max + 1e-6,
+            "speed at k={}",
+            k + 1
+        );
+        assert!(
+            next[0].hypot(next[1]) <= p.r_world + 1e-6,
+            "world at k={}",
+            k + 1
+        );
+    }
+}
+
+fn relative(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1.0)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig {
+        cases: 96,
+        failure_persistence: Some(Box::new(
+            proptest::test_runner::FileFailurePersistence::Direct("proptest-regressions/fast_path.txt"),
+        )),
+        ..ProptestConfig::default()
+    })]
+
+    /// Without active keep-outs the problem is convex: both backends must find its optimum.
+    #[test]
+    fn fast_path_agrees_with_clarabel_on_convex_instances(
+        radius in 0.0..16.0f64, angle in 0.0..6.3f64, speed in 0.0..1.4f64, heading in 0.0..6.3f64,
+        tx in -14.0..14.0f64, ty in -14.0..14.0f64, shield in proptest::bool::ANY,
+        ux in -0.75..0.75f64, uy in -0.75..0.75f64,
+    ) {
+        let params = DoubleIntegratorParams::predator();
+        let spec = if shield { params.shielding_spec(0, 0) } else { params.tracking_spec(0, 0) }.unwrap();
+        let mut fast = FastMpc::new(spec.clone()).unwrap();
+        let mut clarabel = ClarabelMpc::new(spec).unwrap();
+        // Inside the world with room to stop: every instance has a plan.
+        let x0 = [radius * angle.cos(), radius * angle.sin(), speed * heading.cos(), speed * heading.sin()];
+        let reference = if shield { [ux, uy] } else { [tx, ty] };
+        let a = solve(&mut |i| fast.solve(i).unwrap(), &x0, &reference, &[]);
+        let b = solve(&mut |i| clarabel.solve(i).unwrap(), &x0, &reference, &[]);
+        prop_assert!(b.status.has_plan(), "{:?}", b.status);
+        // A fast-path failure is a counted fallback (measured in `fast_path_solves_most_convex_
+        // instances`); whenever it returns a plan, it is the optimum. The back-off on state
+        // bounds (1e-4) is the same in both backends; objectives agree to 1e-5.
+        if a.status.has_plan() {
+            assert_valid(&a, &params);
+            prop_assert!(relative(a.objective, b.objective) < 1e-5,
+                "fast {} vs clarabel {}", a.objective, b.objective);
+        }
+    }
+
+    /// On random non-convex instances every fast-path plan meets the hard constraints, and the
+    /// front end never returns worse than the fallback.
+    #[test]
+    fn fast_path_plans_meet_hard_constraints(
+        px in -17.0..17.0f64, py in -17.0..17.0f64, speed in 0.0..1.5f64, heading in 0.0..6.3f64,
+        tx in -19.0..19.0f64, ty in -19.0..19.0f64,
+        obstacles in proptest::collection::vec((-18.0..18.0f64, -18.0..18.0f64), 0..=3),
+        neighbour in (-18.0..18.0f64, -18.0..18.0f64),
+    ) {
+        let params = DoubleIntegratorParams::predator();
+        let spec = params.tracking_spec(1, 3).unwrap();
+        let mut mpc = Mpc::new(spec, Backend::Auto).unwrap();
+        let keep_outs: Vec<KeepOut> = std::iter::once(KeepOut {
+            class: SEPARATION_CLASS,
+            geometry: KeepOutGeometry::Point([neighbour.0, neighbour.1]),
+        })
+        .chain(obstacles.iter().map(|o| KeepOut { class: OBSTACLE_CLASS, geometry: KeepOutGeometry::Point([o.0, o.1]) }))
+        .collect();
+        let x0 = [px, py, speed * heading.cos(), speed * heading.sin()];
+        let s = solve(&mut |i| mpc.solve(i).unwrap(), &x0, &[tx, ty], &keep_outs);
+        prop_assert!(s.objective.is_finite());
+        if s.status.has_plan() {
+            assert_valid(&s, &params);
+        }
+    }
+}
+
+/// Over a fixed sample of 300 convex instances (inside the world with room to stop), the fast
+/// path returns a plan on at least 95 % (measured: see docs/mpc.md), and `Auto` on all.
+#[test]
+fn fast_path_solves_most_convex_instances() {
+    use rand::{Rng, SeedableRng};
+    let params = DoubleIntegratorParams::predator();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let (mut fast_ok, mut auto_ok, total) = (0, 0, 300);
+    for i in 0..total {
+        let shield = i % 2 == 0;
+        let spec = if shield {
+            params.shielding_spec(0, 0)
+        } else {
+            params.tracking_spec(0, 0)
+        }
+        .unwrap();
+        let mut fast = FastMpc::new(spec.clone()).unwrap();
+        let mut auto = Mpc::new(spec, Backend::Auto).unwrap();
+        let (r, a, v, h): (f64, f64, f64, f64) = (
+            rng.random_range(0.0..16.0),
+            rng.random_range(0.0..6.3),
+            rng.random_range(0.0..1.4),
+            rng.random_range(0.0..6.3),
+        );
+        let x0 = [r * a.cos(), r * a.sin(), v * h.cos(), v * h.sin()];
+        let reference = if shield {
+            [rng.random_range(-0.75..0.75), rng.random_range(-0.75..0.75)]
+        } else {
+            [rng.random_range(-14.0..14.0), rng.random_range(-14.0..14.0)]
+        };
+        fast_ok += usize::from(
+            solve(&mut |i| fast.solve(i).unwrap(), &x0, &reference, &[])
+                .status
+                .has_plan(),
+        );
+        auto_ok += usize::from(
+            solve(&mut |i| auto.solve(i).unwrap(), &x0, &reference, &[])
+                .status
+                .has_plan(),
+        );
+    }
+    eprintln!("fast path solved {fast_ok} of {total} convex instances");
+    assert_eq!(auto_ok, total);
+    assert!(
+        fast_ok * 100 >= total * 95,
+        "fast path solved {fast_ok} of {total}"
+    );
+}
+
+#[test]
+fn fast_path_is_deterministic() {
+    let spec = DoubleIntegratorParams::predator()
+        .tracking_spec(1, 1)
+        .unwrap();
+    let keep_outs = [
+        KeepOut {
+            class: SEPARATION_CLASS,
+            geometry: KeepOutGeometry::Point([1.0, 1.0]),
+        },
+        KeepOut {
+            class: OBSTACLE_CLASS,
+            geometry: KeepOutGeometry::Point([3.0, -0.5]),
+        },
+    ];
+    let run = || {
+        let mut fast = FastMpc::new(spec.clone()).unwrap();
+        solve(
+            &mut |i| fast.solve(i).unwrap(),
+            &[0.0, 0.0, 0.5, 0.0],
+            &[8.0, 0.0],
+            &keep_outs,
+        )
+    };
+    let (a, b) = (run(), run());
+    assert!(a.status.has_plan());
+    assert_eq!(a.inputs, b.inputs);
+}
+
+#[test]
+fn power_one_penalties_are_not_for_the_fast_path_and_auto_uses_clarabel() {
+    let params = DoubleIntegratorParams {
+        q_power: 1.0,
+        ..DoubleIntegratorParams::predator()
+    };
+    let spec = params.tracking_spec(0, 1).unwrap();
+    let err = FastMpc::new(spec.clone()).unwrap_err().to_string();
+    assert!(err.contains("power"), "{err}");
+    let mut auto = Mpc::new(spec, Backend::Auto).unwrap();
+    let keep_outs = [KeepOut {
+        class: OBSTACLE_CLASS,
+        geometry: KeepOutGeometry::Point([3.0, 0.2]),
+    }];
+    let s = solve(
+        &mut |i| auto.solve(i).unwrap(),
+        &[0.0; 4],
+        &[6.0, 0.0],
+        &keep_outs,
+    );
+    assert!(s.status.has_plan());
+    let (fast, clarabel, _) = auto.stats();
+    assert!(fast.is_none());
+    assert_eq!(clarabel.map(|c| c.solves), Some(1));
+}
+
+#[test]
+fn infeasible_start_is_handed_to_clarabel_and_falls_back() {
+    let spec = DoubleIntegratorParams::predator()
+        .tracking_spec(0, 0)
+        .unwrap();
+    let mut auto = Mpc::new(spec, Backend::Auto).unwrap();
+    // Far too fast for the speed limit: no plan exists.
+    let s = solve(
+        &mut |i| auto.solve(i).unwrap(),
+        &[0.0, 0.0, 10.0, 0.0],
+        &[5.0, 0.0],
+        &[],
+    );
+    assert!(!s.status.has_plan());
+    assert_eq!(s.input(0), &[-0.75, 0.0]);
+    let (fast, clarabel, handed_over) = auto.stats();
+    assert_eq!(fast.map(|f| f.fallbacks), Some(1));
+    assert_eq!(clarabel.map(|c| c.fallbacks), Some(1));
+    assert_eq!(handed_over, 1);
+}
