@@ -4,13 +4,14 @@
 //! and prints every step.
 
 use hrl_mpc::{
-    ClarabelMpc, DoubleIntegratorParams, KeepOut, KeepOutGeometry, MpcError, MpcInput,
+    Backend, DoubleIntegratorParams, Mpc, KeepOut, KeepOutGeometry, MpcError, MpcInput,
     OBSTACLE_CLASS, SEPARATION_CLASS, WarmStart,
 };
 
 fn main() -> Result<(), MpcError> {
     let params = DoubleIntegratorParams::predator();
-    let mut mpc = ClarabelMpc::new(params.tracking_spec(1, 3)?)?;
+    // The default backend: the fast path, with clarabel-SCP for anything it cannot finish.
+    let mut mpc = Mpc::new(params.tracking_spec(1, 3)?, Backend::Auto)?;
     let target = [12.0, 0.0];
     let obstacles = [[0.0, 0.3], [5.0, -6.0], [-6.0, 8.0]];
     let partner = [-8.0, -3.0];
@@ -69,14 +70,14 @@ fn main() -> Result<(), MpcError> {
             .map(|o| (state[0] - o[0]).hypot(state[1] - o[1]))
             .fold(f64::INFINITY, f64::min);
         println!(
-            "  t={:2} p=({:6.2}, {:6.2}) |v|={:.2} nearest obstacle {:.2} m, {:?} after {} linearisations",
+            "  t={:2} p=({:6.2}, {:6.2}) |v|={:.2} nearest obstacle {:.2} m, {:?} after {} interior-point iterations",
             step + 1,
             state[0],
             state[1],
             state[2].hypot(state[3]),
             clearance,
             solution.status,
-            solution.linearisations
+            solution.solver_iterations
         );
         if (state[0] - target[0]).hypot(state[1] - target[1]) < 0.05
             && state[2].hypot(state[3]) < 0.05
@@ -84,7 +85,9 @@ fn main() -> Result<(), MpcError> {
             break;
         }
     }
-    let stats = mpc.stats();
-    println!("\nsolver stats: {stats:?}");
+    let (fast, clarabel, handed_over) = mpc.backend_stats();
+    println!("\nsolver stats: {:?}", mpc.stats());
+    println!("  fast path: {fast:?}");
+    println!("  clarabel:  {clarabel:?} ({handed_over} solves handed over by the fast path)");
     Ok(())
 }

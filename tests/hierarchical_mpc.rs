@@ -256,8 +256,19 @@ fn controllers_build_from_typetag_configs() {
         params: params(),
         max_neighbours: 1,
         max_obstacles: 0,
+        backend: hrl_mpc::Backend::Auto,
     };
     let cfg = config(r#"{"type":"mpc","kind":"tracking"}"#).unwrap();
+    // Every backend can be named.
+    for backend in ["auto", "fast", "clarabel"] {
+        let named = format!(r#"{{"type":"mpc","kind":"tracking","backend":"{backend}"}}"#);
+        assert!(config(&named).is_ok(), "{backend}");
+    }
+    let err = config(r#"{"type":"mpc","kind":"tracking","backend":"gpu"}"#)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(err.contains("gpu") && err.contains("clarabel"), "{err}");
     // The config-built controllers run the same episodes.
     let mut built: Vec<_> = (0..2)
         .map(|i| Some(cfg.build(i, LIMITS).unwrap()))

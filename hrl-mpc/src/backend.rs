@@ -26,6 +26,8 @@ pub struct Mpc {
     clarabel: Option<ClarabelMpc>,
     /// Solves the fast path could not finish, handed to clarabel (`Auto`).
     handed_over: u64,
+    /// Final outcomes at this front end.
+    stats: MpcStats,
 }
 
 impl Mpc {
@@ -49,6 +51,7 @@ impl Mpc {
             fast,
             clarabel,
             handed_over: 0,
+            stats: MpcStats::default(),
         })
     }
 
@@ -71,6 +74,21 @@ impl Mpc {
     /// # Errors
     /// Bad input only.
     pub fn solve(&mut self, input: &MpcInput<'_>) -> Result<MpcSolution, MpcError> {
+        let solution = self.solve_on_backends(input)?;
+        self.stats.solves += 1;
+        match solution.status {
+            crate::MpcStatus::Solved => self.stats.solved += 1,
+            crate::MpcStatus::NotConverged(_) => self.stats.not_converged += 1,
+            crate::MpcStatus::Fallback(_) => self.stats.fallbacks += 1,
+        }
+        self.stats.retries += u64::from(solution.retries);
+        self.stats.tightenings += u64::from(solution.tightenings);
+        self.stats.linearisations += u64::from(solution.linearisations);
+        self.stats.solver_iterations += u64::from(solution.solver_iterations);
+        Ok(solution)
+    }
+
+    fn solve_on_backends(&mut self, input: &MpcInput<'_>) -> Result<MpcSolution, MpcError> {
         if let Some(fast) = &mut self.fast {
             let solution = fast.solve(input)?;
             if solution.status.has_plan() {
@@ -103,8 +121,14 @@ impl Mpc {
         }
     }
 
-    /// Counters of the fast path and of clarabel, and how many solves were handed over.
-    pub fn stats(&self) -> (Option<MpcStats>, Option<MpcStats>, u64) {
+    /// Counters of the final outcomes of this front end's solves.
+    pub fn stats(&self) -> MpcStats {
+        self.stats
+    }
+
+    /// Counters of the fast path and of clarabel (each `None` when not in use), and how many
+    /// solves the fast path handed to clarabel.
+    pub fn backend_stats(&self) -> (Option<MpcStats>, Option<MpcStats>, u64) {
         (
             self.fast.as_ref().map(FastMpc::stats),
             self.clarabel.as_ref().map(ClarabelMpc::stats),

@@ -7,7 +7,7 @@ use hrl_core::{
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    ClarabelMpc, DoubleIntegratorParams, KeepOut, KeepOutGeometry, MpcError, MpcInput,
+    Backend, DoubleIntegratorParams, KeepOut, KeepOutGeometry, Mpc, MpcError, MpcInput,
     OBSTACLE_CLASS, SEPARATION_CLASS, WarmStart,
 };
 
@@ -33,7 +33,7 @@ pub enum MpcKind {
 pub struct MpcController {
     kind: MpcKind,
     params: DoubleIntegratorParams,
-    mpc: ClarabelMpc,
+    mpc: Mpc,
     capacity: [usize; 2],
     keep_outs: Vec<KeepOut>,
     planned: Vec<Vec2>,
@@ -41,7 +41,8 @@ pub struct MpcController {
 }
 
 impl MpcController {
-    /// A controller of `kind` with `params`, room for `max_neighbours` and `max_obstacles`.
+    /// A controller of `kind` with `params`, room for `max_neighbours` and `max_obstacles`, on
+    /// [`Backend::Auto`] (the fast path, with clarabel for anything it cannot finish).
     ///
     /// # Errors
     /// Invalid parameters.
@@ -51,6 +52,20 @@ impl MpcController {
         max_neighbours: usize,
         max_obstacles: usize,
     ) -> Result<Self, MpcError> {
+        Self::with_backend(kind, params, max_neighbours, max_obstacles, Backend::Auto)
+    }
+
+    /// As [`new`](Self::new), on the given backend.
+    ///
+    /// # Errors
+    /// Invalid parameters, or a backend that does not support the parameters.
+    pub fn with_backend(
+        kind: MpcKind,
+        params: &DoubleIntegratorParams,
+        max_neighbours: usize,
+        max_obstacles: usize,
+        backend: Backend,
+    ) -> Result<Self, MpcError> {
         let spec = match kind {
             MpcKind::Tracking => params.tracking_spec(max_neighbours, max_obstacles)?,
             MpcKind::Shielding => params.shielding_spec(max_neighbours, max_obstacles)?,
@@ -58,7 +73,7 @@ impl MpcController {
         Ok(Self {
             kind,
             params: *params,
-            mpc: ClarabelMpc::new(spec)?,
+            mpc: Mpc::new(spec, backend)?,
             capacity: [max_neighbours, max_obstacles],
             keep_outs: Vec::new(),
             planned: Vec::new(),
@@ -83,16 +98,23 @@ impl MpcController {
             v_max: scene.limits.max_speed,
             ..self.params
         };
-        *self =
-            Self::new(self.kind, &params, self.capacity[0], self.capacity[1]).map(|mut c| {
-                c.stats = self.stats;
-                c
-            })?;
+        let backend = self.mpc.backend();
+        *self = Self::with_backend(
+            self.kind,
+            &params,
+            self.capacity[0],
+            self.capacity[1],
+            backend,
+        )
+        .map(|mut c| {
+            c.stats = self.stats;
+            c
+        })?;
         Ok(())
     }
 
     /// The underlying solver (its spec and detailed statistics).
-    pub fn solver(&self) -> &ClarabelMpc {
+    pub fn solver(&self) -> &Mpc {
         &self.mpc
     }
 
@@ -223,6 +245,9 @@ pub struct MpcControllerConfig {
     /// Room for this many obstacles.
     #[serde(default = "three")]
     pub max_obstacles: usize,
+    /// Which solver (`auto`, `fast` or `clarabel`).
+    #[serde(default)]
+    pub backend: Backend,
 }
 
 fn one() -> usize {
@@ -244,11 +269,17 @@ impl ControllerConfig for MpcControllerConfig {
             v_max: limits.max_speed,
             ..self.params
         };
-        MpcController::new(self.kind, &params, self.max_neighbours, self.max_obstacles)
-            .map(|c| Box::new(c) as Box<dyn LowLevelController + Send>)
-            .map_err(|e| CoreError::Config {
-                plugin: "controller",
-                reason: e.to_string(),
-            })
+        MpcController::with_backend(
+            self.kind,
+            &params,
+            self.max_neighbours,
+            self.max_obstacles,
+            self.backend,
+        )
+        .map(|c| Box::new(c) as Box<dyn LowLevelController + Send>)
+        .map_err(|e| CoreError::Config {
+            plugin: "controller",
+            reason: e.to_string(),
+        })
     }
 }

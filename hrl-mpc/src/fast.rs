@@ -717,12 +717,12 @@ impl FastMpc {
             states,
             objective,
             max_slack,
-            linearisations: 1,
+            linearisations: 0,
             solver_iterations: iterations,
             retries: 0,
             tightenings: 0,
             horizon: n,
-            converged_by: status.has_plan().then_some(Convergence::StepBelowTolerance),
+            converged_by: status.has_plan().then_some(Convergence::Kkt),
         })
     }
 
@@ -785,7 +785,7 @@ impl FastMpc {
             loop {
                 let comp_mu = (0..m).fold(0.0_f64, |a, i| a.max((w.s[i] * w.lambda[i] - mu).abs()));
                 if dual_err.max(comp_mu) <= 10.0 * mu && mu > tol / 10.0 {
-                    mu = (0.2 * mu).min(mu.powf(1.5)).max(tol / 10.0);
+                    mu = (0.1 * mu).min(mu.powf(1.5)).max(tol / 10.0);
                 } else {
                     break;
                 }

@@ -167,6 +167,8 @@ pub enum Convergence {
     ObjectiveStalled,
     /// No keep-out was active and all held: the plan is optimal for every later linearisation.
     KeepOutsInactive,
+    /// The fast path's first-order optimality conditions hold to its tolerance.
+    Kkt,
 }
 
 /// The status of a solve. Only [`Solved`](Self::Solved) and [`NotConverged`](Self::NotConverged)
@@ -211,7 +213,8 @@ pub struct MpcSolution {
     pub objective: f64,
     /// The largest keep-out slack `ξ = margin² − dist²` over the plan (0 when all are met).
     pub max_slack: f64,
-    /// Number of convex subproblems solved (linearisations).
+    /// Number of convex subproblems solved (SCP linearisations; 0 for the fast path, which solves
+    /// the non-convex problem directly).
     pub linearisations: u32,
     /// Total interior-point iterations.
     pub solver_iterations: u32,

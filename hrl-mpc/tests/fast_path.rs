@@ -215,7 +215,7 @@ fn power_one_penalties_are_not_for_the_fast_path_and_auto_uses_clarabel() {
         &keep_outs,
     );
     assert!(s.status.has_plan());
-    let (fast, clarabel, _) = auto.stats();
+    let (fast, clarabel, _) = auto.backend_stats();
     assert!(fast.is_none());
     assert_eq!(clarabel.map(|c| c.solves), Some(1));
 }
@@ -235,7 +235,7 @@ fn infeasible_start_is_handed_to_clarabel_and_falls_back() {
     );
     assert!(!s.status.has_plan());
     assert_eq!(s.input(0), &[-0.75, 0.0]);
-    let (fast, clarabel, handed_over) = auto.stats();
+    let (fast, clarabel, handed_over) = auto.backend_stats();
     assert_eq!(fast.map(|f| f.fallbacks), Some(1));
     assert_eq!(clarabel.map(|c| c.fallbacks), Some(1));
     assert_eq!(handed_over, 1);
