@@ -4,7 +4,7 @@
 //! and prints every step.
 
 use hrl_mpc::{
-    Backend, DoubleIntegratorParams, Mpc, KeepOut, KeepOutGeometry, MpcError, MpcInput,
+    Backend, DoubleIntegratorParams, KeepOut, KeepOutGeometry, Mpc, MpcError, MpcInput,
     OBSTACLE_CLASS, SEPARATION_CLASS, WarmStart,
 };
 
