@@ -546,7 +546,7 @@ impl ClarabelMpc {
         self.stats
     }
 
-    /// Forgets the previous plan (the next [`WarmStart::ShiftPrevious`] is cold).
+    /// Forgets the previous plan (the next [`WarmStart::ShiftPrevious`](crate::WarmStart::ShiftPrevious) is cold).
     pub fn reset(&mut self) {
         self.previous_inputs = None;
     }

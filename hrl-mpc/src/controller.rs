@@ -81,14 +81,17 @@ impl MpcController {
         })
     }
 
-    /// Rebuilds the solver if the scene's time step or limits differ from the ones it was built
-    /// for (the plan must use the scene's model).
+    /// Rebuilds the solver if the scene's time step, limits or world radius differ from the ones
+    /// it was built for (the plan must use the scene's model). The world disk is taken as centred
+    /// at the origin, as in the paper.
     fn adapt_to(&mut self, scene: &Scene) -> Result<(), MpcError> {
         let p = &self.params;
         let same = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(1.0);
+        let r_world = scene.world.map_or(p.r_world, |w| w.radius);
         if same(p.dt, scene.dt)
             && same(p.u_max, scene.limits.max_acceleration)
             && same(p.v_max, scene.limits.max_speed)
+            && same(p.r_world, r_world)
         {
             return Ok(());
         }
@@ -96,6 +99,7 @@ impl MpcController {
             dt: scene.dt,
             u_max: scene.limits.max_acceleration,
             v_max: scene.limits.max_speed,
+            r_world,
             ..self.params
         };
         let backend = self.mpc.backend();
@@ -281,5 +285,41 @@ impl ControllerConfig for MpcControllerConfig {
             plugin: "controller",
             reason: e.to_string(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hrl_core::{AgentState, WorldDisk};
+
+    #[test]
+    fn controller_plans_within_the_scene_world() {
+        let params = DoubleIntegratorParams::predator();
+        let mut controller = MpcController::new(MpcKind::Tracking, &params, 0, 0).unwrap();
+        let mut scene = Scene::new(
+            0,
+            AgentState::new(Vec2::new(4.0, 0.0), Vec2::new(1.0, 0.0)),
+            ControlLimits {
+                max_acceleration: params.u_max,
+                max_speed: params.v_max,
+            },
+            params.dt,
+        );
+        scene.world = Some(WorldDisk {
+            center: Vec2::zeros(),
+            radius: 5.0,
+        });
+        let out = controller.control(&scene, &Command::Target(Vec2::new(12.0, 0.0)));
+        assert!(!out.fell_back);
+        let planned = controller.planned_positions();
+        assert_eq!(planned.len(), params.horizon + 1);
+        for p in &planned[1..] {
+            assert!(p.norm() <= 5.0 + 1e-6, "planned {p} outside the 5 m world");
+        }
+        assert!(
+            planned.iter().any(|p| p.norm() > 4.9),
+            "the plan should press on the wall"
+        );
     }
 }
