@@ -8,10 +8,15 @@
 //! previous plan. A failed solve is a status ([`MpcStatus::Fallback`]) with a safe braking
 //! plan, never a panic or a NaN.
 //!
+//! A second backend, [`FastMpc`], solves small specs (keep-out powers ≥ 2) directly with a
+//! condensed interior-point method, 15–25× faster; [`Mpc`] with [`Backend::Auto`] uses it and
+//! hands whatever it cannot finish to clarabel, so every plan stays as valid as clarabel's.
+//!
 //! [`DoubleIntegratorParams`] holds the paper's parameters (N = 5, Q = 100 I, R = 0.1 I,
 //! R0 = 100 I, R_S = I, d_safe = 3.5 m, r_obs = 2.5 m, r_world = 20 m, predator and prey bounds,
 //! and our documented defaults W = 1000, ε = 1, q = 4). [`MpcController`] plugs the MPCs into
-//! `hrl-core` as a [`LowLevelController`](hrl_core::LowLevelController).
+//! `hrl-core` as a [`LowLevelController`](hrl_core::LowLevelController) (on `Backend::Auto`).
+//! The problem, the conventions the paper leaves open and measured figures are in `docs/mpc.md`.
 //!
 //! ```
 //! use hrl_mpc::{ClarabelMpc, DoubleIntegratorParams, KeepOut, KeepOutGeometry, MpcInput,
