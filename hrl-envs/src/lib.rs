@@ -1,33 +1,58 @@
-//! Environments for `hrl`: the benchmark domains that ship with the framework.
+//! # hrl-envs
 //!
-//! **Status: shell crate.** Nothing is implemented here yet; this page describes what will live
-//! in it so that the workspace layout is settled before the code lands.
+//! Environments for **hrl**. The reference domain is the predator–prey benchmark of the paper
+//! *Hierarchical Reinforcement Learning with Low-Level MPC for Multi-Agent Control*: a circular
+//! world of radius 20 m, 2 learned predators and 3 heuristic prey with double-integrator dynamics
+//! (Δt = 1 s), capture within 2 m, a shared reward of −0.1 per step, T = 400, and three layouts
+//! (1: no obstacles; 2: three obstacles; 3: as 2, and a predator–predator or predator–obstacle
+//! collision ends the episode with the maximal negative reward).
 //!
-//! # The predator–prey benchmark
+//! [`predator_prey::PredatorPrey`] implements `hrl_core::Environment`; [`predator_prey::SchemeEnv`]
+//! composes it into the paper's three action schemes (ROI-guided with a tracking MPC,
+//! end-to-end, shielding MPC), each a `hrl_core::MultiAgentEnv`. [`predator_prey::evaluate`] runs
+//! many episodes in parallel and reports the paper's metrics.
 //!
-//! The domain of the paper *Hierarchical Reinforcement Learning with Low-Level MPC for
-//! Multi-Agent Control*, implemented against the `Environment` trait of `hrl-core`:
+//! ```
+//! use hrl_core::MultiAgentEnv;
+//! use hrl_envs::predator_prey::{Layout, PredatorPreyConfig, Scheme, SchemeEnv, ScriptedPincer};
+//! use hrl_core::Policy;
+//! use rand::SeedableRng;
 //!
-//! - a circular world of radius 20 m with double-integrator agents and a time step of 1 s;
-//! - **2 learned predators** that must catch **3 heuristic prey** (a prey is caught when a
-//!   predator comes within 2 m; the episode ends when all prey are caught, or after T = 400
-//!   steps), with a shared reward of −0.1 per step;
-//! - heuristic prey that head for the point of a polar grid that maximises their minimal distance
-//!   to the predators, and flee reactively from the nearest predator when that path is unsafe;
-//! - **layouts 1–3**: 1 has no obstacles; 2 adds three circular obstacles; 3 is layout 2 where
-//!   any predator–predator or predator–obstacle collision ends the episode with the maximal
-//!   negative reward;
-//! - fixed-length, normalised polar observations per predator and a global state for the
-//!   centralised critic;
-//! - three **action schemes** on the same environment:
-//!   - *ROI-guided*: the policy picks a prey index and a point (r′, θ′) ∈ \[0, 1\]² inside a region
-//!     of interest around that prey, and a tracking MPC (`hrl-mpc`) drives the predator there;
-//!   - *end-to-end*: the policy outputs accelerations directly;
-//!   - *shielding*: the policy's accelerations are filtered by a shielding MPC that enforces the
-//!     safety constraints.
-//!
-//! Geometry (distances, contacts, the prey's path checks) will go through `parry2d`. Values the
-//! paper leaves open (body radii, obstacle radius, spawn separations, the prey's grid) will be
-//! configuration fields, documented in `docs/`.
-//!
-//! This crate will not depend on libtorch: environments only need `hrl-core` and `hrl-mpc`.
+//! let config = PredatorPreyConfig::layout(Layout::One);
+//! let mut env = SchemeEnv::new(Scheme::Roi, config.clone(), Default::default())?;
+//! env.reset(7);
+//! let mut policy = ScriptedPincer::new(&config);
+//! let spec = env.action_spec();
+//! let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+//! let mut obs = vec![0.0; env.observation_len()];
+//! let mut actions = Vec::new();
+//! for _ in 0..5 {
+//!     actions.clear();
+//!     for i in 0..env.n_agents() {
+//!         env.observe(i, &mut obs);
+//!         actions.push(policy.act(&obs, &spec, &mut rng));
+//!     }
+//!     let outcome = env.step(&actions)?;
+//!     assert_eq!(outcome.rewards, vec![-0.1, -0.1]);
+//! }
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use thiserror::Error;
+
+pub mod predator_prey;
+
+/// The one error type of `hrl-envs`.
+#[derive(Debug, Error, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum EnvError {
+    /// A configuration field is invalid (named, with what was expected).
+    #[error("invalid predator–prey configuration: {0}")]
+    InvalidConfig(String),
+    /// An error of the MPC layer.
+    #[error(transparent)]
+    Mpc(#[from] hrl_mpc::MpcError),
+    /// An error of `hrl-core` (e.g. an action that does not fit the action spec).
+    #[error(transparent)]
+    Core(#[from] hrl_core::CoreError),
+}

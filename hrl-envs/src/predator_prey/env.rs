@@ -1,0 +1,573 @@
+//! The predator–prey environment itself.
+
+use hrl_core::{
+    AgentState, CollisionWith, Command, ControlLimits, Environment, Event, Neighbour, Obstacle,
+    Scene, StepOutcome, Vec2, WorldDisk, clamp_norm,
+};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::config::PredatorPreyConfig;
+use super::prey::{PreyDecision, prey_action};
+use super::record::{EpisodeRecord, Frame, ObstacleRecord, PredatorFrame, PreyFrame};
+use crate::EnvError;
+
+/// The paper's benchmark: learned predators chase heuristic prey in a circular world.
+#[derive(Debug, Clone)]
+pub struct PredatorPrey {
+    config: PredatorPreyConfig,
+    predators: Vec<AgentState>,
+    prey: Vec<AgentState>,
+    caught: Vec<bool>,
+    obstacles: Vec<Vec2>,
+    obstacle_shapes: Vec<Obstacle>,
+    last_commands: Vec<Option<Command>>,
+    prey_decisions: Vec<Option<PreyDecision>>,
+    collided: Vec<bool>,
+    t: usize,
+    over: bool,
+}
+
+fn random_in_disk(rng: &mut ChaCha8Rng, radius: f64) -> Vec2 {
+    let r = radius * rng.random::<f64>().sqrt();
+    let a = std::f64::consts::TAU * rng.random::<f64>();
+    Vec2::new(r * a.cos(), r * a.sin())
+}
+
+/// `(d / scale, cos θ, sin θ)` of a vector; `(0, 0, 0)` for the zero vector.
+fn polar(v: Vec2, scale: f64, out: &mut [f32]) {
+    let d = v.norm();
+    let (c, s) = if d > 1e-12 {
+        (v.x / d, v.y / d)
+    } else {
+        (0.0, 0.0)
+    };
+    out[0] = (d / scale) as f32;
+    out[1] = c as f32;
+    out[2] = s as f32;
+}
+
+impl PredatorPrey {
+    /// A new environment (call [`Environment::reset`] before stepping).
+    ///
+    /// # Errors
+    /// An invalid configuration.
+    pub fn new(config: PredatorPreyConfig) -> Result<Self, EnvError> {
+        config.validate()?;
+        let n_obs = config.obstacle_count();
+        let mut env = Self {
+            predators: vec![AgentState::default(); config.n_predators],
+            prey: vec![AgentState::default(); config.n_prey],
+            caught: vec![false; config.n_prey],
+            obstacles: vec![Vec2::zeros(); n_obs],
+            obstacle_shapes: Vec::with_capacity(n_obs),
+            last_commands: vec![None; config.n_predators],
+            prey_decisions: vec![None; config.n_prey],
+            collided: vec![false; config.n_predators],
+            t: 0,
+            over: true,
+            config,
+        };
+        env.reset(0);
+        Ok(env)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PredatorPreyConfig {
+        &self.config
+    }
+
+    /// The predators' states.
+    pub fn predators(&self) -> &[AgentState] {
+        &self.predators
+    }
+
+    /// The prey's states (caught prey stay where they were caught).
+    pub fn prey(&self) -> &[AgentState] {
+        &self.prey
+    }
+
+    /// Which prey are caught.
+    pub fn caught(&self) -> &[bool] {
+        &self.caught
+    }
+
+    /// The obstacles' centres.
+    pub fn obstacles(&self) -> &[Vec2] {
+        &self.obstacles
+    }
+
+    /// Steps taken in this episode.
+    pub fn steps(&self) -> usize {
+        self.t
+    }
+
+    /// What each prey decided at the last step (`None` before the first step or once caught).
+    pub fn prey_decisions(&self) -> &[Option<PreyDecision>] {
+        &self.prey_decisions
+    }
+
+    /// The last command given to each predator's controller.
+    pub fn last_commands(&self) -> &[Option<Command>] {
+        &self.last_commands
+    }
+
+    fn limits_predator(&self) -> ControlLimits {
+        ControlLimits {
+            max_acceleration: self.config.predator_max_acceleration,
+            max_speed: self.config.predator_max_speed,
+        }
+    }
+
+    /// Spawns everything at random with the configured separations (rejection sampling, with
+    /// a bounded number of tries per entity, after which the separation is relaxed by 10 %).
+    fn spawn(&mut self, rng: &mut ChaCha8Rng) {
+        let c = &self.config;
+        let mut obstacles: Vec<Vec2> = Vec::new();
+        for _ in 0..c.obstacle_count() {
+            let mut separation = c.obstacle_separation;
+            let mut tries = 0;
+            loop {
+                let o = random_in_disk(rng, c.obstacle_spawn_radius);
+                if obstacles.iter().all(|q| (q - o).norm() >= separation) {
+                    obstacles.push(o);
+                    break;
+                }
+                tries += 1;
+                if tries % 200 == 0 {
+                    separation *= 0.9;
+                }
+            }
+        }
+        let mut agents: Vec<Vec2> = Vec::new();
+        let n_pred = c.n_predators;
+        for i in 0..(c.n_predators + c.n_prey) {
+            let mut scale = 1.0;
+            let mut tries = 0;
+            loop {
+                let p = random_in_disk(rng, c.agent_spawn_radius);
+                let clear_of_obstacles = obstacles.iter().all(|o| {
+                    (p - o).norm() - c.obstacle_radius >= scale * c.agent_obstacle_clearance
+                });
+                let clear_of_agents = agents.iter().enumerate().all(|(j, q)| {
+                    let d = (p - q).norm();
+                    let is_pair_pred_prey = (i < n_pred) != (j < n_pred);
+                    let need = if is_pair_pred_prey {
+                        c.predator_prey_separation.max(c.agent_separation)
+                    } else {
+                        c.agent_separation
+                    };
+                    d >= scale * need
+                });
+                if clear_of_obstacles && clear_of_agents {
+                    agents.push(p);
+                    break;
+                }
+                tries += 1;
+                if tries % 200 == 0 {
+                    scale *= 0.9;
+                }
+            }
+        }
+        for (i, p) in agents.iter().enumerate() {
+            if i < n_pred {
+                self.predators[i] = AgentState::new(*p, Vec2::zeros());
+            } else {
+                self.prey[i - n_pred] = AgentState::new(*p, Vec2::zeros());
+            }
+        }
+        self.obstacle_shapes = obstacles
+            .iter()
+            .map(|o| Obstacle::disk(*o, c.obstacle_radius))
+            .collect();
+        self.obstacles = obstacles;
+    }
+
+    /// Moves one agent by the double integrator with its limits, keeps it inside the world and
+    /// out of obstacles (projecting the position and removing the velocity into the wall).
+    /// Returns whether it touched the wall.
+    fn integrate(
+        state: &mut AgentState,
+        u: Vec2,
+        limits: ControlLimits,
+        dt: f64,
+        world_radius: f64,
+        obstacles: &[Vec2],
+        obstacle_keep: f64,
+    ) -> bool {
+        let u = limits.clamp_acceleration(u);
+        let v_next = clamp_norm(state.velocity + u * dt, limits.max_speed);
+        let mut p = state.position + 0.5 * (state.velocity + v_next) * dt;
+        let mut v = v_next;
+        let mut wall = false;
+        if p.norm() > world_radius {
+            let n = p / p.norm();
+            p = n * world_radius;
+            let outward = v.dot(&n);
+            if outward > 0.0 {
+                v -= outward * n;
+            }
+            wall = true;
+        }
+        for o in obstacles {
+            let d = p - o;
+            let dist = d.norm();
+            if dist < obstacle_keep {
+                let n = if dist > 1e-12 {
+                    d / dist
+                } else {
+                    Vec2::new(1.0, 0.0)
+                };
+                p = o + n * obstacle_keep;
+                let inward = v.dot(&n);
+                if inward < 0.0 {
+                    v -= inward * n;
+                }
+            }
+        }
+        *state = AgentState::new(p, v);
+        wall
+    }
+
+    /// The state of the episode for a renderer; `rois` gives, per predator, the centre and
+    /// radius of the region its target was drawn from, if any.
+    pub fn frame(&self, rois: &[Option<([f64; 2], f64)>]) -> Frame {
+        Frame {
+            step: self.t,
+            predators: self
+                .predators
+                .iter()
+                .enumerate()
+                .map(|(i, s)| PredatorFrame {
+                    position: [s.position.x, s.position.y],
+                    target: match self.last_commands[i] {
+                        Some(Command::Target(t)) => Some([t.x, t.y]),
+                        _ => None,
+                    },
+                    roi: rois.get(i).copied().flatten(),
+                    collided: self.collided[i],
+                })
+                .collect(),
+            prey: self
+                .prey
+                .iter()
+                .zip(&self.caught)
+                .map(|(s, c)| PreyFrame {
+                    position: [s.position.x, s.position.y],
+                    caught: *c,
+                })
+                .collect(),
+        }
+    }
+
+    /// An empty record of this episode's static parts, to which frames are pushed.
+    pub fn record(&self, title: impl Into<String>) -> EpisodeRecord {
+        EpisodeRecord {
+            world_radius: self.config.world_radius,
+            body_radius: self.config.body_radius,
+            capture_radius: self.config.capture_radius,
+            obstacles: self
+                .obstacles
+                .iter()
+                .map(|o| ObstacleRecord {
+                    center: [o.x, o.y],
+                    radius: self.config.obstacle_radius,
+                })
+                .collect(),
+            frames: Vec::new(),
+            title: title.into(),
+        }
+    }
+}
+
+impl Environment for PredatorPrey {
+    fn n_agents(&self) -> usize {
+        self.config.n_predators
+    }
+
+    fn observation_len(&self) -> usize {
+        // own position, velocity and last command; per other predator its last command,
+        // relative position and velocity; per prey alive flag, relative position and speed;
+        // per obstacle its relative position.
+        9 + 9 * (self.config.n_predators - 1) + 5 * self.config.n_prey + 3 * self.obstacles.len()
+    }
+
+    fn global_state_len(&self) -> usize {
+        4 * self.config.n_predators + 5 * self.config.n_prey + 2 * self.obstacles.len() + 1
+    }
+
+    fn reset(&mut self, seed: u64) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        self.spawn(&mut rng);
+        self.caught.iter_mut().for_each(|c| *c = false);
+        self.last_commands.iter_mut().for_each(|c| *c = None);
+        self.prey_decisions.iter_mut().for_each(|d| *d = None);
+        self.collided.iter_mut().for_each(|c| *c = false);
+        self.t = 0;
+        self.over = false;
+    }
+
+    fn observe(&self, agent_idx: usize, out: &mut [f32]) {
+        let c = &self.config;
+        let (r, two_r) = (c.world_radius, 2.0 * c.world_radius);
+        let me = self.predators[agent_idx];
+        let command = |cmd: &Option<Command>, from: Vec2, out: &mut [f32]| match cmd {
+            Some(Command::Target(t)) => polar(t - from, two_r, out),
+            Some(Command::Acceleration(u)) => polar(*u, c.predator_max_acceleration, out),
+            None => out.fill(0.0),
+        };
+        polar(me.position, r, &mut out[0..3]);
+        polar(me.velocity, c.predator_max_speed, &mut out[3..6]);
+        command(&self.last_commands[agent_idx], me.position, &mut out[6..9]);
+        let mut at = 9;
+        for (j, other) in self.predators.iter().enumerate() {
+            if j == agent_idx {
+                continue;
+            }
+            command(&self.last_commands[j], other.position, &mut out[at..at + 3]);
+            polar(
+                other.position - me.position,
+                two_r,
+                &mut out[at + 3..at + 6],
+            );
+            polar(
+                other.velocity - me.velocity,
+                2.0 * c.predator_max_speed,
+                &mut out[at + 6..at + 9],
+            );
+            at += 9;
+        }
+        for (prey, caught) in self.prey.iter().zip(&self.caught) {
+            out[at] = if *caught { 0.0 } else { 1.0 };
+            polar(prey.position - me.position, two_r, &mut out[at + 1..at + 4]);
+            out[at + 4] = (prey.velocity.norm() / c.prey_max_speed) as f32;
+            at += 5;
+        }
+        for o in &self.obstacles {
+            polar(o - me.position, two_r, &mut out[at..at + 3]);
+            at += 3;
+        }
+    }
+
+    fn global_state(&self, out: &mut [f32]) {
+        let c = &self.config;
+        let r = c.world_radius;
+        let mut at = 0;
+        for p in &self.predators {
+            out[at] = (p.position.x / r) as f32;
+            out[at + 1] = (p.position.y / r) as f32;
+            out[at + 2] = (p.velocity.x / c.predator_max_speed) as f32;
+            out[at + 3] = (p.velocity.y / c.predator_max_speed) as f32;
+            at += 4;
+        }
+        for (p, caught) in self.prey.iter().zip(&self.caught) {
+            out[at] = if *caught { 0.0 } else { 1.0 };
+            out[at + 1] = (p.position.x / r) as f32;
+            out[at + 2] = (p.position.y / r) as f32;
+            out[at + 3] = (p.velocity.x / c.prey_max_speed) as f32;
+            out[at + 4] = (p.velocity.y / c.prey_max_speed) as f32;
+            at += 5;
+        }
+        for o in &self.obstacles {
+            out[at] = (o.x / r) as f32;
+            out[at + 1] = (o.y / r) as f32;
+            at += 2;
+        }
+        out[at] = (self.t as f64 / c.max_steps as f64) as f32;
+    }
+
+    fn scene(&self, agent_idx: usize, scene: &mut Scene) {
+        scene.agent_idx = agent_idx;
+        scene.agent = self.predators[agent_idx];
+        scene.limits = self.limits_predator();
+        scene.dt = self.config.dt;
+        scene.neighbours.clear();
+        scene.neighbours.extend(
+            self.predators
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != agent_idx)
+                .map(|(_, s)| Neighbour {
+                    state: *s,
+                    planned_positions: Vec::new(),
+                }),
+        );
+        scene.obstacles.clone_from(&self.obstacle_shapes);
+        scene.world = Some(WorldDisk {
+            center: Vec2::zeros(),
+            radius: self.config.world_radius,
+        });
+    }
+
+    fn references(&self, _agent_idx: usize, out: &mut Vec<Vec2>) {
+        out.clear();
+        out.extend(self.prey.iter().map(|p| p.position));
+    }
+
+    fn n_references(&self) -> usize {
+        self.config.n_prey
+    }
+
+    fn control_limits(&self, _agent_idx: usize) -> ControlLimits {
+        self.limits_predator()
+    }
+
+    fn step(&mut self, controls: &[Vec2], commands: &[Command]) -> StepOutcome {
+        let c = self.config.clone();
+        let n_pred = c.n_predators;
+        let mut events = Vec::new();
+        if self.over {
+            return StepOutcome {
+                rewards: vec![0.0; n_pred],
+                terminated: true,
+                truncated: false,
+                events,
+            };
+        }
+        // Prey decide on the state at the start of the step.
+        let before: Vec<AgentState> = self.predators.clone();
+        let prey_controls: Vec<Option<Vec2>> = self
+            .prey
+            .iter()
+            .zip(&self.caught)
+            .enumerate()
+            .map(|(k, (p, caught))| {
+                if *caught {
+                    self.prey_decisions[k] = None;
+                    None
+                } else {
+                    let (u, decision) = prey_action(&c, p, &before, &self.obstacles);
+                    self.prey_decisions[k] = Some(decision);
+                    Some(u)
+                }
+            })
+            .collect();
+        let keep = c.obstacle_radius + c.body_radius;
+        let predator_limits = self.limits_predator();
+        for i in 0..n_pred {
+            let u = controls.get(i).copied().unwrap_or_else(Vec2::zeros);
+            let u = if u.x.is_finite() && u.y.is_finite() {
+                u
+            } else {
+                Vec2::zeros()
+            };
+            // Predators are not pushed out of obstacles before the collision is counted.
+            let hit_wall = Self::integrate(
+                &mut self.predators[i],
+                u,
+                predator_limits,
+                c.dt,
+                c.world_radius,
+                &[],
+                keep,
+            );
+            if hit_wall {
+                events.push(Event::Collision {
+                    agent_idx: i,
+                    with: CollisionWith::Boundary,
+                });
+            }
+            self.last_commands[i] = commands.get(i).copied();
+        }
+        let prey_limits = ControlLimits {
+            max_acceleration: c.prey_max_acceleration,
+            max_speed: c.prey_max_speed,
+        };
+        for (k, u) in prey_controls.iter().enumerate() {
+            if let Some(u) = u {
+                Self::integrate(
+                    &mut self.prey[k],
+                    *u,
+                    prey_limits,
+                    c.dt,
+                    c.world_radius - c.body_radius,
+                    &self.obstacles,
+                    keep,
+                );
+            }
+        }
+        // Captures.
+        for k in 0..c.n_prey {
+            if self.caught[k] {
+                continue;
+            }
+            if let Some(i) = (0..n_pred).find(|&i| {
+                (self.predators[i].position - self.prey[k].position).norm() <= c.capture_radius
+            }) {
+                self.caught[k] = true;
+                self.prey[k].velocity = Vec2::zeros();
+                events.push(Event::Capture {
+                    agent_idx: i,
+                    target_idx: k,
+                });
+            }
+        }
+        // Predator collisions: with each other and with obstacles.
+        self.collided.iter_mut().for_each(|x| *x = false);
+        let mut serious = false;
+        for i in 0..n_pred {
+            for j in (i + 1)..n_pred {
+                if (self.predators[i].position - self.predators[j].position).norm()
+                    < 2.0 * c.body_radius
+                {
+                    events.push(Event::Collision {
+                        agent_idx: i,
+                        with: CollisionWith::Agent(j),
+                    });
+                    self.collided[i] = true;
+                    self.collided[j] = true;
+                    serious = true;
+                }
+            }
+            for (o_idx, o) in self.obstacles.iter().enumerate() {
+                if (self.predators[i].position - o).norm() < keep {
+                    events.push(Event::Collision {
+                        agent_idx: i,
+                        with: CollisionWith::Obstacle(o_idx),
+                    });
+                    self.collided[i] = true;
+                    serious = true;
+                }
+            }
+        }
+        // Out of the obstacles again (layouts 1 and 2 go on after a collision).
+        for p in &mut self.predators {
+            for o in &self.obstacles {
+                let d = p.position - o;
+                let dist = d.norm();
+                if dist < keep {
+                    let n = if dist > 1e-12 {
+                        d / dist
+                    } else {
+                        Vec2::new(1.0, 0.0)
+                    };
+                    p.position = o + n * keep;
+                    let inward = p.velocity.dot(&n);
+                    if inward < 0.0 {
+                        p.velocity -= inward * n;
+                    }
+                }
+            }
+        }
+        let t_before = self.t;
+        self.t += 1;
+        let all_caught = self.caught.iter().all(|x| *x);
+        let collision_ends = serious && c.layout == super::config::Layout::Three;
+        // A collision in layout 3 costs the rest of the episode: the return becomes the worst
+        // possible, step_reward · T.
+        let reward = if collision_ends {
+            c.step_reward * (c.max_steps - t_before) as f64
+        } else {
+            c.step_reward
+        };
+        let terminated = all_caught || collision_ends;
+        let truncated = !terminated && self.t >= c.max_steps;
+        self.over = terminated || truncated;
+        StepOutcome {
+            rewards: vec![reward; n_pred],
+            terminated,
+            truncated,
+            events,
+        }
+    }
+}

@@ -1,0 +1,173 @@
+//! Evaluation over many episodes, in parallel and deterministic per seed: the paper's metrics.
+
+use hrl_core::{CollisionWith, Event, HybridAction, MultiAgentEnv, Policy};
+use rand::SeedableRng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::schemes::SchemeEnv;
+use crate::EnvError;
+
+/// What one episode ended like.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeSummary {
+    /// Steps taken.
+    pub steps: usize,
+    /// Whether every prey was caught.
+    pub full_capture: bool,
+    /// Predator–predator and predator–obstacle collision events.
+    pub collisions: usize,
+    /// The episode's return (per predator; the reward is shared).
+    pub reward: f64,
+    /// `1 + reward / (|step reward| · T)`.
+    pub normalized_reward: f64,
+    /// Controller fallbacks during the episode.
+    pub controller_fallbacks: u64,
+}
+
+/// The paper's metrics over many episodes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EvalMetrics {
+    /// Number of episodes.
+    pub episodes: usize,
+    /// Fraction of episodes in which every prey was caught.
+    pub full_capture_rate: f64,
+    /// Mean episode length over the fully captured episodes (`null` when there are none).
+    pub avg_capture_time: Option<f64>,
+    /// Episodes with at least one collision, per 1,000 episodes.
+    pub collision_episodes_per_1000: f64,
+    /// Collision events per 1,000 episodes.
+    pub collision_events_per_1000: f64,
+    /// Mean episode return.
+    pub mean_reward: f64,
+    /// Mean normalised episode return.
+    pub mean_normalized_reward: f64,
+}
+
+impl EvalMetrics {
+    /// Aggregates episode summaries.
+    pub fn from_episodes(episodes: &[EpisodeSummary]) -> Self {
+        let n = episodes.len().max(1) as f64;
+        let captured: Vec<&EpisodeSummary> = episodes.iter().filter(|e| e.full_capture).collect();
+        Self {
+            episodes: episodes.len(),
+            full_capture_rate: captured.len() as f64 / n,
+            avg_capture_time: (!captured.is_empty()).then(|| {
+                captured.iter().map(|e| e.steps as f64).sum::<f64>() / captured.len() as f64
+            }),
+            collision_episodes_per_1000: 1000.0
+                * episodes.iter().filter(|e| e.collisions > 0).count() as f64
+                / n,
+            collision_events_per_1000: 1000.0
+                * episodes.iter().map(|e| e.collisions).sum::<usize>() as f64
+                / n,
+            mean_reward: episodes.iter().map(|e| e.reward).sum::<f64>() / n,
+            mean_normalized_reward: episodes.iter().map(|e| e.normalized_reward).sum::<f64>() / n,
+        }
+    }
+
+    /// The metrics as a Markdown table.
+    pub fn to_markdown(&self) -> String {
+        let capture_time = self
+            .avg_capture_time
+            .map_or_else(|| "–".to_string(), |t| format!("{t:.2}"));
+        format!(
+            "| metric | value |\n| --- | --- |\n| episodes | {} |\n| full capture rate [%] | {:.2} |\n| avg. capture time [steps] | {} |\n| episodes with a collision per 1,000 | {:.1} |\n| collision events per 1,000 episodes | {:.1} |\n| mean reward | {:.3} |\n| mean normalised reward | {:.3} |\n",
+            self.episodes,
+            100.0 * self.full_capture_rate,
+            capture_time,
+            self.collision_episodes_per_1000,
+            self.collision_events_per_1000,
+            self.mean_reward,
+            self.mean_normalized_reward
+        )
+    }
+}
+
+/// Runs one episode of `env` with `policy` from `seed` (the environment and the policy's random
+/// numbers both come from it), calling `on_step` after every step with the actions taken.
+///
+/// # Errors
+/// An action the environment rejects.
+pub fn run_episode<P: Policy>(
+    env: &mut SchemeEnv,
+    policy: &mut P,
+    seed: u64,
+    mut on_step: impl FnMut(&SchemeEnv, &[HybridAction]),
+) -> Result<EpisodeSummary, EnvError> {
+    env.reset(seed);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+    let spec = env.action_spec();
+    let n = env.n_agents();
+    let mut obs = vec![0.0_f32; env.observation_len() * n];
+    let mut actions = vec![HybridAction::default(); n];
+    let config = env.env().config().clone();
+    let fallbacks_before = env.controller_fallbacks();
+    let (mut reward, mut collisions, mut steps) = (0.0, 0, 0);
+    loop {
+        let len = env.observation_len();
+        for i in 0..n {
+            env.observe(i, &mut obs[i * len..(i + 1) * len]);
+        }
+        policy.act_batch(&obs, &spec, &mut rng, &mut actions);
+        let outcome = env.step(&actions)?;
+        steps += 1;
+        reward += outcome.rewards.first().copied().unwrap_or(0.0);
+        collisions += outcome
+            .events
+            .iter()
+            .filter(|e| {
+                matches!(
+                    e,
+                    Event::Collision {
+                        with: CollisionWith::Agent(_) | CollisionWith::Obstacle(_),
+                        ..
+                    }
+                )
+            })
+            .count();
+        on_step(env, &actions);
+        if outcome.done() {
+            break;
+        }
+    }
+    let full_capture = env.env().caught().iter().all(|c| *c);
+    let scale = config.step_reward.abs() * config.max_steps as f64;
+    Ok(EpisodeSummary {
+        steps,
+        full_capture,
+        collisions,
+        reward,
+        normalized_reward: if scale > 0.0 {
+            1.0 + reward / scale
+        } else {
+            1.0
+        },
+        controller_fallbacks: env.controller_fallbacks() - fallbacks_before,
+    })
+}
+
+/// Evaluates `episodes` episodes in parallel (all cores), episode `e` from seed `seed + e`;
+/// `make_env` and `make_policy` build one environment and policy per worker. The result does
+/// not depend on the number of threads.
+///
+/// # Errors
+/// The first episode that failed (an action the environment rejects).
+pub fn evaluate<P: Policy>(
+    make_env: impl Fn() -> Result<SchemeEnv, EnvError> + Sync,
+    make_policy: impl Fn() -> P + Sync,
+    episodes: usize,
+    seed: u64,
+) -> Result<(EvalMetrics, Vec<EpisodeSummary>), EnvError> {
+    let summaries: Vec<EpisodeSummary> = (0..episodes)
+        .into_par_iter()
+        .map_init(
+            || (make_env(), make_policy()),
+            |(env, policy), e| match env {
+                Ok(env) => run_episode(env, policy, seed.wrapping_add(e as u64), |_, _| {}),
+                Err(err) => Err(err.clone()),
+            },
+        )
+        .collect::<Result<_, _>>()?;
+    Ok((EvalMetrics::from_episodes(&summaries), summaries))
+}

@@ -1,0 +1,19 @@
+//! The paper's predator–prey benchmark (see the crate docs and `docs/predator_prey.md`).
+
+mod config;
+mod env;
+mod eval;
+mod prey;
+pub mod record;
+pub mod render;
+mod schemes;
+mod scripted;
+
+pub use config::{Layout, PredatorPreyConfig};
+pub use env::PredatorPrey;
+pub use eval::{EpisodeSummary, EvalMetrics, evaluate, run_episode};
+pub use prey::{PreyDecision, path_is_safe, prey_action};
+pub use schemes::{
+    EndToEndEnv, RandomRadiusDisk, RoiEnv, Scheme, SchemeEnv, SchemeSettings, ShieldingEnv,
+};
+pub use scripted::ScriptedPincer;

@@ -1,0 +1,282 @@
+//! The paper's three action schemes as compositions of the same environment.
+
+use hrl_core::{
+    AccelerationBox, ActionSpec, CoreError, Hierarchical, HybridAction, MultiAgentEnv, PassThrough,
+    RoiSpace, RoiTargets, Scene, StepOutcome, Vec2,
+};
+use hrl_mpc::{DoubleIntegratorParams, MpcController, MpcKind};
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use super::config::PredatorPreyConfig;
+use super::env::PredatorPrey;
+use super::record::Frame;
+use crate::EnvError;
+
+/// Which action scheme.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scheme {
+    /// Prey index + (r′, θ′) in a disk ROI around it, tracked by a per-predator MPC.
+    Roi,
+    /// Accelerations in `[−u_max, u_max]²` straight from the policy.
+    EndToEnd,
+    /// The policy's accelerations filtered by a per-predator shielding MPC.
+    Shielding,
+}
+
+impl Scheme {
+    /// A short name (`roi`, `e2e`, `shield`).
+    pub fn short_name(self) -> &'static str {
+        match self {
+            Scheme::Roi => "roi",
+            Scheme::EndToEnd => "e2e",
+            Scheme::Shielding => "shield",
+        }
+    }
+}
+
+/// The paper's disk ROI, with an optionally randomised radius: each episode draws its radius
+/// uniformly from `[min_radius, max_radius]` (from the episode's seed); equal bounds give the
+/// fixed radius of training (10 m), `[5, 15]` the paper's generalisation test.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomRadiusDisk {
+    /// Smallest radius \[m\].
+    pub min_radius: f64,
+    /// Largest radius \[m\].
+    pub max_radius: f64,
+    /// The radius of the current episode \[m\].
+    #[serde(skip, default)]
+    radius: f64,
+}
+
+impl RandomRadiusDisk {
+    /// A disk ROI whose radius is drawn from `[min_radius, max_radius]` each episode.
+    ///
+    /// # Errors
+    /// Bounds that are not finite, positive and ordered.
+    pub fn new(min_radius: f64, max_radius: f64) -> Result<Self, EnvError> {
+        if !(min_radius.is_finite()
+            && max_radius.is_finite()
+            && min_radius > 0.0
+            && min_radius <= max_radius)
+        {
+            return Err(EnvError::InvalidConfig(format!(
+                "ROI radius range [{min_radius}, {max_radius}], expected 0 < min ≤ max, finite"
+            )));
+        }
+        Ok(Self {
+            min_radius,
+            max_radius,
+            radius: 0.5 * (min_radius + max_radius),
+        })
+    }
+
+    /// The paper's training ROI: a fixed 10 m disk.
+    pub fn paper() -> Self {
+        Self {
+            min_radius: 10.0,
+            max_radius: 10.0,
+            radius: 10.0,
+        }
+    }
+
+    /// The radius in use this episode \[m\].
+    pub fn radius(&self) -> f64 {
+        self.radius
+    }
+}
+
+#[typetag::serde(name = "random_radius_disk")]
+impl RoiSpace for RandomRadiusDisk {
+    fn n_params(&self) -> usize {
+        2
+    }
+
+    fn target(&self, action: &HybridAction, references: &[Vec2], _scene: &Scene) -> Vec2 {
+        let theta = std::f64::consts::TAU * action.params[1];
+        references[action.index]
+            + action.params[0] * self.radius * Vec2::new(theta.cos(), theta.sin())
+    }
+
+    fn reset(&mut self, seed: u64) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x005e_ed0f_4015);
+        self.radius = if self.max_radius > self.min_radius {
+            rng.random_range(self.min_radius..=self.max_radius)
+        } else {
+            self.min_radius
+        };
+    }
+}
+
+/// Settings of the schemes' low-level layer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SchemeSettings {
+    /// The ROI of the ROI-guided scheme.
+    pub roi: RandomRadiusDisk,
+    /// MPC parameters (paper defaults; the dynamics, limits and world radius come from the
+    /// environment's configuration).
+    pub mpc: DoubleIntegratorParams,
+    /// Which MPC backend.
+    pub backend: hrl_mpc::Backend,
+}
+
+impl Default for SchemeSettings {
+    fn default() -> Self {
+        Self {
+            roi: RandomRadiusDisk::paper(),
+            mpc: DoubleIntegratorParams::predator(),
+            backend: hrl_mpc::Backend::Auto,
+        }
+    }
+}
+
+/// The ROI-guided scheme's environment type.
+pub type RoiEnv = Hierarchical<PredatorPrey, RoiTargets<RandomRadiusDisk>, MpcController>;
+/// The end-to-end scheme's environment type.
+pub type EndToEndEnv = Hierarchical<PredatorPrey, AccelerationBox, PassThrough>;
+/// The shielding scheme's environment type.
+pub type ShieldingEnv = Hierarchical<PredatorPrey, AccelerationBox, MpcController>;
+
+/// The predator–prey benchmark under one of the three schemes (a closed set: an enum).
+#[derive(Debug)]
+pub enum SchemeEnv {
+    /// ROI-guided.
+    Roi(RoiEnv),
+    /// End-to-end.
+    EndToEnd(EndToEndEnv),
+    /// Shielding MPC.
+    Shielding(ShieldingEnv),
+}
+
+macro_rules! dispatch {
+    ($self:expr, $env:ident => $body:expr) => {
+        match $self {
+            SchemeEnv::Roi($env) => $body,
+            SchemeEnv::EndToEnd($env) => $body,
+            SchemeEnv::Shielding($env) => $body,
+        }
+    };
+}
+
+impl SchemeEnv {
+    /// The environment under `scheme`.
+    ///
+    /// # Errors
+    /// An invalid configuration or MPC parameters.
+    pub fn new(
+        scheme: Scheme,
+        config: PredatorPreyConfig,
+        settings: SchemeSettings,
+    ) -> Result<Self, EnvError> {
+        let env = PredatorPrey::new(config)?;
+        let c = env.config().clone();
+        let params = DoubleIntegratorParams {
+            dt: c.dt,
+            u_max: c.predator_max_acceleration,
+            v_max: c.predator_max_speed,
+            r_world: c.world_radius,
+            ..settings.mpc
+        };
+        let (n_nb, n_obs) = (c.n_predators - 1, c.obstacle_count());
+        let make_mpc =
+            |kind| MpcController::with_backend(kind, &params, n_nb, n_obs, settings.backend);
+        // Build (and so validate) the controllers before composing.
+        let mut controllers = Vec::with_capacity(c.n_predators);
+        Ok(match scheme {
+            Scheme::Roi => {
+                for _ in 0..c.n_predators {
+                    controllers.push(make_mpc(MpcKind::Tracking)?);
+                }
+                let mut it = controllers.into_iter();
+                SchemeEnv::Roi(Hierarchical::new(env, RoiTargets(settings.roi), |_| {
+                    it.next().expect("one controller per predator")
+                }))
+            }
+            Scheme::EndToEnd => {
+                SchemeEnv::EndToEnd(Hierarchical::new(env, AccelerationBox, |_| {
+                    PassThrough::default()
+                }))
+            }
+            Scheme::Shielding => {
+                for _ in 0..c.n_predators {
+                    controllers.push(make_mpc(MpcKind::Shielding)?);
+                }
+                let mut it = controllers.into_iter();
+                SchemeEnv::Shielding(Hierarchical::new(env, AccelerationBox, |_| {
+                    it.next().expect("one controller per predator")
+                }))
+            }
+        })
+    }
+
+    /// The scheme.
+    pub fn scheme(&self) -> Scheme {
+        match self {
+            SchemeEnv::Roi(_) => Scheme::Roi,
+            SchemeEnv::EndToEnd(_) => Scheme::EndToEnd,
+            SchemeEnv::Shielding(_) => Scheme::Shielding,
+        }
+    }
+
+    /// The underlying environment.
+    pub fn env(&self) -> &PredatorPrey {
+        dispatch!(self, e => e.env())
+    }
+
+    /// The current frame for a renderer (with the ROI disks of the ROI-guided scheme, given the
+    /// last actions).
+    pub fn frame(&self, actions: &[HybridAction]) -> Frame {
+        match self {
+            SchemeEnv::Roi(e) => {
+                let radius = e.command_map().0.radius();
+                let env = e.env();
+                let rois: Vec<Option<([f64; 2], f64)>> = actions
+                    .iter()
+                    .map(|a| {
+                        env.prey()
+                            .get(a.index)
+                            .map(|p| ([p.position.x, p.position.y], radius))
+                    })
+                    .collect();
+                env.frame(&rois)
+            }
+            other => other.env().frame(&[]),
+        }
+    }
+
+    /// Controller fallbacks so far (all predators).
+    pub fn controller_fallbacks(&self) -> u64 {
+        use hrl_core::LowLevelController;
+        dispatch!(self, e => e.controllers().iter().map(|c| c.stats().fallbacks).sum())
+    }
+}
+
+impl MultiAgentEnv for SchemeEnv {
+    fn n_agents(&self) -> usize {
+        dispatch!(self, e => e.n_agents())
+    }
+    fn observation_len(&self) -> usize {
+        dispatch!(self, e => e.observation_len())
+    }
+    fn global_state_len(&self) -> usize {
+        dispatch!(self, e => e.global_state_len())
+    }
+    fn action_spec(&self) -> ActionSpec {
+        dispatch!(self, e => e.action_spec())
+    }
+    fn reset(&mut self, seed: u64) {
+        dispatch!(self, e => e.reset(seed))
+    }
+    fn observe(&self, agent_idx: usize, out: &mut [f32]) {
+        dispatch!(self, e => e.observe(agent_idx, out))
+    }
+    fn global_state(&self, out: &mut [f32]) {
+        dispatch!(self, e => e.global_state(out))
+    }
+    fn step(&mut self, actions: &[HybridAction]) -> Result<StepOutcome, CoreError> {
+        dispatch!(self, e => e.step(actions))
+    }
+}
