@@ -413,7 +413,8 @@ impl Environment for PredatorPrey {
     }
 
     fn step(&mut self, controls: &[Vec2], commands: &[Command]) -> StepOutcome {
-        let c = self.config.clone();
+        let predator_limits = self.limits_predator();
+        let c = &self.config;
         let n_pred = c.n_predators;
         let mut events = Vec::new();
         if self.over {
@@ -436,14 +437,13 @@ impl Environment for PredatorPrey {
                     self.prey_decisions[k] = None;
                     None
                 } else {
-                    let (u, decision) = prey_action(&c, p, &before, &self.obstacles);
+                    let (u, decision) = prey_action(c, p, &before, &self.obstacles);
                     self.prey_decisions[k] = Some(decision);
                     Some(u)
                 }
             })
             .collect();
         let keep = c.obstacle_radius + c.body_radius;
-        let predator_limits = self.limits_predator();
         for i in 0..n_pred {
             let u = controls.get(i).copied().unwrap_or_else(Vec2::zeros);
             let u = if u.x.is_finite() && u.y.is_finite() {
