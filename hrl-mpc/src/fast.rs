@@ -156,9 +156,9 @@ fn rank_one(m: &mut [f64], n: usize, alpha: f64, v: &[f64], range: (usize, usize
     for i in range.0..range.1 {
         let a = alpha * v[i];
         if a != 0.0 {
-            let row = &mut m[i * n..i * n + i + 1];
-            for j in range.0..=i {
-                row[j] += a * v[j];
+            let row = &mut m[i * n + range.0..=i * n + i];
+            for (x, vj) in row.iter_mut().zip(&v[range.0..=i]) {
+                *x += a * vj;
             }
         }
     }
@@ -167,8 +167,9 @@ fn rank_one(m: &mut [f64], n: usize, alpha: f64, v: &[f64], range: (usize, usize
 /// `m += alpha · other` on the lower triangle, rows and columns in `range`.
 fn add_scaled(m: &mut [f64], n: usize, alpha: f64, other: &[f64], range: (usize, usize)) {
     for i in range.0..range.1 {
-        for j in range.0..=i {
-            m[i * n + j] += alpha * other[i * n + j];
+        let span = i * n + range.0..=i * n + i;
+        for (x, o) in m[span.clone()].iter_mut().zip(&other[span]) {
+            *x += alpha * o;
         }
     }
 }
@@ -569,13 +570,14 @@ impl FastMpc {
                 }
                 // ∇f in U (Pᵀ ∇_p f), then the chain rule through ξ = m² − f.
                 let gf = &mut work.gf;
-                for j in 0..nv {
-                    gf[j] = ps[j] * gp[0] + ps[nv + j] * gp[1];
+                let (px_row, py_row) = ps.split_at(nv);
+                for ((g, a), b) in gf.iter_mut().zip(px_row).zip(py_row) {
+                    *g = a * gp[0] + b * gp[1];
                 }
                 let d1 = w * q * tq2 * t / eps; // dφ/dξ
                 let d2 = w * q * (q - 1.0) * tq2 / (eps * eps); // d²φ/dξ²
-                for j in 0..nv {
-                    work.grad[j] -= d1 * gf[j];
+                for (g, f) in work.grad.iter_mut().zip(gf.iter()) {
+                    *g -= d1 * f;
                 }
                 let range = (0, k * self.model.nu);
                 rank_one(&mut work.hess, nv, d2, gf, range);
@@ -627,9 +629,10 @@ impl FastMpc {
                         let row = &mut jac[i * nv..(i + 1) * nv];
                         row.fill(0.0);
                         for (l, rl) in r.iter().enumerate() {
-                            let gl = &g[l * nv..(l + 1) * nv];
-                            for j in cols.0..cols.1 {
-                                row[j] += gl[j] * rl / radius;
+                            let scale = rl / radius;
+                            let gl = &g[l * nv + cols.0..l * nv + cols.1];
+                            for (x, gj) in row[cols.0..cols.1].iter_mut().zip(gl) {
+                                *x += gj * scale;
                             }
                         }
                     }
@@ -770,10 +773,9 @@ impl FastMpc {
             for j in 0..nv {
                 w.rhs[j] = gamma * w.grad[j];
             }
-            for i in 0..m {
-                let row = &w.jac[i * nv..(i + 1) * nv];
-                for j in 0..nv {
-                    w.rhs[j] += w.lambda[i] * row[j];
+            for (row, l) in w.jac.chunks_exact(nv).zip(&w.lambda) {
+                for (x, r) in w.rhs.iter_mut().zip(row) {
+                    *x += l * r;
                 }
             }
             let dual_err = max_abs(&w.rhs);
@@ -798,8 +800,8 @@ impl FastMpc {
             for (i, con) in self.constraints.iter().enumerate() {
                 let row = &w.jac[i * nv..(i + 1) * nv];
                 let weight = mu / w.s[i];
-                for j in 0..nv {
-                    w.rhs[j] += weight * row[j];
+                for (x, r) in w.rhs.iter_mut().zip(row) {
+                    *x += weight * r;
                 }
                 let range = con.cols();
                 rank_one(&mut w.kkt, nv, w.lambda[i] / w.s[i], row, range);
