@@ -318,3 +318,28 @@ fn a_bad_configuration_or_action_is_a_clear_error() {
     assert!(err.to_string().contains("index 7"), "{err}");
     let _ = AgentState::default();
 }
+
+#[test]
+fn the_scripted_pincer_captures_everything_in_most_layout_one_episodes() {
+    let config = PredatorPreyConfig::layout(Layout::One);
+    let (metrics, _) = evaluate(
+        || SchemeEnv::new(Scheme::Roi, config.clone(), SchemeSettings::default()),
+        || ScriptedPincer::new(&config),
+        16,
+        0,
+    )
+    .unwrap();
+    // Measured over 1,000 episodes: see docs/predator_prey.md.
+    assert!(metrics.full_capture_rate > 0.75, "{metrics:?}");
+    let (random, _) = evaluate(
+        || SchemeEnv::new(Scheme::Roi, config.clone(), SchemeSettings::default()),
+        || RandomPolicy,
+        16,
+        0,
+    )
+    .unwrap();
+    assert!(
+        metrics.mean_normalized_reward > random.mean_normalized_reward + 0.2,
+        "{metrics:?} vs {random:?}"
+    );
+}

@@ -54,6 +54,16 @@ impl From<Layout> for u8 {
     }
 }
 
+/// Where the prey's candidate grid is centred.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PreyGridCenter {
+    /// Around the world's centre: candidates are places in the arena.
+    World,
+    /// Around the prey: candidates are nearby points to move to.
+    Prey,
+}
+
 /// Everything that defines a predator–prey environment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -104,7 +114,10 @@ pub struct PredatorPreyConfig {
     /// Not in the paper: least distance between a predator and a prey at spawn (so that no prey
     /// starts caught) \[m\].
     pub predator_prey_separation: f64,
-    /// Not in the paper: the prey's candidate grid, radii \[m\] around the prey.
+    /// Where the prey's polar grid of candidates is centred (the paper says only "a polar grid
+    /// of candidate positions").
+    pub prey_grid_center: PreyGridCenter,
+    /// Not in the paper: the prey's candidate grid, radii \[m\] around its centre.
     pub prey_grid_radii: Vec<f64>,
     /// Not in the paper: the prey's candidate grid, number of directions.
     pub prey_grid_directions: usize,
@@ -150,7 +163,8 @@ impl PredatorPreyConfig {
             agent_separation: 4.0,
             agent_obstacle_clearance: 2.0,
             predator_prey_separation: 6.0,
-            prey_grid_radii: vec![3.0, 6.0, 9.0],
+            prey_grid_center: PreyGridCenter::World,
+            prey_grid_radii: vec![4.0, 8.0, 12.0, 16.0],
             prey_grid_directions: 16,
             prey_predator_margin: 3.0,
             prey_clearance: 0.5,

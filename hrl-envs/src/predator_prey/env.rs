@@ -505,11 +505,19 @@ impl Environment for PredatorPrey {
         // Predator collisions: with each other and with obstacles.
         self.collided.iter_mut().for_each(|x| *x = false);
         let mut serious = false;
+        let body = parry2d_f64::shape::Ball::new(c.body_radius);
+        let pose = |p: Vec2| parry2d_f64::math::Pose::from_translation(hrl_core::to_parry(p));
         for i in 0..n_pred {
             for j in (i + 1)..n_pred {
-                if (self.predators[i].position - self.predators[j].position).norm()
-                    < 2.0 * c.body_radius
-                {
+                let gap = parry2d_f64::query::distance(
+                    &pose(self.predators[i].position),
+                    &body,
+                    &pose(self.predators[j].position),
+                    &body,
+                )
+                .map_or(f64::INFINITY, |d| d.distance);
+                // parry reports 0 for touching or overlapping bodies.
+                if gap <= 0.0 {
                     events.push(Event::Collision {
                         agent_idx: i,
                         with: CollisionWith::Agent(j),
@@ -519,8 +527,8 @@ impl Environment for PredatorPrey {
                     serious = true;
                 }
             }
-            for (o_idx, o) in self.obstacles.iter().enumerate() {
-                if (self.predators[i].position - o).norm() < keep {
+            for (o_idx, shape) in self.obstacle_shapes.iter().enumerate() {
+                if shape.distance_to(self.predators[i].position) < c.body_radius {
                     events.push(Event::Collision {
                         agent_idx: i,
                         with: CollisionWith::Obstacle(o_idx),

@@ -9,7 +9,7 @@ pub mod render;
 mod schemes;
 mod scripted;
 
-pub use config::{Layout, PredatorPreyConfig};
+pub use config::{Layout, PredatorPreyConfig, PreyGridCenter};
 pub use env::PredatorPrey;
 pub use eval::{EpisodeSummary, EvalMetrics, evaluate, run_episode};
 pub use prey::{PreyDecision, path_is_safe, prey_action};

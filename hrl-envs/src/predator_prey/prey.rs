@@ -8,7 +8,7 @@ use parry2d_f64::math::Pose;
 use parry2d_f64::query::PointQuery;
 use parry2d_f64::shape::Segment;
 
-use super::config::PredatorPreyConfig;
+use super::config::{PredatorPreyConfig, PreyGridCenter};
 
 /// What a prey decided this step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -41,7 +41,11 @@ pub fn prey_action(
     for &r in &config.prey_grid_radii {
         for j in 0..n_dir {
             let angle = std::f64::consts::TAU * j as f64 / n_dir as f64;
-            let c = p + r * Vec2::new(angle.cos(), angle.sin());
+            let centre = match config.prey_grid_center {
+                PreyGridCenter::Prey => p,
+                PreyGridCenter::World => Vec2::zeros(),
+            };
+            let c = centre + r * Vec2::new(angle.cos(), angle.sin());
             if c.norm() > wall || obstacles.iter().any(|o| (c - o).norm() < obstacle_keep) {
                 continue;
             }
@@ -118,9 +122,19 @@ mod tests {
         let PreyDecision::Candidate(target) = decision else {
             panic!("expected a candidate, got {decision:?}");
         };
-        // The best candidate is the farthest grid point from the predator: 9 m along +x.
-        assert!((target - Vec2::new(9.0, 0.0)).norm() < 1e-9, "{target}");
+        // The best candidate is the world's grid point farthest from the predator: 16 m along +x.
+        assert!((target - Vec2::new(16.0, 0.0)).norm() < 1e-9, "{target}");
         assert!(u.x > 0.0 && u.norm() <= 1.0 + 1e-12);
+        // Around the prey instead: 9 m along +x from a prey-centred grid of 3, 6, 9 m.
+        let local = PredatorPreyConfig {
+            prey_grid_center: PreyGridCenter::Prey,
+            prey_grid_radii: vec![3.0, 6.0, 9.0],
+            ..config()
+        };
+        let prey = AgentState::new(Vec2::new(2.0, 1.0), Vec2::zeros());
+        let predator = AgentState::new(Vec2::new(-6.0, 1.0), Vec2::zeros());
+        let (_, decision) = prey_action(&local, &prey, &[predator], &[]);
+        assert_eq!(decision, PreyDecision::Candidate(Vec2::new(11.0, 1.0)));
     }
 
     #[test]

@@ -280,3 +280,45 @@ impl MultiAgentEnv for SchemeEnv {
         dispatch!(self, e => e.step(actions))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hrl_core::{AgentState, ControlLimits};
+
+    fn scene() -> Scene {
+        Scene::new(
+            0,
+            AgentState::default(),
+            ControlLimits {
+                max_acceleration: 1.0,
+                max_speed: 1.0,
+            },
+            1.0,
+        )
+    }
+
+    #[test]
+    fn random_radius_disk_maps_like_the_paper_and_draws_per_episode() {
+        let refs = [Vec2::new(1.0, 2.0), Vec2::new(-4.0, 0.0)];
+        let fixed = RandomRadiusDisk::paper();
+        let t = fixed.target(&HybridAction::new(1, [0.5, 0.5]), &refs, &scene());
+        assert!((t - Vec2::new(-9.0, 0.0)).norm() < 1e-12, "{t}");
+        let mut random = RandomRadiusDisk::new(5.0, 15.0).unwrap();
+        let mut radii = Vec::new();
+        for seed in 0..50 {
+            random.reset(seed);
+            let r = random.radius();
+            assert!((5.0..=15.0).contains(&r));
+            let t = random.target(&HybridAction::new(0, [1.0, 0.0]), &refs, &scene());
+            assert!(((t - refs[0]).norm() - r).abs() < 1e-12);
+            radii.push(r);
+        }
+        let mut again = RandomRadiusDisk::new(5.0, 15.0).unwrap();
+        again.reset(7);
+        assert_eq!(again.radius(), radii[7], "same seed, same radius");
+        assert!(radii.iter().any(|r| *r < 8.0) && radii.iter().any(|r| *r > 12.0));
+        assert!(RandomRadiusDisk::new(0.0, 1.0).is_err());
+        assert!(RandomRadiusDisk::new(3.0, 2.0).is_err());
+    }
+}

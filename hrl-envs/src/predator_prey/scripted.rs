@@ -5,14 +5,13 @@ use rand::RngCore;
 
 use super::config::PredatorPreyConfig;
 
-/// The pincer against the wall: both predators pick the alive prey nearest to their midpoint
-/// and close in on it from its two flanks along the wall (the points of the world at the prey's
-/// distance from the centre, `flank_angle` to either side), so that the faster prey, pushed to
-/// the wall by its own evasion, has no way out; within `strike_distance` a predator goes
-/// straight for the prey. Sides are assigned consistently from both predators' positions (the
-/// one farther on a side keeps it). Targets are expressed as ROI actions (`r′`, `θ′`) around the
-/// chosen prey for an ROI of `roi_radius`, and everything is read from the observation, as a
-/// learned policy would.
+/// The pincer: both predators pick the alive prey nearest to their midpoint and close in on it
+/// from its inside (between it and the world's centre), each on its own flank — a point
+/// `strike_distance` from the prey, `flank_angle` to its side of the line prey → centre — and go
+/// straight for the prey once within `strike_distance`. Sides are assigned consistently from both
+/// predators' positions (the one farther out on a side keeps it). Targets are ROI actions
+/// (`r′`, `θ′`) around the chosen prey for an ROI of `roi_radius`, and everything is read from
+/// the observation, as a learned policy would.
 #[derive(Debug, Clone)]
 pub struct ScriptedPincer {
     n_predators: usize,
@@ -24,6 +23,8 @@ pub struct ScriptedPincer {
     pub flank_angle: f64,
     /// Below this distance to its prey a predator heads straight for it \[m\].
     pub strike_distance: f64,
+    /// When striking, a predator aims this far short of the prey, on its own side \[m\].
+    pub strike_offset: f64,
 }
 
 impl ScriptedPincer {
@@ -34,8 +35,9 @@ impl ScriptedPincer {
             n_prey: config.n_prey,
             world_radius: config.world_radius,
             roi_radius: 10.0,
-            flank_angle: 1.4,
-            strike_distance: 4.0,
+            flank_angle: 0.4,
+            strike_distance: 10.0,
+            strike_offset: 1.2,
         }
     }
 }
@@ -92,7 +94,15 @@ impl Policy for ScriptedPincer {
         };
         let side = if side == 0.0 { 1.0 } else { side };
         let target = if (prey - me).norm() < self.strike_distance {
-            prey
+            // Just short of the prey on my side (inside the capture radius): two predators
+            // striking from two sides do not run into each other.
+            let back = me - prey;
+            let d = back.norm();
+            if d > 1e-9 {
+                prey + back * (self.strike_offset.min(d) / d)
+            } else {
+                prey
+            }
         } else {
             // From the inside of the prey (between it and the centre), on my flank.
             let radial = if prey.norm() > 1e-9 {
