@@ -68,7 +68,7 @@ pub use environment::{Environment, MultiAgentEnv};
 pub use error::CoreError;
 pub use hierarchical::{AccelerationBox, CommandMap, Hierarchical, RoiTargets};
 pub use policy::{Policy, RandomPolicy};
-pub use roi::{DiskRoi, RoiSpace};
+pub use roi::{DiskRoi, RoiSpace, disk_point};
 pub use scene::{Neighbour, Obstacle, Scene, WorldDisk, from_parry, to_parry};
 pub use step::{CollisionWith, Event, StepOutcome};
 pub use types::{AgentState, Command, ControlLimits, Vec2, clamp_norm};

@@ -66,10 +66,15 @@ impl DiskRoi {
 
     /// The target for reference point `center` and parameters `r′, θ′ ∈ [0, 1]`.
     pub fn map(&self, center: Vec2, r_unit: f64, theta_unit: f64) -> Vec2 {
-        let r = r_unit * self.radius;
-        let theta = TAU * theta_unit;
-        center + r * Vec2::new(theta.cos(), theta.sin())
+        disk_point(center, self.radius, r_unit, theta_unit)
     }
+}
+
+/// The paper's ROI mapping: `center + r′·radius·[cos 2πθ′, sin 2πθ′]`, for ROI designs that
+/// choose their radius themselves (e.g. per episode).
+pub fn disk_point(center: Vec2, radius: f64, r_unit: f64, theta_unit: f64) -> Vec2 {
+    let theta = TAU * theta_unit;
+    center + r_unit * radius * Vec2::new(theta.cos(), theta.sin())
 }
 
 #[typetag::serde(name = "disk")]

@@ -95,9 +95,12 @@ impl RoiSpace for RandomRadiusDisk {
     }
 
     fn target(&self, action: &HybridAction, references: &[Vec2], _scene: &Scene) -> Vec2 {
-        let theta = std::f64::consts::TAU * action.params[1];
-        references[action.index]
-            + action.params[0] * self.radius * Vec2::new(theta.cos(), theta.sin())
+        hrl_core::disk_point(
+            references[action.index],
+            self.radius,
+            action.params[0],
+            action.params[1],
+        )
     }
 
     fn reset(&mut self, seed: u64) {
