@@ -209,24 +209,30 @@ impl PredatorPrey {
             }
             wall = true;
         }
+        *state = AgentState::new(p, v);
+        Self::push_out_of_obstacles(state, obstacles, obstacle_keep);
+        wall
+    }
+
+    /// Moves `state` out of every obstacle (centre closer than `keep`) onto its keep-out circle,
+    /// removing the velocity into the obstacle.
+    fn push_out_of_obstacles(state: &mut AgentState, obstacles: &[Vec2], keep: f64) {
         for o in obstacles {
-            let d = p - o;
+            let d = state.position - o;
             let dist = d.norm();
-            if dist < obstacle_keep {
+            if dist < keep {
                 let n = if dist > 1e-12 {
                     d / dist
                 } else {
                     Vec2::new(1.0, 0.0)
                 };
-                p = o + n * obstacle_keep;
-                let inward = v.dot(&n);
+                state.position = o + n * keep;
+                let inward = state.velocity.dot(&n);
                 if inward < 0.0 {
-                    v -= inward * n;
+                    state.velocity -= inward * n;
                 }
             }
         }
-        *state = AgentState::new(p, v);
-        wall
     }
 
     /// The state of the episode for a renderer; `rois` gives, per predator, the centre and
@@ -426,7 +432,7 @@ impl Environment for PredatorPrey {
             };
         }
         // Prey decide on the state at the start of the step.
-        let before: Vec<AgentState> = self.predators.clone();
+        // (The predators have not moved yet: the prey see the state at the start of the step.)
         let prey_controls: Vec<Option<Vec2>> = self
             .prey
             .iter()
@@ -437,7 +443,7 @@ impl Environment for PredatorPrey {
                     self.prey_decisions[k] = None;
                     None
                 } else {
-                    let (u, decision) = prey_action(c, p, &before, &self.obstacles);
+                    let (u, decision) = prey_action(c, p, &self.predators, &self.obstacles);
                     self.prey_decisions[k] = Some(decision);
                     Some(u)
                 }
@@ -540,22 +546,7 @@ impl Environment for PredatorPrey {
         }
         // Out of the obstacles again (layouts 1 and 2 go on after a collision).
         for p in &mut self.predators {
-            for o in &self.obstacles {
-                let d = p.position - o;
-                let dist = d.norm();
-                if dist < keep {
-                    let n = if dist > 1e-12 {
-                        d / dist
-                    } else {
-                        Vec2::new(1.0, 0.0)
-                    };
-                    p.position = o + n * keep;
-                    let inward = p.velocity.dot(&n);
-                    if inward < 0.0 {
-                        p.velocity -= inward * n;
-                    }
-                }
-            }
+            Self::push_out_of_obstacles(p, &self.obstacles, keep);
         }
         let t_before = self.t;
         self.t += 1;
