@@ -277,7 +277,8 @@ pub struct ScpSettings {
     pub solver_tolerance: f64,
     /// Largest number of interior-point iterations per subproblem.
     pub solver_max_iterations: u32,
-    /// Hard bounds are tightened by this much inside the solver, so that returned plans meet
+    /// State bounds are tightened by this much inside the solver (input bounds are met exactly
+    /// by projection instead), so that returned plans meet
     /// them despite solver round-off.
     pub hard_backoff: f64,
     /// Tolerance of the final check that a plan meets every hard constraint.
