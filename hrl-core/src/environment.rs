@@ -42,6 +42,26 @@ pub trait Environment {
     /// Actuation limits of agent `agent_idx`.
     fn control_limits(&self, agent_idx: usize) -> ControlLimits;
 
+    /// The worst and the best episode return one agent can get, `(worst, best)`, when the
+    /// environment knows them; learners report `(return − worst) / (best − worst)` as the
+    /// normalised reward. `None` (the default) when there are no such bounds.
+    fn return_bounds(&self) -> Option<(f64, f64)> {
+        None
+    }
+
+    /// Whether the current episode's task is complete (e.g. every prey caught), for a success
+    /// rate; `None` (the default) for environments without a notion of success.
+    fn task_completed(&self) -> Option<bool> {
+        None
+    }
+
+    /// Whether agent `agent_idx` is done for the rest of the episode (its samples are then
+    /// masked out of a learner's losses); `false` (the default) for environments whose agents
+    /// act until the episode ends.
+    fn agent_done(&self, _agent_idx: usize) -> bool {
+        false
+    }
+
     /// Advances the world by one step with one acceleration per learned agent. `commands`
     /// are the high-level commands that produced them, for observations that include them.
     fn step(&mut self, controls: &[Vec2], commands: &[Command]) -> StepOutcome;
@@ -63,6 +83,26 @@ pub trait MultiAgentEnv {
     fn observe(&self, agent_idx: usize, out: &mut [f32]);
     /// Writes the global state into `out`.
     fn global_state(&self, out: &mut [f32]);
+    /// The worst and the best episode return one agent can get, `(worst, best)`, when the
+    /// environment knows them; learners report `(return − worst) / (best − worst)` as the
+    /// normalised reward. `None` (the default) when there are no such bounds.
+    fn return_bounds(&self) -> Option<(f64, f64)> {
+        None
+    }
+
+    /// Whether the current episode's task is complete (e.g. every prey caught), for a success
+    /// rate; `None` (the default) for environments without a notion of success.
+    fn task_completed(&self) -> Option<bool> {
+        None
+    }
+
+    /// Whether agent `agent_idx` is done for the rest of the episode (its samples are then
+    /// masked out of a learner's losses); `false` (the default) for environments whose agents
+    /// act until the episode ends.
+    fn agent_done(&self, _agent_idx: usize) -> bool {
+        false
+    }
+
     /// Applies one action per agent and advances the world by one step.
     ///
     /// # Errors

@@ -42,6 +42,25 @@ impl<R: RoiSpace> CommandMap for RoiTargets<R> {
     }
 }
 
+/// An ROI design chosen at run time (e.g. named by an experiment file): the same mapping,
+/// through one dynamic call per agent and step.
+impl CommandMap for RoiTargets<Box<dyn RoiSpace>> {
+    fn action_spec(&self, n_references: usize) -> ActionSpec {
+        ActionSpec {
+            n_choices: Some(n_references),
+            n_params: self.0.n_params(),
+        }
+    }
+
+    fn command(&self, action: &HybridAction, references: &[Vec2], scene: &Scene) -> Command {
+        Command::Target(self.0.target(action, references, scene))
+    }
+
+    fn reset(&mut self, seed: u64) {
+        self.0.reset(seed);
+    }
+}
+
 /// End-to-end actions: two parameters in `[0, 1]` mapped to an acceleration in the box
 /// `[−u_max, u_max]²` (component-wise, as in the paper), `u_max` being the agent's limit.
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
@@ -152,6 +171,18 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> MultiAgentEnv for Hie
 
     fn global_state(&self, out: &mut [f32]) {
         self.env.global_state(out);
+    }
+
+    fn return_bounds(&self) -> Option<(f64, f64)> {
+        self.env.return_bounds()
+    }
+
+    fn task_completed(&self) -> Option<bool> {
+        self.env.task_completed()
+    }
+
+    fn agent_done(&self, agent_idx: usize) -> bool {
+        self.env.agent_done(agent_idx)
     }
 
     fn step(&mut self, actions: &[HybridAction]) -> Result<StepOutcome, CoreError> {

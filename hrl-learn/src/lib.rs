@@ -1,28 +1,64 @@
-//! Learning for `hrl`: multi-agent PPO (MAPPO) for the high-level policy.
+//! Learning for hrl: MAPPO (multi-agent PPO) on [tch] (libtorch).
 //!
-//! **Status: shell crate.** Nothing is implemented here yet; this page describes what will live
-//! in it so that the workspace layout is settled before the code lands.
+//! Centralised training, decentralised execution: a parameter-shared actor on each agent's
+//! local observation and a centralised critic on the global state (plus the agent's one-hot
+//! index). The learner steps any [`hrl_core::MultiAgentEnv`]: `n_envs` copies in parallel on
+//! all cores (rayon) with one batched forward pass per step, GAE(λ), the clipped surrogate,
+//! clipped (Huber) value loss on normalised targets, advantage normalisation, an entropy
+//! bonus, Adam with gradient clipping, epochs × minibatches, orthogonal initialisation.
+//! Episodes cut by the time limit bootstrap from the critic; terminated ones do not; agents
+//! that are done are masked out of the losses.
 //!
-//! # What will live here
+//! Action heads: a categorical index × independent Beta distributions for the continuous
+//! parameters in `[0, 1]` ([`ActionDist`]); without a discrete part, the Beta part alone.
 //!
-//! - **MAPPO on [`tch`](https://crates.io/crates/tch)**: centralised training, decentralised
-//!   execution — a parameter-shared actor on local observations and a centralised critic on the
-//!   global state; GAE, clipped surrogate, value clipping and normalisation, entropy bonus, Adam,
-//!   gradient clipping, minibatches and epochs; hybrid action heads (categorical reference index
-//!   × continuous parameters in \[0, 1\]) and continuous heads for the end-to-end and shielding
-//!   schemes; the paper's settings as a preset.
-//! - **Rollouts**: many environment copies stepped in parallel on all cores, with batched policy
-//!   inference; seeded and reproducible.
-//! - **Checkpoints**: weights, optimiser, normaliser, RNG state and counters, written atomically,
-//!   so that a killed run resumes where it stopped.
-//! - **Metrics**: training curves (CSV/JSONL), live progress, and the paper's evaluation metrics
-//!   (full capture rate, average capture time, collisions per 1,000 episodes, env steps to 80 %
-//!   of the final reward).
-//! - **Plots**: learning curves and comparisons as PNG/SVG.
+//! Runs are reproducible: every random stream (initialisation, episodes, sampling,
+//! minibatches) derives from the seed and the update counter, so a run resumed from a
+//! checkpoint continues exactly as if it had not stopped.
 //!
-//! # libtorch
+//! ```no_run
+//! use hrl_core::testing::Waypoints;
+//! use hrl_core::{AccelerationBox, Hierarchical, PassThrough};
+//! use hrl_learn::{Mappo, MappoConfig, Preset, Quiet};
 //!
-//! This will be the **only** crate of the workspace that needs libtorch (through `tch`). Users
-//! who only need MPC depend on `hrl-core` + `hrl-mpc` and never pull it in. Provisioning of
-//! libtorch for development and CI will be done by `cargo xtask` (see the `Toolchain` type in
-//! `xtask/src/toolchain.rs`), not by a build script here.
+//! # fn main() -> Result<(), hrl_learn::LearnError> {
+//! let config = MappoConfig { total_steps: 8_000, ..MappoConfig::preset(Preset::Fast) };
+//! let mut learner = Mappo::new(
+//!     config,
+//!     |_| Ok(Hierarchical::new(Waypoints::new(2), AccelerationBox, |_| PassThrough::default())),
+//!     serde_json::Value::Null,
+//! )?;
+//! learner.train(None, &mut Quiet)?;
+//! println!("{} updates", learner.counters().updates);
+//! # Ok(())
+//! # }
+//! ```
+//!
+//! libtorch: the workspace's `cargo xtask` commands install it into `target/libtorch` and set
+//! `LIBTORCH`; this crate's build script puts its library directory into the rpath of test
+//! binaries and hands it to dependents as `DEP_HRL_LEARN_LIBTORCH_LIB`.
+
+mod adam;
+pub mod checkpoint;
+mod config;
+pub mod curve;
+mod dist;
+mod error;
+mod gae;
+mod nets;
+mod policy;
+mod progress;
+mod trainer;
+mod value_norm;
+
+pub use adam::Adam;
+pub use checkpoint::{Checkpoint, PolicyMeta, TrainingState};
+pub use config::{Activation, DeviceChoice, MappoConfig, Preset};
+pub use curve::CurveRow;
+pub use dist::{ActionDist, RowParams, beta_mode};
+pub use error::LearnError;
+pub use gae::{StepEnd, gae};
+pub use policy::{PolicySnapshot, TrainedPolicy};
+pub use progress::ProgressObserver;
+pub use trainer::{Counters, Mappo, Quiet, RunDir, TrainObserver};
+pub use value_norm::ValueNorm;

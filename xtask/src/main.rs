@@ -17,9 +17,11 @@
 //! workspace root; the exit code of the first failing command is xtask's exit code.
 //!
 //! How cargo is invoked (binary, directory, environment) is decided in one place,
-//! [`toolchain::Toolchain`]; that is also where libtorch provisioning will go.
+//! [`toolchain::Toolchain`], which also provisions libtorch for `tch` ([`libtorch`]): on first
+//! use it installs PyTorch 2.13.0's libtorch from PyPI into `target/libtorch`.
 #![warn(missing_docs)]
 
+mod libtorch;
 mod toolchain;
 
 use std::ffi::OsString;
@@ -219,13 +221,15 @@ fn main() -> ExitCode {
             println!("{USAGE}");
             ExitCode::SUCCESS
         }
-        Ok(Invocation::Run { task, extra }) => match Toolchain::discover() {
-            Ok(toolchain) => run(&toolchain, task, &extra),
-            Err(error) => {
-                eprintln!("xtask: error: {error}");
-                ExitCode::FAILURE
+        Ok(Invocation::Run { task, extra }) => {
+            match Toolchain::discover().and_then(Toolchain::with_libtorch) {
+                Ok(toolchain) => run(&toolchain, task, &extra),
+                Err(error) => {
+                    eprintln!("xtask: error: {error}");
+                    ExitCode::FAILURE
+                }
             }
-        },
+        }
         Err(error) => {
             eprintln!("xtask: error: {error}\n\n{USAGE}");
             ExitCode::from(2)

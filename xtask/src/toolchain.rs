@@ -11,27 +11,21 @@ use std::process::Command;
 /// environment variable), the working directory (the workspace root) and any extra environment
 /// variables.
 ///
-/// # Where libtorch provisioning goes
+/// # libtorch
 ///
-/// No crate needs libtorch yet. When `hrl-learn` starts depending on `tch`, provisioning belongs
-/// in [`Toolchain::discover`] and nowhere else:
-///
-/// 1. unless the user already exported `LIBTORCH`, create (once, idempotently) a project-local
-///    Python virtual environment such as `target/libtorch-venv` with `python3 -m venv`, and
-///    `pip install torch==2.13.0` into it;
-/// 2. push `LIBTORCH` (the `torch` package directory inside that venv's `site-packages`) and the
-///    matching dynamic-library search path (`LD_LIBRARY_PATH` on Linux) onto the extra
-///    environment returned by [`Toolchain::env`], so that every cargo command a task runs
-///    (`test`, `clippy`, `run`, ...) sees the same libtorch.
-///
-/// Tasks then stay unchanged: they only ever call [`Toolchain::cargo`].
+/// [`Toolchain::with_libtorch`] provisions libtorch ([`crate::libtorch::provision`]: the user's
+/// `LIBTORCH`, or a project-local install under `target/libtorch`, made on first use) and puts
+/// `LIBTORCH` onto the environment of every cargo command, so that `test`, `clippy`, `run`, ...
+/// all build `tch` against the same libtorch. No `LD_LIBRARY_PATH` is set: binaries find
+/// libtorch through the rpath that `hrl-learn`'s build script (and its dependents') add.
 #[derive(Debug, Clone)]
 pub(crate) struct Toolchain {
     /// The cargo binary to run.
     cargo: OsString,
     /// The workspace root; every command runs from here.
     root: PathBuf,
-    /// Extra environment variables set on every cargo command (empty until libtorch lands).
+    /// Extra environment variables set on every cargo command (`LIBTORCH`, and
+    /// `HRL_TORCH_CUDA` when asked for).
     env: Vec<(OsString, OsString)>,
 }
 
@@ -58,6 +52,18 @@ impl Toolchain {
             root,
             env: Vec::new(),
         })
+    }
+
+    /// Provisions libtorch (installing it on first use) and sets `LIBTORCH` (and
+    /// `HRL_TORCH_CUDA` when asked for) on every later cargo command.
+    pub(crate) fn with_libtorch(mut self) -> Result<Self, String> {
+        let torch = crate::libtorch::provision(&self.root)?;
+        self.env
+            .push((OsString::from("LIBTORCH"), torch.into_os_string()));
+        if crate::libtorch::cuda_requested() {
+            self.env.push(("HRL_TORCH_CUDA".into(), "1".into()));
+        }
+        Ok(self)
     }
 
     /// The workspace root, where every command runs.

@@ -291,6 +291,16 @@ impl Environment for PredatorPrey {
         self.config.n_predators
     }
 
+    /// `(step_reward · T, 0)`: every step costs the step reward until every prey is caught, so
+    /// the normalised reward is the paper's `1 + R / (|step reward| · T)`.
+    fn return_bounds(&self) -> Option<(f64, f64)> {
+        Some((self.config.worst_return(), 0.0))
+    }
+
+    fn task_completed(&self) -> Option<bool> {
+        Some(self.caught().iter().all(|c| *c))
+    }
+
     fn observation_len(&self) -> usize {
         // own position, velocity and last command; per other predator its last command,
         // relative position and velocity; per prey alive flag, relative position and speed;

@@ -1,0 +1,260 @@
+//! Checkpoints: a directory with `checkpoint.json` (what the weights are for, counters,
+//! settings, the value normaliser) and one safetensors file of weights and optimiser moments,
+//! named after the update and referenced from the JSON with its length and CRC-32.
+//!
+//! Writing is atomic: the tensor file is written under a new name and renamed into place, then
+//! the JSON is replaced the same way, then older tensor files are removed. A crash at any point
+//! leaves the previous checkpoint readable. A policy-only checkpoint (for inference, e.g. the
+//! committed results) is the same format without the training state and optimiser tensors.
+
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use hrl_core::ActionSpec;
+use serde::{Deserialize, Serialize};
+use tch::{Tensor, nn};
+
+use crate::trainer::Counters;
+use crate::{Activation, LearnError, MappoConfig, ValueNorm};
+
+/// The format name written into every checkpoint.
+pub const FORMAT: &str = "hrl-learn checkpoint";
+/// The format version this crate writes and reads.
+pub const VERSION: u32 = 1;
+const JSON_NAME: &str = "checkpoint.json";
+
+/// What inference needs to know about an actor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyMeta {
+    /// Length of one agent's observation.
+    pub observation_len: usize,
+    /// The action the actor produces.
+    pub action_spec: ActionSpec,
+    /// Hidden layer widths.
+    pub hidden: Vec<usize>,
+    /// Hidden activation.
+    pub activation: Activation,
+}
+
+/// What a resumed run needs besides the tensors.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainingState {
+    /// The run's settings.
+    pub config: MappoConfig,
+    /// Agents per environment.
+    pub n_agents: usize,
+    /// Length of the global state.
+    pub global_state_len: usize,
+    /// Counters at the time of the checkpoint (every random stream derives from them and the
+    /// seed, so they are the generators' state).
+    pub counters: Counters,
+    /// The value normaliser's statistics.
+    pub value_norm: ValueNorm,
+}
+
+/// The contents of `checkpoint.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Checkpoint {
+    /// Always [`FORMAT`].
+    pub format: String,
+    /// Always [`VERSION`].
+    pub version: u32,
+    /// The tensor file, relative to the checkpoint directory.
+    pub tensors_file: String,
+    /// Its length in bytes.
+    pub tensors_len: u64,
+    /// Its CRC-32.
+    pub tensors_crc32: u32,
+    /// The actor.
+    pub policy: PolicyMeta,
+    /// Free-form metadata from whoever trained it (e.g. scheme, layout, environment settings).
+    pub meta: serde_json::Value,
+    /// The training state; `None` in a policy-only checkpoint.
+    pub training: Option<TrainingState>,
+}
+
+impl Checkpoint {
+    /// Reads `dir/checkpoint.json` and checks its format and version.
+    ///
+    /// # Errors
+    /// A missing directory or file, or a file that is not a checkpoint of this version.
+    pub fn load(dir: &Path) -> Result<Self, LearnError> {
+        let path = dir.join(JSON_NAME);
+        if !dir.is_dir() {
+            return Err(LearnError::checkpoint(
+                dir,
+                "no such directory (expected a checkpoint directory holding checkpoint.json)",
+            ));
+        }
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            LearnError::checkpoint(
+                &path,
+                format!("cannot be read ({e}); is this a checkpoint directory?"),
+            )
+        })?;
+        let value: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| LearnError::checkpoint(&path, format!("is not valid JSON: {e}")))?;
+        if value.get("format").and_then(|f| f.as_str()) != Some(FORMAT) {
+            return Err(LearnError::checkpoint(
+                &path,
+                format!("is not an hrl-learn checkpoint (expected \"format\": \"{FORMAT}\")"),
+            ));
+        }
+        let ckpt: Checkpoint = serde_path_to_error::deserialize(value).map_err(|e| {
+            LearnError::checkpoint(&path, format!("field `{}`: {}", e.path(), e.inner()))
+        })?;
+        if ckpt.version != VERSION {
+            return Err(LearnError::checkpoint(
+                &path,
+                format!(
+                    "has version {}, this build reads version {VERSION}",
+                    ckpt.version
+                ),
+            ));
+        }
+        Ok(ckpt)
+    }
+
+    /// Reads and verifies the tensor file.
+    ///
+    /// # Errors
+    /// A missing file, or one whose length or CRC-32 differs from the JSON's (corruption).
+    pub fn tensors(&self, dir: &Path) -> Result<HashMap<String, Tensor>, LearnError> {
+        if self.tensors_file.contains('/') || self.tensors_file.contains("..") {
+            return Err(LearnError::checkpoint(
+                dir,
+                format!(
+                    "tensors_file `{}` is not a plain file name",
+                    self.tensors_file
+                ),
+            ));
+        }
+        let path = dir.join(&self.tensors_file);
+        let bytes = std::fs::read(&path)
+            .map_err(|e| LearnError::checkpoint(&path, format!("cannot be read: {e}")))?;
+        if bytes.len() as u64 != self.tensors_len || crc32fast::hash(&bytes) != self.tensors_crc32 {
+            return Err(LearnError::checkpoint(
+                &path,
+                "is corrupt: its length or CRC-32 differs from the one in checkpoint.json",
+            ));
+        }
+        let tensors = Tensor::read_safetensors(&path).map_err(|e| {
+            LearnError::checkpoint(&path, format!("is not a safetensors file: {e}"))
+        })?;
+        Ok(tensors.into_iter().collect())
+    }
+}
+
+/// The variables of `vs` as `prefix.NAME` tensors on the CPU.
+pub(crate) fn var_tensors(vs: &nn::VarStore, prefix: &str) -> Vec<(String, Tensor)> {
+    let mut vars: Vec<(String, Tensor)> = vs
+        .variables()
+        .into_iter()
+        .map(|(name, t)| (format!("{prefix}.{name}"), t.to_device(tch::Device::Cpu)))
+        .collect();
+    vars.sort_by(|a, b| a.0.cmp(&b.0));
+    vars
+}
+
+/// Copies `prefix.NAME` tensors into the variables of `vs`.
+pub(crate) fn load_vars(
+    vs: &mut nn::VarStore,
+    prefix: &str,
+    tensors: &HashMap<String, Tensor>,
+) -> Result<(), String> {
+    for (name, mut var) in vs.variables() {
+        let key = format!("{prefix}.{name}");
+        let src = tensors
+            .get(&key)
+            .ok_or_else(|| format!("missing tensor `{key}`"))?;
+        if src.size() != var.size() {
+            return Err(format!(
+                "tensor `{key}` has shape {:?}, expected {:?} (another network size?)",
+                src.size(),
+                var.size()
+            ));
+        }
+        tch::no_grad(|| var.f_copy_(src)).map_err(|e| format!("tensor `{key}`: {e}"))?;
+    }
+    Ok(())
+}
+
+/// Writes `bytes` to `path` atomically (a temporary file in the same directory, synced, then
+/// renamed over `path`).
+///
+/// # Errors
+/// The file cannot be written.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), LearnError> {
+    let tmp = tmp_path(path);
+    let mut file = std::fs::File::create(&tmp).map_err(|e| LearnError::io(&tmp, e))?;
+    file.write_all(bytes).map_err(|e| LearnError::io(&tmp, e))?;
+    file.sync_all().map_err(|e| LearnError::io(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| LearnError::io(path, e))
+}
+
+fn tmp_path(path: &Path) -> PathBuf {
+    let mut name = path
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(format!(".tmp{}", std::process::id()));
+    path.with_file_name(name)
+}
+
+/// Writes a checkpoint into `dir` (created if missing), atomically.
+pub(crate) fn save(
+    dir: &Path,
+    policy: &PolicyMeta,
+    training: Option<&TrainingState>,
+    meta: &serde_json::Value,
+    tensors: &[(String, Tensor)],
+    update: u64,
+) -> Result<(), LearnError> {
+    std::fs::create_dir_all(dir).map_err(|e| LearnError::io(dir, e))?;
+    let name = format!("tensors-{update:09}.safetensors");
+    let path = dir.join(&name);
+    let tmp = tmp_path(&path);
+    Tensor::write_safetensors(tensors, &tmp)?;
+    let bytes = std::fs::read(&tmp).map_err(|e| LearnError::io(&tmp, e))?;
+    std::fs::File::open(&tmp)
+        .and_then(|f| f.sync_all())
+        .map_err(|e| LearnError::io(&tmp, e))?;
+    std::fs::rename(&tmp, &path).map_err(|e| LearnError::io(&path, e))?;
+    let ckpt = Checkpoint {
+        format: FORMAT.into(),
+        version: VERSION,
+        tensors_file: name.clone(),
+        tensors_len: bytes.len() as u64,
+        tensors_crc32: crc32fast::hash(&bytes),
+        policy: policy.clone(),
+        meta: meta.clone(),
+        training: training.cloned(),
+    };
+    let json = serde_json::to_vec_pretty(&ckpt).map_err(|e| LearnError::io(dir, e.into()))?;
+    write_atomically(&dir.join(JSON_NAME), &json)?;
+    // Older tensor files are no longer referenced.
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for entry in entries.flatten() {
+            let file = entry.file_name();
+            let file = file.to_string_lossy();
+            if file.starts_with("tensors-") && file.ends_with(".safetensors") && file != name {
+                let _ = std::fs::remove_file(entry.path());
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Writes a policy-only checkpoint of the actor `prefix.*` tensors found in `tensors`.
+pub(crate) fn save_policy(
+    dir: &Path,
+    policy: &PolicyMeta,
+    meta: &serde_json::Value,
+    tensors: &[(String, Tensor)],
+) -> Result<(), LearnError> {
+    save(dir, policy, None, meta, tensors, 0)
+}

@@ -1,0 +1,352 @@
+//! MAPPO settings: every hyper-parameter is a field with a documented default, two presets
+//! (`paper`, `fast`), and validation before anything runs.
+
+use serde::{Deserialize, Serialize};
+
+use crate::LearnError;
+
+/// Where tensors live.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DeviceChoice {
+    /// CUDA when libtorch sees a GPU, the CPU otherwise.
+    #[default]
+    Auto,
+    /// The CPU (always works).
+    Cpu,
+    /// The first CUDA device (an error when there is none).
+    Cuda,
+}
+
+impl DeviceChoice {
+    /// The libtorch device.
+    ///
+    /// # Errors
+    /// [`DeviceChoice::Cuda`] on a machine where libtorch sees no GPU.
+    pub fn device(self) -> Result<tch::Device, LearnError> {
+        match self {
+            DeviceChoice::Cpu => Ok(tch::Device::Cpu),
+            DeviceChoice::Auto => Ok(tch::Device::cuda_if_available()),
+            DeviceChoice::Cuda if tch::Cuda::is_available() => Ok(tch::Device::Cuda(0)),
+            DeviceChoice::Cuda => Err(LearnError::InvalidConfig(
+                "device = cuda, but libtorch sees no CUDA device (is the CUDA build of libtorch \
+                 installed, and was the binary linked with HRL_TORCH_CUDA=1?); use cpu or auto"
+                    .into(),
+            )),
+        }
+    }
+}
+
+/// Hidden-layer activation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Activation {
+    /// `max(0, x)` (the official MAPPO's default).
+    #[default]
+    Relu,
+    /// `tanh(x)`.
+    Tanh,
+}
+
+/// A named set of defaults.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preset {
+    /// The paper's settings: lr 5e-4, γ 0.99, 80,000 env steps per update, MLPs
+    /// 512-512-256-256, 20 M env steps.
+    Paper,
+    /// Small nets and batches that learn visibly in minutes on two cores.
+    Fast,
+}
+
+impl std::str::FromStr for Preset {
+    type Err = LearnError;
+    fn from_str(s: &str) -> Result<Self, LearnError> {
+        match s {
+            "paper" => Ok(Preset::Paper),
+            "fast" => Ok(Preset::Fast),
+            other => Err(LearnError::InvalidConfig(format!(
+                "unknown preset `{other}`, expected `paper` or `fast`"
+            ))),
+        }
+    }
+}
+
+/// Every MAPPO hyper-parameter. [`Default`] is the [`Preset::Fast`] preset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MappoConfig {
+    /// Seed of everything: network initialisation, episodes, action sampling, minibatches.
+    pub seed: u64,
+    /// Environment copies stepped in parallel (rayon, all cores). The result depends on this
+    /// number, not on the number of threads.
+    pub n_envs: usize,
+    /// Environment steps per update, over all copies (each copy runs
+    /// `steps_per_update / n_envs` steps; must divide evenly). Paper: 80,000.
+    pub steps_per_update: usize,
+    /// Environment steps to train for. Paper: 20,000,000.
+    pub total_steps: u64,
+    /// Actor learning rate (Adam). Paper: 5e-4.
+    pub actor_lr: f64,
+    /// Critic learning rate (Adam). Paper: 5e-4.
+    pub critic_lr: f64,
+    /// Adam's ε (official MAPPO: 1e-5).
+    pub adam_eps: f64,
+    /// Discount γ. Paper: 0.99.
+    pub gamma: f64,
+    /// GAE λ (official MAPPO: 0.95).
+    pub gae_lambda: f64,
+    /// PPO clip range ε of the surrogate ratio (official MAPPO: 0.2).
+    pub clip_range: f64,
+    /// Clip range of the value update (on normalised values), `None` for no value clipping.
+    pub value_clip_range: Option<f64>,
+    /// Huber loss δ for the value loss (official MAPPO: 10), `None` for the squared error.
+    pub huber_delta: Option<f64>,
+    /// Weight of the value loss.
+    pub value_loss_coef: f64,
+    /// Weight of the entropy bonus (official MAPPO: 0.01).
+    pub entropy_coef: f64,
+    /// Global gradient-norm clip for each network (official MAPPO: 10).
+    pub max_grad_norm: f64,
+    /// Passes over each batch.
+    pub epochs: usize,
+    /// Minibatches per pass.
+    pub minibatches: usize,
+    /// Normalise value targets with running statistics (as the official MAPPO's ValueNorm).
+    pub value_norm: bool,
+    /// β of the value normaliser's exponential moving averages (official MAPPO: 0.99999).
+    pub value_norm_beta: f64,
+    /// Normalise advantages per batch.
+    pub normalize_advantages: bool,
+    /// Actor hidden layers. Paper: 512-512-256-256.
+    pub actor_hidden: Vec<usize>,
+    /// Critic hidden layers. Paper: 512-512-256-256.
+    pub critic_hidden: Vec<usize>,
+    /// Hidden activation.
+    pub activation: Activation,
+    /// Write a checkpoint every this many updates (and always at the end); 0 for only at the end.
+    pub checkpoint_every: u64,
+    /// Where tensors live.
+    pub device: DeviceChoice,
+}
+
+impl Default for MappoConfig {
+    fn default() -> Self {
+        Self::preset(Preset::Fast)
+    }
+}
+
+impl MappoConfig {
+    /// The settings of `preset`.
+    pub fn preset(preset: Preset) -> Self {
+        let fast = Self {
+            seed: 0,
+            n_envs: 8,
+            steps_per_update: 4_000,
+            total_steps: 300_000,
+            actor_lr: 1e-3,
+            critic_lr: 1e-3,
+            adam_eps: 1e-5,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip_range: 0.2,
+            value_clip_range: Some(0.2),
+            huber_delta: Some(10.0),
+            value_loss_coef: 1.0,
+            entropy_coef: 0.01,
+            max_grad_norm: 10.0,
+            epochs: 5,
+            minibatches: 4,
+            value_norm: true,
+            value_norm_beta: 0.99999,
+            normalize_advantages: true,
+            actor_hidden: vec![64, 64],
+            critic_hidden: vec![64, 64],
+            activation: Activation::Relu,
+            checkpoint_every: 10,
+            device: DeviceChoice::Auto,
+        };
+        match preset {
+            Preset::Fast => fast,
+            Preset::Paper => Self {
+                n_envs: 16,
+                steps_per_update: 80_000,
+                total_steps: 20_000_000,
+                actor_lr: 5e-4,
+                critic_lr: 5e-4,
+                actor_hidden: vec![512, 512, 256, 256],
+                critic_hidden: vec![512, 512, 256, 256],
+                checkpoint_every: 5,
+                ..fast
+            },
+        }
+    }
+
+    /// Environment steps each copy runs per update.
+    pub fn rollout_len(&self) -> usize {
+        self.steps_per_update / self.n_envs.max(1)
+    }
+
+    /// Checks every field.
+    ///
+    /// # Errors
+    /// The first field that cannot run, with what was expected.
+    pub fn validate(&self) -> Result<(), LearnError> {
+        let bad = |msg: String| Err(LearnError::InvalidConfig(msg));
+        let positive = [
+            ("actor_lr", self.actor_lr),
+            ("critic_lr", self.critic_lr),
+            ("adam_eps", self.adam_eps),
+            ("clip_range", self.clip_range),
+            ("max_grad_norm", self.max_grad_norm),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(format!("{name} = {v}, expected a finite number > 0"));
+            }
+        }
+        for (name, v) in [
+            ("value_clip_range", self.value_clip_range),
+            ("huber_delta", self.huber_delta),
+        ] {
+            if let Some(v) = v
+                && !(v.is_finite() && v > 0.0)
+            {
+                return bad(format!(
+                    "{name} = {v}, expected a finite number > 0 (or none)"
+                ));
+            }
+        }
+        for (name, v) in [
+            ("value_loss_coef", self.value_loss_coef),
+            ("entropy_coef", self.entropy_coef),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(format!("{name} = {v}, expected a finite number ≥ 0"));
+            }
+        }
+        for (name, v) in [
+            ("gamma", self.gamma),
+            ("gae_lambda", self.gae_lambda),
+            ("value_norm_beta", self.value_norm_beta),
+        ] {
+            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+                return bad(format!("{name} = {v}, expected a number in [0, 1]"));
+            }
+        }
+        if self.value_norm_beta >= 1.0 {
+            return bad(format!(
+                "value_norm_beta = {}, expected a number in [0, 1)",
+                self.value_norm_beta
+            ));
+        }
+        for (name, v) in [
+            ("n_envs", self.n_envs),
+            ("steps_per_update", self.steps_per_update),
+            ("epochs", self.epochs),
+            ("minibatches", self.minibatches),
+        ] {
+            if v == 0 {
+                return bad(format!("{name} = 0, expected at least 1"));
+            }
+        }
+        if self.steps_per_update % self.n_envs != 0 {
+            return bad(format!(
+                "steps_per_update = {} is not a multiple of n_envs = {}, expected it to divide evenly",
+                self.steps_per_update, self.n_envs
+            ));
+        }
+        if self.minibatches > self.steps_per_update {
+            return bad(format!(
+                "minibatches = {} exceeds steps_per_update = {}",
+                self.minibatches, self.steps_per_update
+            ));
+        }
+        for (name, layers) in [
+            ("actor_hidden", &self.actor_hidden),
+            ("critic_hidden", &self.critic_hidden),
+        ] {
+            if layers.is_empty() || layers.iter().any(|w| *w == 0 || *w > 1 << 16) {
+                return bad(format!(
+                    "{name} = {layers:?}, expected at least one layer, each 1..=65536 wide"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_valid_and_the_paper_preset_has_the_papers_values() {
+        MappoConfig::preset(Preset::Fast).validate().unwrap();
+        let paper = MappoConfig::preset(Preset::Paper);
+        paper.validate().unwrap();
+        assert_eq!(paper.actor_lr, 5e-4);
+        assert_eq!(paper.gamma, 0.99);
+        assert_eq!(paper.steps_per_update, 80_000);
+        assert_eq!(paper.total_steps, 20_000_000);
+        assert_eq!(paper.actor_hidden, vec![512, 512, 256, 256]);
+        assert_eq!(paper.critic_hidden, vec![512, 512, 256, 256]);
+    }
+
+    #[test]
+    fn bad_settings_name_the_field() {
+        let cases: Vec<(MappoConfig, &str)> = vec![
+            (
+                MappoConfig {
+                    gamma: 1.5,
+                    ..Default::default()
+                },
+                "gamma",
+            ),
+            (
+                MappoConfig {
+                    actor_lr: f64::NAN,
+                    ..Default::default()
+                },
+                "actor_lr",
+            ),
+            (
+                MappoConfig {
+                    n_envs: 0,
+                    ..Default::default()
+                },
+                "n_envs",
+            ),
+            (
+                MappoConfig {
+                    steps_per_update: 4001,
+                    ..Default::default()
+                },
+                "steps_per_update",
+            ),
+            (
+                MappoConfig {
+                    actor_hidden: vec![],
+                    ..Default::default()
+                },
+                "actor_hidden",
+            ),
+            (
+                MappoConfig {
+                    huber_delta: Some(-1.0),
+                    ..Default::default()
+                },
+                "huber_delta",
+            ),
+        ];
+        for (config, field) in cases {
+            let err = config.validate().unwrap_err().to_string();
+            assert!(err.contains(field), "{err}");
+        }
+        let err = toml::from_str::<MappoConfig>("gama = 0.9")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("gama"), "{err}");
+        assert!("medium".parse::<Preset>().is_err());
+    }
+}

@@ -1,0 +1,871 @@
+//! MAPPO: parallel rollouts with batched inference, GAE, and the clipped PPO update of a
+//! parameter-shared actor and a centralised critic.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use hrl_core::{ActionSpec, CollisionWith, Event, HybridAction, MultiAgentEnv};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, Module};
+use tch::{Device, Kind, Tensor};
+
+use crate::adam::Adam;
+use crate::checkpoint::{self, Checkpoint, PolicyMeta, TrainingState};
+use crate::curve::{self, CurveRow};
+use crate::dist::{ActionDist, RowParams, head_width};
+use crate::gae::{StepEnd, gae};
+use crate::nets::{Mlp, matrix, to_vec};
+use crate::{LearnError, MappoConfig, ValueNorm};
+
+/// Counters of a training run (saved in checkpoints).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Counters {
+    /// Updates done.
+    pub updates: u64,
+    /// Environment steps done.
+    pub env_steps: u64,
+    /// Episodes ended.
+    pub episodes: u64,
+    /// Seconds spent training (summed over resumed runs).
+    pub wall_time_s: f64,
+}
+
+/// Called after every update (progress bars, loggers): a cold, configurable edge, so `dyn`.
+pub trait TrainObserver {
+    /// The row just added to the curve.
+    fn on_update(&mut self, row: &CurveRow, config: &MappoConfig);
+    /// Training stopped (finished or failed).
+    fn on_finish(&mut self) {}
+}
+
+/// An observer that does nothing.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Quiet;
+
+impl TrainObserver for Quiet {
+    fn on_update(&mut self, _row: &CurveRow, _config: &MappoConfig) {}
+}
+
+/// Where a training run writes: `curve.jsonl`, `curve.svg` and `checkpoint/`.
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    root: PathBuf,
+}
+
+impl RunDir {
+    /// A run directory at `root` (created when training starts).
+    pub fn new(root: impl Into<PathBuf>) -> Self {
+        Self { root: root.into() }
+    }
+    /// The directory.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+    /// The curve, one JSON row per update.
+    pub fn curve(&self) -> PathBuf {
+        self.root.join("curve.jsonl")
+    }
+    /// The curve's plot.
+    pub fn plot(&self) -> PathBuf {
+        self.root.join("curve.svg")
+    }
+    /// The latest checkpoint.
+    pub fn checkpoint(&self) -> PathBuf {
+        self.root.join("checkpoint")
+    }
+}
+
+/// A SplitMix64 hash of a seed and counters: independent, reproducible streams.
+pub(crate) fn mix(seed: u64, parts: &[u64]) -> u64 {
+    let mut z = seed ^ 0x6a09_e667_f3bc_c909;
+    for p in parts {
+        z = z.wrapping_add(0x9e37_79b9_7f4a_7c15 ^ p.wrapping_mul(0xbf58_476d_1ce4_e5b9));
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^= z >> 31;
+    }
+    z
+}
+
+/// One environment copy with its episode bookkeeping.
+struct Slot<E> {
+    env: E,
+    episode_idx: u64,
+    episode_return: Vec<f64>,
+    episode_len: usize,
+    episode_collisions: usize,
+}
+
+/// Statistics of the episodes that ended in one rollout.
+#[derive(Debug, Default)]
+struct EpisodeStats {
+    returns: Vec<f64>,
+    normalized: Vec<f64>,
+    successes: Vec<bool>,
+    collisions: Vec<usize>,
+    lengths: Vec<usize>,
+}
+
+/// The rollout of one update, flattened sample-major: sample `s = (t · n_envs + e) · n_agents + a`.
+#[derive(Debug, Default)]
+struct Batch {
+    obs: Vec<f32>,
+    critic_in: Vec<f32>,
+    index: Vec<i64>,
+    params: Vec<f32>,
+    log_prob: Vec<f32>,
+    value_raw: Vec<f32>,
+    value: Vec<f32>,
+    reward: Vec<f32>,
+    end: Vec<StepEnd>,
+    active: Vec<f32>,
+}
+
+/// MAPPO on environments of type `E`.
+pub struct Mappo<E> {
+    config: MappoConfig,
+    device: Device,
+    spec: ActionSpec,
+    n_agents: usize,
+    obs_len: usize,
+    state_len: usize,
+    actor_vs: nn::VarStore,
+    actor: Mlp,
+    critic_vs: nn::VarStore,
+    critic: Mlp,
+    actor_opt: Adam,
+    critic_opt: Adam,
+    value_norm: ValueNorm,
+    slots: Vec<Slot<E>>,
+    counters: Counters,
+    meta: serde_json::Value,
+}
+
+impl<E> std::fmt::Debug for Mappo<E> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Mappo")
+            .field("config", &self.config)
+            .field("spec", &self.spec)
+            .field("counters", &self.counters)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<E: MultiAgentEnv + Send> Mappo<E> {
+    /// A new learner on `config.n_envs` environments from `make_env(env_idx)`; `meta` is
+    /// stored in checkpoints for whoever loads them (e.g. the scheme and layout).
+    ///
+    /// # Errors
+    /// Invalid settings, environments that disagree on their sizes, or an unavailable device.
+    pub fn new(
+        config: MappoConfig,
+        mut make_env: impl FnMut(usize) -> Result<E, LearnError>,
+        meta: serde_json::Value,
+    ) -> Result<Self, LearnError> {
+        config.validate()?;
+        let device = config.device.device()?;
+        let mut slots = Vec::with_capacity(config.n_envs);
+        for e in 0..config.n_envs {
+            let env = make_env(e)?;
+            slots.push(Slot {
+                episode_return: vec![0.0; env.n_agents()],
+                env,
+                episode_idx: 0,
+                episode_len: 0,
+                episode_collisions: 0,
+            });
+        }
+        let first = &slots[0].env;
+        let (spec, n_agents) = (first.action_spec(), first.n_agents());
+        let (obs_len, state_len) = (first.observation_len(), first.global_state_len());
+        if n_agents == 0 || obs_len == 0 {
+            return Err(LearnError::EnvMismatch(format!(
+                "{n_agents} agents with observations of length {obs_len}, expected at least one of each"
+            )));
+        }
+        for (e, slot) in slots.iter().enumerate() {
+            let env = &slot.env;
+            if env.action_spec() != spec
+                || env.n_agents() != n_agents
+                || env.observation_len() != obs_len
+                || env.global_state_len() != state_len
+            {
+                return Err(LearnError::EnvMismatch(format!(
+                    "environment copy {e} differs from copy 0 in its agents, observation, state or action sizes"
+                )));
+            }
+        }
+        let actor_vs = nn::VarStore::new(device);
+        let actor = Mlp::new(
+            &actor_vs.root(),
+            obs_len,
+            &config.actor_hidden,
+            head_width(&spec),
+            0.01,
+            config.activation,
+            mix(config.seed, &[0xac70]),
+        );
+        let critic_vs = nn::VarStore::new(device);
+        let critic = Mlp::new(
+            &critic_vs.root(),
+            state_len + n_agents,
+            &config.critic_hidden,
+            1,
+            1.0,
+            config.activation,
+            mix(config.seed, &[0xc217]),
+        );
+        let named = |vs: &nn::VarStore| vs.variables().into_iter().collect::<Vec<_>>();
+        let actor_opt = Adam::new(named(&actor_vs), config.actor_lr, config.adam_eps);
+        let critic_opt = Adam::new(named(&critic_vs), config.critic_lr, config.adam_eps);
+        Ok(Self {
+            value_norm: ValueNorm::new(config.value_norm_beta),
+            config,
+            device,
+            spec,
+            n_agents,
+            obs_len,
+            state_len,
+            actor_vs,
+            actor,
+            critic_vs,
+            critic,
+            actor_opt,
+            critic_opt,
+            slots,
+            counters: Counters::default(),
+            meta,
+        })
+    }
+
+    /// Continues the run saved in the checkpoint directory `dir`, on environments from
+    /// `make_env`; `total_steps` (when given) replaces the saved step budget.
+    ///
+    /// # Errors
+    /// A missing, corrupt or mismatched checkpoint (one that holds no training state, or was
+    /// made for environments of other sizes), described.
+    pub fn resume(
+        dir: &Path,
+        make_env: impl FnMut(usize) -> Result<E, LearnError>,
+        total_steps: Option<u64>,
+    ) -> Result<Self, LearnError> {
+        let ckpt = Checkpoint::load(dir)?;
+        let training = ckpt.training.clone().ok_or_else(|| {
+            LearnError::checkpoint(
+                dir,
+                "holds a policy only (no training state), so it cannot be resumed",
+            )
+        })?;
+        let mut config = training.config.clone();
+        if let Some(steps) = total_steps {
+            config.total_steps = steps;
+        }
+        let mut learner = Self::new(config, make_env, ckpt.meta.clone())?;
+        if learner.n_agents != training.n_agents
+            || learner.state_len != training.global_state_len
+            || learner.obs_len != ckpt.policy.observation_len
+            || learner.spec != ckpt.policy.action_spec
+        {
+            return Err(LearnError::checkpoint(
+                dir,
+                format!(
+                    "made for {} agents, observations of {}, states of {} and actions {:?}; \
+                     this environment has {}, {}, {} and {:?}",
+                    training.n_agents,
+                    ckpt.policy.observation_len,
+                    training.global_state_len,
+                    ckpt.policy.action_spec,
+                    learner.n_agents,
+                    learner.obs_len,
+                    learner.state_len,
+                    learner.spec
+                ),
+            ));
+        }
+        let tensors = ckpt.tensors(dir)?;
+        let bad = |reason: String| LearnError::checkpoint(dir, reason);
+        checkpoint::load_vars(&mut learner.actor_vs, "actor", &tensors).map_err(bad)?;
+        checkpoint::load_vars(&mut learner.critic_vs, "critic", &tensors).map_err(bad)?;
+        learner
+            .actor_opt
+            .load_state("actor_adam", &tensors)
+            .map_err(bad)?;
+        learner
+            .critic_opt
+            .load_state("critic_adam", &tensors)
+            .map_err(bad)?;
+        learner.value_norm = training.value_norm;
+        learner.counters = training.counters;
+        Ok(learner)
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &MappoConfig {
+        &self.config
+    }
+
+    /// The counters.
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// The value normaliser.
+    pub fn value_norm(&self) -> &ValueNorm {
+        &self.value_norm
+    }
+
+    /// What inference needs to know about the actor.
+    pub fn policy_meta(&self) -> PolicyMeta {
+        PolicyMeta {
+            observation_len: self.obs_len,
+            action_spec: self.spec,
+            hidden: self.config.actor_hidden.clone(),
+            activation: self.config.activation,
+        }
+    }
+
+    /// The current actor as plain data, for [`TrainedPolicy`](crate::TrainedPolicy).
+    ///
+    /// # Errors
+    /// libtorch failed to copy the weights.
+    pub fn snapshot(&self) -> Result<crate::PolicySnapshot, LearnError> {
+        crate::PolicySnapshot::from_var_store(self.policy_meta(), &self.actor_vs)
+    }
+
+    /// Writes a checkpoint (training state and policy) into `dir`, atomically.
+    ///
+    /// # Errors
+    /// The files cannot be written.
+    pub fn save(&self, dir: &Path) -> Result<(), LearnError> {
+        let mut tensors = checkpoint::var_tensors(&self.actor_vs, "actor");
+        tensors.extend(checkpoint::var_tensors(&self.critic_vs, "critic"));
+        tensors.extend(self.actor_opt.state("actor_adam"));
+        tensors.extend(self.critic_opt.state("critic_adam"));
+        let training = TrainingState {
+            config: self.config.clone(),
+            n_agents: self.n_agents,
+            global_state_len: self.state_len,
+            counters: self.counters,
+            value_norm: self.value_norm.clone(),
+        };
+        checkpoint::save(
+            dir,
+            &self.policy_meta(),
+            Some(&training),
+            &self.meta,
+            &tensors,
+            self.counters.updates,
+        )
+    }
+
+    /// Trains until `config.total_steps`, writing the curve, checkpoints (every
+    /// `checkpoint_every` updates and at the end) and the plot into `run` when given.
+    /// A resumed learner first drops the curve rows after its checkpoint.
+    ///
+    /// # Errors
+    /// An environment error, or files that cannot be written.
+    pub fn train(
+        &mut self,
+        run: Option<&RunDir>,
+        observer: &mut dyn TrainObserver,
+    ) -> Result<(), LearnError> {
+        if let Some(run) = run {
+            std::fs::create_dir_all(run.root()).map_err(|e| LearnError::io(run.root(), e))?;
+            curve::truncate_curve(&run.curve(), self.counters.updates)?;
+        }
+        let result = self.train_loop(run, observer);
+        observer.on_finish();
+        result
+    }
+
+    fn train_loop(
+        &mut self,
+        run: Option<&RunDir>,
+        observer: &mut dyn TrainObserver,
+    ) -> Result<(), LearnError> {
+        while self.counters.env_steps < self.config.total_steps {
+            let row = self.update()?;
+            if let Some(run) = run {
+                curve::append_row(&run.curve(), &row)?;
+                let every = self.config.checkpoint_every;
+                let last = self.counters.env_steps >= self.config.total_steps;
+                if last || (every > 0 && self.counters.updates % every == 0) {
+                    self.save(&run.checkpoint())?;
+                }
+            }
+            observer.on_update(&row, &self.config);
+        }
+        if let Some(run) = run {
+            if self.counters.updates == 0 {
+                self.save(&run.checkpoint())?;
+            }
+            let rows = curve::read_curve(&run.curve())?;
+            curve::plot_curves(&run.plot(), "training curve", &[("MAPPO".into(), rows)])?;
+        }
+        Ok(())
+    }
+
+    /// One rollout of `steps_per_update` environment steps and one PPO update on it.
+    ///
+    /// # Errors
+    /// An environment error (e.g. a rejected action).
+    pub fn update(&mut self) -> Result<CurveRow, LearnError> {
+        let started = Instant::now();
+        let (batch, stats) = self.rollout()?;
+        let losses = self.learn(&batch)?;
+        let steps = self.config.steps_per_update as u64;
+        self.counters.updates += 1;
+        self.counters.env_steps += steps;
+        self.counters.episodes += stats.returns.len() as u64;
+        let elapsed = started.elapsed().as_secs_f64();
+        self.counters.wall_time_s += elapsed;
+        let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+        let success: Vec<f64> = stats
+            .successes
+            .iter()
+            .map(|s| f64::from(u8::from(*s)))
+            .collect();
+        let collisions: Vec<f64> = stats.collisions.iter().map(|c| *c as f64).collect();
+        let lengths: Vec<f64> = stats.lengths.iter().map(|c| *c as f64).collect();
+        Ok(CurveRow {
+            update: self.counters.updates,
+            env_steps: self.counters.env_steps,
+            wall_time_s: self.counters.wall_time_s,
+            episodes: stats.returns.len() as u64,
+            mean_reward: mean(&stats.returns),
+            mean_normalized_reward: mean(&stats.normalized),
+            success_rate: mean(&success),
+            collisions_per_episode: mean(&collisions),
+            mean_episode_len: mean(&lengths),
+            policy_loss: losses.policy_loss,
+            value_loss: losses.value_loss,
+            entropy: losses.entropy,
+            approx_kl: losses.approx_kl,
+            clip_fraction: losses.clip_fraction,
+            first_minibatch_ratio_dev: losses.first_ratio_dev,
+            actor_grad_norm: losses.actor_grad_norm,
+            critic_grad_norm: losses.critic_grad_norm,
+            steps_per_s: steps as f64 / elapsed.max(1e-9),
+        })
+    }
+
+    fn episode_seed(&self, env_idx: usize, episode_idx: u64) -> u64 {
+        mix(
+            self.config.seed,
+            &[0xe915, self.counters.updates, env_idx as u64, episode_idx],
+        )
+    }
+
+    /// Values (de-normalised) of the critic on `critic_in` rows.
+    fn values(&self, critic_in: &[f32], rows: usize) -> Result<(Vec<f32>, Vec<f32>), LearnError> {
+        let width = self.state_len + self.n_agents;
+        let raw = tch::no_grad(|| {
+            self.critic
+                .forward(&matrix(critic_in, rows, width, self.device))
+        });
+        let raw = to_vec(&raw)?;
+        let value = raw
+            .iter()
+            .map(|v| {
+                if self.config.value_norm {
+                    self.value_norm.denormalize(*v)
+                } else {
+                    *v
+                }
+            })
+            .collect();
+        Ok((raw, value))
+    }
+
+    fn write_critic_in(&self, env: &E, out: &mut [f32]) {
+        let width = self.state_len + self.n_agents;
+        let (first, rest) = out.split_at_mut(width);
+        env.global_state(&mut first[..self.state_len]);
+        first[self.state_len..].fill(0.0);
+        first[self.state_len] = 1.0;
+        for (a, row) in rest.chunks_exact_mut(width).enumerate() {
+            row[..self.state_len].copy_from_slice(&first[..self.state_len]);
+            row[self.state_len..].fill(0.0);
+            row[self.state_len + a + 1] = 1.0;
+        }
+    }
+
+    fn rollout(&mut self) -> Result<(Batch, EpisodeStats), LearnError> {
+        let (n_envs, n_agents, t_len) =
+            (self.config.n_envs, self.n_agents, self.config.rollout_len());
+        let rows = n_envs * n_agents;
+        let width = self.state_len + n_agents;
+        let (obs_len, n_params) = (self.obs_len, self.spec.n_params);
+        let n_samples = t_len * rows;
+        let mut batch = Batch {
+            obs: vec![0.0; n_samples * obs_len],
+            critic_in: vec![0.0; n_samples * width],
+            index: vec![0; n_samples],
+            params: vec![0.0; n_samples * n_params],
+            log_prob: vec![0.0; n_samples],
+            value_raw: vec![0.0; n_samples],
+            value: vec![0.0; n_samples],
+            reward: vec![0.0; n_samples],
+            end: vec![StepEnd::Continues; n_samples],
+            active: vec![0.0; n_samples],
+        };
+        let mut stats = EpisodeStats::default();
+        // Every rollout starts fresh episodes, seeded by (seed, update, env, episode): a
+        // checkpoint at an update boundary then holds everything an exact resume needs.
+        for e in 0..n_envs {
+            let seed = self.episode_seed(e, 0);
+            let slot = &mut self.slots[e];
+            slot.env.reset(seed);
+            slot.episode_idx = 0;
+            slot.episode_return.fill(0.0);
+            slot.episode_len = 0;
+            slot.episode_collisions = 0;
+        }
+        let mut rngs: Vec<ChaCha8Rng> = (0..n_envs)
+            .map(|e| {
+                ChaCha8Rng::seed_from_u64(mix(
+                    self.config.seed,
+                    &[0xac7, self.counters.updates, e as u64],
+                ))
+            })
+            .collect();
+        let mut actions = vec![HybridAction::default(); rows];
+        let k = self.spec.n_choices.unwrap_or(0);
+        for t in 0..t_len {
+            let base = t * rows;
+            // Observations, critic inputs and activity of every (env, agent).
+            for (e, slot) in self.slots.iter().enumerate() {
+                for a in 0..n_agents {
+                    let s = base + e * n_agents + a;
+                    slot.env
+                        .observe(a, &mut batch.obs[s * obs_len..(s + 1) * obs_len]);
+                    batch.active[s] = if slot.env.agent_done(a) { 0.0 } else { 1.0 };
+                }
+                let s = base + e * n_agents;
+                self.write_critic_in(
+                    &slot.env,
+                    &mut batch.critic_in[s * width..(s + n_agents) * width],
+                );
+            }
+            // One batched forward of the actor and the critic for all envs × agents.
+            let obs = &batch.obs[base * obs_len..(base + rows) * obs_len];
+            let (logits, alpha, beta) = tch::no_grad(|| -> Result<_, LearnError> {
+                let out = self.actor.forward(&matrix(obs, rows, obs_len, self.device));
+                let dist = ActionDist::from_output(&out, &self.spec);
+                let logits = match &dist.logits {
+                    Some(l) => to_vec(l)?,
+                    None => Vec::new(),
+                };
+                Ok((logits, to_vec(&dist.alpha)?, to_vec(&dist.beta)?))
+            })?;
+            let (raw, value) =
+                self.values(&batch.critic_in[base * width..(base + rows) * width], rows)?;
+            batch.value_raw[base..base + rows].copy_from_slice(&raw);
+            batch.value[base..base + rows].copy_from_slice(&value);
+            for (e, rng) in rngs.iter_mut().enumerate() {
+                for a in 0..n_agents {
+                    let r = e * n_agents + a;
+                    let row = RowParams {
+                        logits: &logits[r * k..(r + 1) * k],
+                        alpha: &alpha[r * n_params..(r + 1) * n_params],
+                        beta: &beta[r * n_params..(r + 1) * n_params],
+                    };
+                    row.choose(false, rng, &mut actions[r]);
+                    let s = base + r;
+                    batch.index[s] = actions[r].index as i64;
+                    for (p, x) in actions[r].params.iter().enumerate() {
+                        batch.params[s * n_params + p] = *x as f32;
+                    }
+                }
+            }
+            // Log-probabilities of the sampled actions under the rollout policy.
+            let lp = tch::no_grad(|| -> Result<Vec<f32>, LearnError> {
+                let out = self.actor.forward(&matrix(obs, rows, obs_len, self.device));
+                let dist = ActionDist::from_output(&out, &self.spec);
+                let index =
+                    Tensor::from_slice(&batch.index[base..base + rows]).to_device(self.device);
+                let params = matrix(
+                    &batch.params[base * n_params..(base + rows) * n_params],
+                    rows,
+                    n_params,
+                    self.device,
+                );
+                Ok(to_vec(&dist.log_prob(&index, &params))?)
+            })?;
+            batch.log_prob[base..base + rows].copy_from_slice(&lp);
+            // Step every environment copy in parallel.
+            let outcomes: Vec<Result<hrl_core::StepOutcome, hrl_core::CoreError>> = self
+                .slots
+                .par_iter_mut()
+                .zip(actions.par_chunks(n_agents))
+                .map(|(slot, acts)| slot.env.step(acts))
+                .collect();
+            // Rewards and episode ends; truncated episodes bootstrap from their final state.
+            let mut truncated: Vec<usize> = Vec::new();
+            for (e, outcome) in outcomes.into_iter().enumerate() {
+                let outcome = outcome?;
+                let slot = &mut self.slots[e];
+                slot.episode_len += 1;
+                slot.episode_collisions += outcome
+                    .events
+                    .iter()
+                    .filter(|ev| {
+                        matches!(
+                            ev,
+                            Event::Collision {
+                                with: CollisionWith::Agent(_) | CollisionWith::Obstacle(_),
+                                ..
+                            }
+                        )
+                    })
+                    .count();
+                for a in 0..n_agents {
+                    let r = outcome.rewards.get(a).copied().unwrap_or(0.0);
+                    batch.reward[base + e * n_agents + a] = r as f32;
+                    slot.episode_return[a] += r;
+                }
+                let last_step = t + 1 == t_len;
+                if outcome.terminated {
+                    for a in 0..n_agents {
+                        batch.end[base + e * n_agents + a] = StepEnd::Terminated;
+                    }
+                } else if outcome.truncated || last_step {
+                    truncated.push(e);
+                }
+                if outcome.done() {
+                    let mean_return = slot.episode_return.iter().sum::<f64>() / n_agents as f64;
+                    stats.returns.push(mean_return);
+                    if let Some((worst, best)) = slot.env.return_bounds()
+                        && best > worst
+                    {
+                        stats
+                            .normalized
+                            .push((mean_return - worst) / (best - worst));
+                    }
+                    if let Some(done) = slot.env.task_completed() {
+                        stats.successes.push(done);
+                    }
+                    stats.collisions.push(slot.episode_collisions);
+                    stats.lengths.push(slot.episode_len);
+                }
+            }
+            if !truncated.is_empty() {
+                let mut critic_in = vec![0.0; truncated.len() * n_agents * width];
+                for (i, e) in truncated.iter().enumerate() {
+                    let chunk = &mut critic_in[i * n_agents * width..(i + 1) * n_agents * width];
+                    self.write_critic_in(&self.slots[*e].env, chunk);
+                }
+                let (_, bootstrap) = self.values(&critic_in, truncated.len() * n_agents)?;
+                for (i, e) in truncated.iter().enumerate() {
+                    for a in 0..n_agents {
+                        batch.end[base + e * n_agents + a] =
+                            StepEnd::Truncated(bootstrap[i * n_agents + a]);
+                    }
+                }
+            }
+            // New episodes where the old ones ended.
+            for e in 0..n_envs {
+                if batch.end[base + e * n_agents] != StepEnd::Continues && t + 1 < t_len {
+                    let idx = self.slots[e].episode_idx + 1;
+                    let seed = self.episode_seed(e, idx);
+                    let slot = &mut self.slots[e];
+                    slot.episode_idx = idx;
+                    slot.env.reset(seed);
+                    slot.episode_return.fill(0.0);
+                    slot.episode_len = 0;
+                    slot.episode_collisions = 0;
+                }
+            }
+        }
+        Ok((batch, stats))
+    }
+
+    fn learn(&mut self, batch: &Batch) -> Result<Losses, LearnError> {
+        let (n_envs, n_agents, t_len) =
+            (self.config.n_envs, self.n_agents, self.config.rollout_len());
+        let n_samples = t_len * n_envs * n_agents;
+        // GAE along each (env, agent) sequence.
+        let mut advantages = vec![0.0_f32; n_samples];
+        let mut returns = vec![0.0_f32; n_samples];
+        let (mut r, mut v, mut ends) = (
+            vec![0.0; t_len],
+            vec![0.0; t_len],
+            vec![StepEnd::Continues; t_len],
+        );
+        let (mut adv, mut ret) = (vec![0.0; t_len], vec![0.0; t_len]);
+        for seq in 0..n_envs * n_agents {
+            for t in 0..t_len {
+                let s = t * n_envs * n_agents + seq;
+                r[t] = batch.reward[s];
+                v[t] = batch.value[s];
+                ends[t] = batch.end[s];
+            }
+            gae(
+                &r,
+                &v,
+                &ends,
+                self.config.gamma,
+                self.config.gae_lambda,
+                &mut adv,
+                &mut ret,
+            );
+            for t in 0..t_len {
+                let s = t * n_envs * n_agents + seq;
+                advantages[s] = adv[t];
+                returns[s] = ret[t];
+            }
+        }
+        let active_returns: Vec<f32> = returns
+            .iter()
+            .zip(&batch.active)
+            .filter(|(_, m)| **m > 0.0)
+            .map(|(r, _)| *r)
+            .collect();
+        if self.config.value_norm {
+            self.value_norm.update(&active_returns);
+        }
+        let targets: Vec<f32> = if self.config.value_norm {
+            returns
+                .iter()
+                .map(|r| self.value_norm.normalize(*r))
+                .collect()
+        } else {
+            returns.clone()
+        };
+        if self.config.normalize_advantages {
+            let (mut sum, mut sum_sq, mut n) = (0.0_f64, 0.0_f64, 0.0_f64);
+            for (a, m) in advantages.iter().zip(&batch.active) {
+                if *m > 0.0 {
+                    sum += f64::from(*a);
+                    sum_sq += f64::from(*a).powi(2);
+                    n += 1.0;
+                }
+            }
+            let mean = sum / n.max(1.0);
+            let std = (sum_sq / n.max(1.0) - mean * mean).max(0.0).sqrt();
+            for a in &mut advantages {
+                *a = ((f64::from(*a) - mean) / (std + 1e-5)) as f32;
+            }
+        }
+        let dev = self.device;
+        let width = self.state_len + n_agents;
+        let n = n_samples;
+        let obs = matrix(&batch.obs, n, self.obs_len, dev);
+        let critic_in = matrix(&batch.critic_in, n, width, dev);
+        let index = Tensor::from_slice(&batch.index).to_device(dev);
+        let params = matrix(&batch.params, n, self.spec.n_params, dev);
+        let old_lp = Tensor::from_slice(&batch.log_prob).to_device(dev);
+        let old_v = Tensor::from_slice(&batch.value_raw).to_device(dev);
+        let targets = Tensor::from_slice(&targets).to_device(dev);
+        let adv_t = Tensor::from_slice(&advantages).to_device(dev);
+        let active = Tensor::from_slice(&batch.active).to_device(dev);
+
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(mix(self.config.seed, &[0x5eed, self.counters.updates]));
+        let mut order: Vec<i64> = (0..n as i64).collect();
+        let mb_size = n / self.config.minibatches;
+        let mut totals = Losses::default();
+        let mut count = 0.0;
+        let eps = self.config.clip_range;
+        for epoch in 0..self.config.epochs {
+            order.shuffle(&mut rng);
+            for mb in 0..self.config.minibatches {
+                let lo = mb * mb_size;
+                let hi = if mb + 1 == self.config.minibatches {
+                    n
+                } else {
+                    lo + mb_size
+                };
+                let idx = Tensor::from_slice(&order[lo..hi]).to_device(dev);
+                let mask = active.index_select(0, &idx);
+                let denom = mask.sum(Kind::Float).clamp_min(1.0);
+                let masked_mean = |x: &Tensor| (x * &mask).sum(Kind::Float) / &denom;
+                // Actor.
+                let out = self.actor.forward(&obs.index_select(0, &idx));
+                let dist = ActionDist::from_output(&out, &self.spec);
+                let lp = dist.log_prob(&index.index_select(0, &idx), &params.index_select(0, &idx));
+                let log_ratio = &lp - old_lp.index_select(0, &idx);
+                let ratio = log_ratio.exp();
+                let a = adv_t.index_select(0, &idx);
+                let surr = (&ratio * &a).minimum(&(ratio.clamp(1.0 - eps, 1.0 + eps) * &a));
+                let policy_loss = -masked_mean(&surr);
+                let entropy = masked_mean(&dist.entropy());
+                let actor_loss = &policy_loss - &entropy * self.config.entropy_coef;
+                self.actor_opt.zero_grad();
+                actor_loss.backward();
+                let actor_grad_norm = self.actor_opt.clip_grad_norm(self.config.max_grad_norm);
+                self.actor_opt.step();
+                // Critic.
+                let value = self
+                    .critic
+                    .forward(&critic_in.index_select(0, &idx))
+                    .squeeze_dim(1);
+                let target = targets.index_select(0, &idx);
+                let loss_of = |err: &Tensor| match self.config.huber_delta {
+                    Some(d) => {
+                        let abs = err.abs();
+                        let quadratic = abs.clamp_max(d);
+                        &quadratic * &quadratic * 0.5 + (abs - &quadratic) * d
+                    }
+                    None => err * err * 0.5,
+                };
+                let mut value_loss = loss_of(&(&value - &target));
+                if let Some(c) = self.config.value_clip_range {
+                    let old = old_v.index_select(0, &idx);
+                    let clipped = &old + (&value - &old).clamp(-c, c);
+                    value_loss = value_loss.maximum(&loss_of(&(clipped - &target)));
+                }
+                let value_loss = masked_mean(&value_loss);
+                self.critic_opt.zero_grad();
+                (&value_loss * self.config.value_loss_coef).backward();
+                let critic_grad_norm = self.critic_opt.clip_grad_norm(self.config.max_grad_norm);
+                self.critic_opt.step();
+                // Statistics.
+                tch::no_grad(|| {
+                    let ratio_dev = (&ratio - 1.0).abs();
+                    if epoch == 0 && mb == 0 {
+                        totals.first_ratio_dev = (&ratio_dev * &mask).max().double_value(&[]);
+                    }
+                    totals.policy_loss += policy_loss.double_value(&[]);
+                    totals.value_loss += value_loss.double_value(&[]);
+                    totals.entropy += entropy.double_value(&[]);
+                    totals.approx_kl +=
+                        masked_mean(&((&ratio - 1.0) - &log_ratio)).double_value(&[]);
+                    totals.clip_fraction +=
+                        masked_mean(&ratio_dev.gt(eps).to_kind(Kind::Float)).double_value(&[]);
+                    totals.actor_grad_norm += actor_grad_norm;
+                    totals.critic_grad_norm += critic_grad_norm;
+                });
+                count += 1.0;
+            }
+        }
+        for x in [
+            &mut totals.policy_loss,
+            &mut totals.value_loss,
+            &mut totals.entropy,
+            &mut totals.approx_kl,
+            &mut totals.clip_fraction,
+            &mut totals.actor_grad_norm,
+            &mut totals.critic_grad_norm,
+        ] {
+            *x /= count;
+        }
+        Ok(totals)
+    }
+}
+
+#[derive(Debug, Default)]
+struct Losses {
+    policy_loss: f64,
+    value_loss: f64,
+    entropy: f64,
+    approx_kl: f64,
+    clip_fraction: f64,
+    first_ratio_dev: f64,
+    actor_grad_norm: f64,
+    critic_grad_norm: f64,
+}

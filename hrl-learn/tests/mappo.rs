@@ -1,0 +1,214 @@
+//! MAPPO behaviour on a small real environment (hrl-core's `Waypoints`): the first minibatch
+//! sees ratio 1, checkpoints round-trip, a resumed run continues exactly, bad checkpoints are
+//! clear errors.
+
+use std::path::PathBuf;
+
+use hrl_core::testing::Waypoints;
+use hrl_core::{AccelerationBox, Hierarchical, MultiAgentEnv, PassThrough, Policy};
+use hrl_learn::{
+    Checkpoint, CurveRow, LearnError, Mappo, MappoConfig, PolicySnapshot, Preset, Quiet, RunDir,
+    TrainedPolicy, curve,
+};
+
+type Env = Hierarchical<Waypoints, AccelerationBox, PassThrough>;
+
+fn make_env(_: usize) -> Result<Env, LearnError> {
+    Ok(Hierarchical::new(
+        Waypoints::new(2),
+        AccelerationBox,
+        |_| PassThrough::default(),
+    ))
+}
+
+fn config() -> MappoConfig {
+    MappoConfig {
+        n_envs: 4,
+        steps_per_update: 400,
+        total_steps: 1_600,
+        actor_hidden: vec![32, 32],
+        critic_hidden: vec![32, 32],
+        checkpoint_every: 2,
+        seed: 7,
+        device: hrl_learn::DeviceChoice::Cpu,
+        ..MappoConfig::preset(Preset::Fast)
+    }
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("hrl-learn-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// The rows without the wall-clock fields.
+fn comparable(rows: &[CurveRow]) -> Vec<CurveRow> {
+    rows.iter()
+        .map(|r| CurveRow {
+            wall_time_s: 0.0,
+            steps_per_s: 0.0,
+            ..r.clone()
+        })
+        .collect()
+}
+
+#[test]
+fn the_first_minibatch_sees_ratio_one_and_losses_are_finite() {
+    let mut learner = Mappo::new(config(), make_env, serde_json::Value::Null).unwrap();
+    for _ in 0..2 {
+        let row = learner.update().unwrap();
+        assert!(
+            row.first_minibatch_ratio_dev < 1e-4,
+            "ratio deviates by {} before any step",
+            row.first_minibatch_ratio_dev
+        );
+        for v in [row.policy_loss, row.value_loss, row.entropy, row.approx_kl] {
+            assert!(v.is_finite(), "{row:?}");
+        }
+        assert!(row.episodes > 0 && row.mean_reward.is_some(), "{row:?}");
+        assert!((0.0..=1.0).contains(&row.clip_fraction));
+    }
+    assert_eq!(learner.counters().updates, 2);
+    assert_eq!(learner.counters().env_steps, 800);
+}
+
+#[test]
+fn a_resumed_run_gives_the_same_curve_as_an_uninterrupted_one() {
+    // Uninterrupted: 4 updates.
+    let straight = RunDir::new(temp_dir("straight"));
+    let mut learner =
+        Mappo::new(config(), make_env, serde_json::json!({"env": "waypoints"})).unwrap();
+    learner.train(Some(&straight), &mut Quiet).unwrap();
+    let full = curve::read_curve(&straight.curve()).unwrap();
+    assert_eq!(full.len(), 4);
+
+    // Interrupted after 3 updates (checkpoint at 2), then resumed from the checkpoint.
+    let resumed = RunDir::new(temp_dir("resumed"));
+    let mut first = Mappo::new(
+        MappoConfig {
+            total_steps: 1_200,
+            checkpoint_every: 2,
+            ..config()
+        },
+        make_env,
+        serde_json::json!({"env": "waypoints"}),
+    )
+    .unwrap();
+    // Killed after update 3: the last checkpoint is the one of update 2, the curve has 3 rows.
+    std::fs::create_dir_all(resumed.root()).unwrap();
+    for _ in 0..2 {
+        let row = first.update().unwrap();
+        curve::append_row(&resumed.curve(), &row).unwrap();
+    }
+    first.save(&resumed.checkpoint()).unwrap();
+    let row = first.update().unwrap();
+    curve::append_row(&resumed.curve(), &row).unwrap();
+    drop(first);
+
+    let mut second = Mappo::resume(&resumed.checkpoint(), make_env, Some(1_600)).unwrap();
+    assert_eq!(second.counters().updates, 2);
+    second.train(Some(&resumed), &mut Quiet).unwrap();
+    let again = curve::read_curve(&resumed.curve()).unwrap();
+    assert_eq!(
+        comparable(&again),
+        comparable(&full),
+        "resume must be exact"
+    );
+
+    // The final checkpoints hold the same policy.
+    let a = PolicySnapshot::load(&straight.checkpoint()).unwrap();
+    let b = PolicySnapshot::load(&resumed.checkpoint()).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(a.meta, serde_json::json!({"env": "waypoints"}));
+    assert!(straight.plot().exists());
+    let _ = std::fs::remove_dir_all(straight.root());
+    let _ = std::fs::remove_dir_all(resumed.root());
+}
+
+#[test]
+fn a_saved_policy_acts_like_the_learner_and_bad_checkpoints_are_clear_errors() {
+    let dir = temp_dir("policy");
+    let mut learner = Mappo::new(config(), make_env, serde_json::Value::Null).unwrap();
+    learner.update().unwrap();
+    learner.save(&dir.join("full")).unwrap();
+    let snapshot = learner.snapshot().unwrap();
+    snapshot.save(&dir.join("policy")).unwrap();
+    let loaded = PolicySnapshot::load(&dir.join("policy")).unwrap();
+    assert_eq!(loaded.policy, snapshot.policy);
+    // Same deterministic actions from the snapshot and from the saved policy.
+    let env = make_env(0).unwrap();
+    let mut obs = vec![0.0_f32; env.observation_len()];
+    let mut env = env;
+    env.reset(3);
+    env.observe(0, &mut obs);
+    let spec = env.action_spec();
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+    let a = TrainedPolicy::new(&snapshot, true)
+        .unwrap()
+        .act(&obs, &spec, &mut rng);
+    let b = TrainedPolicy::new(&loaded, true)
+        .unwrap()
+        .act(&obs, &spec, &mut rng);
+    assert_eq!(a, b);
+    assert!(
+        snapshot
+            .check_compatible(env.observation_len() + 1, &spec)
+            .is_err()
+    );
+
+    // A policy-only checkpoint cannot be resumed.
+    let err = Mappo::resume(&dir.join("policy"), make_env, None)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("policy only"), "{err}");
+    // A missing one.
+    let err = PolicySnapshot::load(&dir.join("nope"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("no such directory"), "{err}");
+    // A corrupted tensor file.
+    let full = dir.join("full");
+    let ckpt = Checkpoint::load(&full).unwrap();
+    let tensors = full.join(&ckpt.tensors_file);
+    let mut bytes = std::fs::read(&tensors).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 0xff;
+    std::fs::write(&tensors, bytes).unwrap();
+    let err = Mappo::resume(&full, make_env, None)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("corrupt"), "{err}");
+    // A JSON that is not a checkpoint.
+    std::fs::write(full.join("checkpoint.json"), "{\"format\": \"other\"}").unwrap();
+    let err = PolicySnapshot::load(&full).unwrap_err().to_string();
+    assert!(err.contains("not an hrl-learn checkpoint"), "{err}");
+    // A checkpoint for another environment size.
+    learner.save(&dir.join("two")).unwrap();
+    let three = |_: usize| -> Result<Env, LearnError> {
+        Ok(Hierarchical::new(
+            Waypoints::new(3),
+            AccelerationBox,
+            |_| PassThrough::default(),
+        ))
+    };
+    let err = Mappo::resume(&dir.join("two"), three, None)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("made for 2 agents"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_same_seed_gives_the_same_run_and_another_seed_another() {
+    let run = |seed| {
+        let mut learner = Mappo::new(
+            MappoConfig { seed, ..config() },
+            make_env,
+            serde_json::Value::Null,
+        )
+        .unwrap();
+        comparable(&[learner.update().unwrap(), learner.update().unwrap()])
+    };
+    assert_eq!(run(1), run(1));
+    assert_ne!(run(1), run(2));
+}
