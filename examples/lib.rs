@@ -1,6 +1,14 @@
-//! Shared helpers of the hrl example programs.
+//! Shared helpers of the hrl example programs, and the domain code of the new-domain tutorial
+//! ([`coverage`]).
 
 use std::process::ExitCode;
+
+#[path = "src/coverage.rs"]
+pub mod coverage;
+#[path = "src/experiment.rs"]
+pub mod experiment;
+#[path = "src/reproduce.rs"]
+pub mod reproduce;
 
 /// Ends a program: success, or the error as one line on stderr (`error: ...`) and a failure
 /// exit code — never a backtrace.

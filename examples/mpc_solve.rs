@@ -5,6 +5,7 @@
 //! ```text
 //! cargo run --release --example mpc_solve -- --input IN.json --output OUT.json
 //! cargo run --release --example mpc_solve -- --generate tracking --count 500 --seed 1 --output IN.json
+//! cargo run --release --example mpc_solve -- --generate tracking --count 50 --closed-loop 10 --output SEQ.json
 //! ```
 
 use std::path::PathBuf;
@@ -34,6 +35,11 @@ struct Args {
     /// Seed of the generator.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// With --generate: instead of COUNT independent problems, COUNT receding-horizon sequences
+    /// of this many steps each (one file with `"sequence": true`, agent after agent): each next
+    /// initial state is the x_1 of clarabel's plan (the reference closed loop).
+    #[arg(long)]
+    closed_loop: Option<usize>,
     /// Clarabel settings for each subproblem.
     #[arg(long, value_enum, default_value_t = Profile::Tuned)]
     solver_profile: Profile,
@@ -88,17 +94,50 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[idx]
 }
 
+/// `steps` receding-horizon steps of each problem (clarabel's plans, x_0 ← x_1), as one
+/// sequence file, agent after agent.
+fn closed_loop(
+    mut file: problem_file::ProblemFile,
+    steps: usize,
+) -> Result<problem_file::ProblemFile, String> {
+    let mut sequences: Vec<Vec<problem_file::Problem>> = vec![Vec::new(); file.problems.len()];
+    for _ in 0..steps {
+        let solutions =
+            problem_file::solve_all_with(&file, &ScpSettings::default(), Backend::Clarabel)?;
+        for ((p, s), seq) in file
+            .problems
+            .iter_mut()
+            .zip(&solutions.solutions)
+            .zip(&mut sequences)
+        {
+            seq.push(p.clone());
+            p.x0 = s.x[1];
+        }
+    }
+    Ok(problem_file::ProblemFile {
+        problems: sequences.into_iter().flatten().collect(),
+        sequence: true,
+    })
+}
+
 fn run(args: Args) -> Result<(), String> {
     if let Some(kind) = args.generate {
         let kind = match kind {
             Kind::Tracking => ProblemKind::Tracking,
             Kind::Shield => ProblemKind::Shield,
         };
-        let file = problem_file::random_problems(kind, args.count, args.seed);
+        let mut file = problem_file::random_problems(kind, args.count, args.seed);
+        if let Some(steps) = args.closed_loop {
+            file = closed_loop(file, steps)?;
+        }
         let json = serde_json::to_string_pretty(&file).map_err(|e| e.to_string())?;
         std::fs::write(&args.output, json)
             .map_err(|e| format!("cannot write {}: {e}", args.output.display()))?;
-        eprintln!("wrote {} problems to {}", args.count, args.output.display());
+        eprintln!(
+            "wrote {} problems to {}",
+            file.problems.len(),
+            args.output.display()
+        );
         return Ok(());
     }
     let input = args

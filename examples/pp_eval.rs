@@ -34,8 +34,13 @@ struct Args {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Draw the ROI radius from [5, 15] m each episode (the paper's generalisation test).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "roi")]
     random_roi: bool,
+    /// The ROI design as JSON, e.g. '{"type":"voronoi_disk","radius":10,"margin":1}'
+    /// (any design registered with typetag: disk, random_radius_disk, annulus_sector,
+    /// voronoi_disk).
+    #[arg(long)]
+    roi: Option<String>,
     /// Write the metrics as JSON here.
     #[arg(long)]
     json: Option<std::path::PathBuf>,
@@ -67,7 +72,10 @@ fn run(args: Args) -> Result<(), String> {
     }
     let mut settings = SchemeSettings::default();
     if args.random_roi {
-        settings.roi = RandomRadiusDisk::new(5.0, 15.0).map_err(|e| e.to_string())?;
+        settings.roi = Box::new(RandomRadiusDisk::new(5.0, 15.0).map_err(|e| e.to_string())?);
+    }
+    if let Some(json) = &args.roi {
+        settings.roi = serde_json::from_str(json).map_err(|e| format!("--roi: {e}"))?;
     }
     let make_env = || SchemeEnv::new(scheme, config.clone(), settings.clone());
     let start = std::time::Instant::now();
@@ -91,10 +99,10 @@ fn run(args: Args) -> Result<(), String> {
         args.policy,
         args.episodes,
         args.seed,
-        if args.random_roi {
-            ", ROI radius 5-15 m"
-        } else {
-            ""
+        match (&args.roi, args.random_roi) {
+            (Some(json), _) => format!(", ROI {json}"),
+            (None, true) => ", ROI radius 5-15 m".to_string(),
+            (None, false) => String::new(),
         }
     );
     println!("{}", metrics.to_markdown());

@@ -9,7 +9,7 @@
 //! | trait | answers |
 //! | --- | --- |
 //! | [`Environment`] | what the world is, what each agent observes, what a step costs |
-//! | [`RoiSpace`] | how a policy action maps to a target point ([`DiskRoi`] is the paper's) |
+//! | [`RoiSpace`] | how a policy action maps to a target point ([`DiskRoi`] is the paper's; [`AnnulusSector`] and [`VoronoiDisk`] in [`roi_designs`]) |
 //! | [`LowLevelController`] | how a [`Command`] becomes an acceleration ([`PassThrough`]; MPCs in `hrl-mpc`) |
 //! | [`Policy`] | which action an agent takes from its observation ([`RandomPolicy`]; MAPPO in `hrl-learn`) |
 //!
@@ -55,6 +55,7 @@ mod error;
 mod hierarchical;
 mod policy;
 mod roi;
+pub mod roi_designs;
 mod scene;
 mod step;
 pub mod testing;
@@ -69,6 +70,7 @@ pub use error::CoreError;
 pub use hierarchical::{AccelerationBox, CommandMap, Hierarchical, RoiTargets};
 pub use policy::{Policy, RandomPolicy};
 pub use roi::{DiskRoi, RoiSpace, disk_point};
+pub use roi_designs::{AnnulusSector, SectorHeading, VoronoiDisk};
 pub use scene::{Neighbour, Obstacle, Scene, WorldDisk, from_parry, to_parry};
 pub use step::{CollisionWith, Event, StepOutcome};
 pub use types::{AgentState, Command, ControlLimits, Vec2, clamp_norm};

@@ -11,9 +11,12 @@ use crate::{CoreError, HybridAction, Scene, Vec2};
 ///
 /// Implementations are plain data and serialisable: tag an impl with `#[typetag::serde]` to
 /// let experiment files name it (`{"type": "disk", "radius": 10.0}`). A minimal impl is
-/// [`n_params`](Self::n_params) and [`target`](Self::target).
+/// [`n_params`](Self::n_params) and [`target`](Self::target); implementations must be `Clone`
+/// (through [`DynClone`](dyn_clone::DynClone), so that `Box<dyn RoiSpace>` is `Clone` too).
+/// [`roi_designs`](crate::roi_designs) holds more designs, and `docs/tutorials/custom_roi.md`
+/// walks through writing one.
 #[typetag::serde(tag = "type")]
-pub trait RoiSpace: std::fmt::Debug + Send + Sync {
+pub trait RoiSpace: std::fmt::Debug + Send + Sync + dyn_clone::DynClone {
     /// Number of continuous parameters the policy outputs.
     fn n_params(&self) -> usize;
 
@@ -25,7 +28,15 @@ pub trait RoiSpace: std::fmt::Debug + Send + Sync {
     /// Called once per episode, with a seed, before the first action (e.g. to draw a
     /// randomised radius). The default does nothing.
     fn reset(&mut self, _seed: u64) {}
+
+    /// The radius of a disk around the chosen reference that holds every target this ROI can
+    /// produce, when there is one (renderers draw that disk). The default is `None`.
+    fn bounding_radius(&self) -> Option<f64> {
+        None
+    }
 }
+
+dyn_clone::clone_trait_object!(RoiSpace);
 
 /// The paper's ROI: a disk of radius `radius` around the chosen reference,
 /// `τ = p_c + r′·radius·[cos 2πθ′, sin 2πθ′]` for parameters `(r′, θ′)`.
@@ -85,6 +96,10 @@ impl RoiSpace for DiskRoi {
 
     fn target(&self, action: &HybridAction, references: &[Vec2], _scene: &Scene) -> Vec2 {
         self.map(references[action.index], action.params[0], action.params[1])
+    }
+
+    fn bounding_radius(&self) -> Option<f64> {
+        Some(self.radius)
     }
 }
 

@@ -5,11 +5,17 @@
 //! are the `N·n_u` inputs alone (10 for the paper's problem). For a penalty power `q > 1` the
 //! optimal slack of a keep-out is `ξ = max(0, margin² − f(p_k))` in closed form, so every soft
 //! keep-out becomes the smooth hinge-power penalty `w·(ξ/ε)^q` of the inputs. Hard norm balls
-//! `‖G U + h‖ ≤ r` and boxes are inequality constraints handled by a feasible primal–dual
-//! barrier method: exact Hessians, a dense Cholesky of the small Newton matrix with inertia
-//! correction (the penalties are non-convex), a backtracking line search on the barrier
-//! function, and a monotone barrier-parameter update. Everything after construction works in
-//! preallocated buffers.
+//! `‖v − c‖ ≤ r` and boxes on one stage's state or input are inequality constraints handled by a
+//! feasible primal–dual barrier method: exact Hessians, a dense Cholesky of the small Newton
+//! matrix with inertia correction (the penalties are non-convex), a backtracking line search on
+//! the barrier function, and a monotone barrier-parameter update.
+//!
+//! Every per-iteration quantity is computed stage-wise in state space and mapped to the inputs
+//! once: the states by simulation (`x_{k+1} = A x_k + B u_k`), the direction's states likewise
+//! (so a line-search trial is `x + α Δx`, no products with `S_k`), gradients as `Σ S_kᵀ g_k` and
+//! the Newton matrix as `Σ S_kᵀ M_k S_k` with one `n_x × n_x` matrix `M_k` per stage that sums
+//! every keep-out and state-constraint term of that stage. Everything after construction works
+//! in preallocated buffers.
 //!
 //! It returns the same [`MpcSolution`] as [`ClarabelMpc`](crate::ClarabelMpc) and keeps the same
 //! guarantees: plans are re-simulated exactly and checked against every hard constraint; a solve
@@ -32,70 +38,88 @@ use crate::spec::{HardConstraint, MpcSpec, Objective};
 /// fail twice as often on the paper's problems).
 const KAPPA: f64 = 1e10;
 
+/// The first barrier parameter. The cost gradient is scaled to at most 100, so this keeps the
+/// first iterates well inside (measured on the paper's problems: 0.1 took 27 % more Newton
+/// iterations and ended 32 of 1000 solves in a fallback, 1–10 none or one; 0.01 and less fail
+/// often).
+const MU0: f64 = 3.0;
+
 /// Why a spec cannot use the fast path.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Unsupported(pub String);
 
-/// One inequality constraint, normalised to about distance units:
-/// a ball `(‖G U + h‖² − r²) / (2r) ≤ 0` or a linear `aᵀU + offset ≤ 0`.
-#[derive(Debug, Clone)]
-enum Constraint {
-    Ball {
-        /// The columns where `G` may be non-zero.
-        cols: (usize, usize),
-        /// Rows of `G`, each `nv` long (row-major).
-        g: Vec<f64>,
-        rows: usize,
-        /// `GᵀG / r` (the Hessian of the normalised constraint), `nv × nv`.
-        hessian: Vec<f64>,
-        radius: f64,
-        /// For state balls: `(k, indices, centre)`; `h = x̄_k[idx] − centre` per solve.
-        state: Option<(usize, Vec<usize>, Vec<f64>)>,
-        h: Vec<f64>,
-    },
-    Linear {
-        /// The columns where `a` may be non-zero.
-        cols: (usize, usize),
-        a: Vec<f64>,
-        /// For state boxes: `(k, index, sign, bound)`; offset `= sign·(x̄_k[i] − bound)` per solve.
-        state: Option<(usize, usize, f64, f64)>,
-        offset: f64,
-    },
+/// What one inequality constraint `c(v) ≤ 0` bounds: `v` is the state `x_k` or the input `u_k`
+/// of its stage, and `c` is normalised to about distance units.
+#[derive(Debug, Clone, Copy)]
+enum Kind {
+    /// `(‖v[idx] − centre‖² − r²) / (2r)`; `idx` and `centre` are `span` in the flat index and
+    /// centre arrays.
+    Ball { radius: f64 },
+    /// `sign · (v[idx] − bound)`, one index.
+    Linear { sign: f64, bound: f64 },
 }
 
-impl Constraint {
-    fn cols(&self) -> (usize, usize) {
-        match self {
-            Constraint::Ball { cols, .. } | Constraint::Linear { cols, .. } => *cols,
-        }
-    }
-
-    fn is_state(&self) -> bool {
-        match self {
-            Constraint::Ball { state, .. } => state.is_some(),
-            Constraint::Linear { state, .. } => state.is_some(),
-        }
-    }
+#[derive(Debug, Clone, Copy)]
+struct Constraint {
+    /// `k`: `x_k` (`1..=N`) for state constraints, `u_k` (`0..N`) for input constraints.
+    stage: usize,
+    on_state: bool,
+    kind: Kind,
+    /// Range in `FastMpc::con_idx` / `con_centre` and in `Work::con_grad`.
+    span: (usize, usize),
 }
+
+/// The problem's sizes. The paper's `(4, 2, 5)` is passed as a constant into an inlined copy of
+/// the iteration, so that its small loops have known trip counts (unrolled, no bounds checks).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Dims {
+    nx: usize,
+    nu: usize,
+    n: usize,
+    nv: usize,
+}
+
+/// The planar double integrator with `N = 5`.
+const PAPER_DIMS: Dims = Dims {
+    nx: 4,
+    nu: 2,
+    n: 5,
+    nv: 10,
+};
 
 /// Preallocated buffers of one solve.
 #[derive(Debug, Clone, Default)]
 struct Work {
+    x0: Vec<f64>,
     u: Vec<f64>,
     u_try: Vec<f64>,
     du: Vec<f64>,
+    /// States of `u`, flat `(N + 1) × n_x`, and of the trial and the direction.
+    x: Vec<f64>,
+    x_try: Vec<f64>,
+    dx: Vec<f64>,
+    /// Gradient of the cost in `U`.
     grad: Vec<f64>,
-    hess: Vec<f64>,
-    /// The Hessian without the keep-outs' negative curvature (positive semidefinite).
-    hess_convex: Vec<f64>,
+    /// Per-stage state-space gradient of the penalties, `(N + 1) × n_x`.
+    stage_grad: Vec<f64>,
+    /// Per-stage state-space Hessians, `(N + 1) × n_x × n_x`: the penalties' convex part (`γ`
+    /// not applied) and their negative curvature.
+    stage_hess: Vec<f64>,
+    stage_hess_neg: Vec<f64>,
+    /// Per-stage matrices `M_k` of the Newton matrix, and the input-stage ones `N × n_u × n_u`.
+    stage_m: Vec<f64>,
+    input_m: Vec<f64>,
+    /// Per-stage multiplier-weighted constraint gradients (state space) and their input part.
+    stage_y: Vec<f64>,
+    input_y: Vec<f64>,
+    /// `n_x × nv` scratch for `M_k S_k`.
+    ms: Vec<f64>,
     kkt: Vec<f64>,
     factor: Vec<f64>,
     rhs: Vec<f64>,
     grad_b: Vec<f64>,
-    gf: Vec<f64>,
-    c: Vec<f64>,
-    c_try: Vec<f64>,
-    jac: Vec<f64>,
+    /// Constraint gradients in the local variable (`x_k` or `u_k`), flat by `span`.
+    con_grad: Vec<f64>,
     s: Vec<f64>,
     s_try: Vec<f64>,
     lambda: Vec<f64>,
@@ -117,13 +141,16 @@ pub struct FastMpc {
     powers: Vec<DMatrix<f64>>,
     /// `S_k`, k = 0..=N, `n_x × nv`.
     sens: Vec<DMatrix<f64>>,
-    /// Position rows of `S_k`, row-major `2 × nv`.
-    pos_sens: Vec<Vec<f64>>,
-    /// `P_kᵀ P_k` (the Hessian of `‖p_k‖²` is twice it), `nv × nv`.
-    pos_gram: Vec<Vec<f64>>,
+    /// `S_k` row-major, flat `(N + 1) × n_x × nv` (columns `k·n_u..` are zero).
+    sens_flat: Vec<f64>,
+    /// `A` and `B` row-major.
+    a: Vec<f64>,
+    b: Vec<f64>,
     /// Hessian of the quadratic cost (constant), `nv × nv`.
     hess_quad: Vec<f64>,
     constraints: Vec<Constraint>,
+    con_idx: Vec<usize>,
+    con_centre: Vec<f64>,
     work: Work,
     previous_inputs: Option<Vec<f64>>,
     stats: MpcStats,
@@ -131,6 +158,7 @@ pub struct FastMpc {
 }
 
 /// `out[i] = Σ_j m[i·cols + j] v[j]` (row-major `rows × cols`).
+#[inline(always)]
 fn mat_vec(m: &[f64], rows: usize, v: &[f64], out: &mut [f64]) {
     let cols = v.len();
     for i in 0..rows {
@@ -142,65 +170,70 @@ fn mat_vec(m: &[f64], rows: usize, v: &[f64], out: &mut [f64]) {
     }
 }
 
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
+#[inline(always)]
 fn max_abs(v: &[f64]) -> f64 {
     v.iter().fold(0.0_f64, |m, x| m.max(x.abs()))
 }
 
-/// `m += alpha · v vᵀ` on the lower triangle (`n × n`, row-major), for the entries of `v` in
-/// `range` (the others are zero).
-fn rank_one(m: &mut [f64], n: usize, alpha: f64, v: &[f64], range: (usize, usize)) {
-    for i in range.0..range.1 {
-        let a = alpha * v[i];
-        if a != 0.0 {
-            let row = &mut m[i * n + range.0..=i * n + i];
-            for (x, vj) in row.iter_mut().zip(&v[range.0..=i]) {
-                *x += a * vj;
+/// `Σ ln s_i` with one logarithm per ~10 terms: products are taken while they stay within
+/// `1e±150` (each factor within `1e±100` goes into the product, others are logged alone).
+#[inline(always)]
+fn log_sum(s: &[f64]) -> f64 {
+    let (mut acc, mut prod) = (0.0, 1.0_f64);
+    for &v in s {
+        if (1e-100..=1e100).contains(&v) {
+            prod *= v;
+            if !(1e-150..=1e150).contains(&prod) {
+                acc += prod.ln();
+                prod = 1.0;
             }
+        } else {
+            acc += v.ln();
         }
     }
+    acc + prod.ln()
 }
 
-/// `m += alpha · other` on the lower triangle, rows and columns in `range`.
-fn add_scaled(m: &mut [f64], n: usize, alpha: f64, other: &[f64], range: (usize, usize)) {
-    for i in range.0..range.1 {
-        let span = i * n + range.0..=i * n + i;
-        for (x, o) in m[span.clone()].iter_mut().zip(&other[span]) {
-            *x += alpha * o;
-        }
+/// `t^p` for the penalty powers, exact and cheap for the common small integers.
+fn pow_small(t: f64, p: f64) -> f64 {
+    if p == 0.0 {
+        1.0
+    } else if p == 1.0 {
+        t
+    } else if p == 2.0 {
+        t * t
+    } else {
+        t.powf(p)
     }
 }
 
 /// Solves `K x = b` in place (`b` becomes `x`) by a Cholesky factorisation of `K` (overwritten);
 /// `false` if `K` is not numerically positive definite.
+#[inline(always)]
 fn cholesky_solve(k: &mut [f64], n: usize, b: &mut [f64]) -> bool {
     for j in 0..n {
-        let mut d = k[j * n + j];
-        for p in 0..j {
-            d -= k[j * n + p] * k[j * n + p];
-        }
-        if d.is_nan() || d <= 1e-14 * k[j * n + j].abs().max(1e-300) || !d.is_finite() {
+        let (row_j, rest) = k[j * n..].split_at_mut(n);
+        let d0 = row_j[j];
+        let d = d0 - dot(&row_j[..j], &row_j[..j]);
+        if d.is_nan() || d <= 1e-14 * d0.abs().max(1e-300) || !d.is_finite() {
             return false;
         }
         let d = d.sqrt();
-        k[j * n + j] = d;
-        for i in j + 1..n {
-            let mut v = k[i * n + j];
-            for p in 0..j {
-                v -= k[i * n + p] * k[j * n + p];
-            }
-            k[i * n + j] = v / d;
+        row_j[j] = d;
+        let inv = 1.0 / d;
+        for row_i in rest.chunks_exact_mut(n) {
+            let v = row_i[j] - dot(&row_i[..j], &row_j[..j]);
+            row_i[j] = v * inv;
         }
     }
     for i in 0..n {
-        let mut v = b[i];
-        for p in 0..i {
-            v -= k[i * n + p] * b[p];
-        }
-        b[i] = v / k[i * n + i];
+        let row = &k[i * n..i * n + i + 1];
+        b[i] = (b[i] - dot(&row[..i], &b[..i])) / row[i];
     }
     for i in (0..n).rev() {
         let mut v = b[i];
@@ -217,6 +250,18 @@ fn to_flat(m: &DMatrix<f64>) -> Vec<f64> {
     (0..m.nrows())
         .flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)]))
         .collect()
+}
+
+/// `x_{k+1} = A x_k + B u_k` for `k = 0..N−1`, `x` flat with `x_0` already set.
+#[inline(always)]
+fn simulate_into(a: &[f64], b: &[f64], nx: usize, nu: usize, u: &[f64], x: &mut [f64]) {
+    for (k, uk) in u.chunks_exact(nu).enumerate() {
+        let (done, next) = x.split_at_mut((k + 1) * nx);
+        let xk = &done[k * nx..];
+        for (i, out) in next[..nx].iter_mut().enumerate() {
+            *out = dot(&a[i * nx..(i + 1) * nx], xk) + dot(&b[i * nu..(i + 1) * nu], uk);
+        }
+    }
 }
 
 impl FastMpc {
@@ -252,13 +297,6 @@ impl FastMpc {
             }
             sens.push(s);
         }
-        let [px, py] = model.spec.position;
-        let pos: Vec<DMatrix<f64>> = sens
-            .iter()
-            .map(|s| s.select_rows([px, py].iter()))
-            .collect();
-        let pos_sens = pos.iter().map(to_flat).collect();
-        let pos_gram = pos.iter().map(|p| to_flat(&(p.transpose() * p))).collect();
         let mut hess_quad = DMatrix::zeros(nv, nv);
         let add_input_block = |h: &mut DMatrix<f64>, k: usize, w: &DMatrix<f64>| {
             let mut blk = h.view_mut((k * nu, k * nu), (nu, nu));
@@ -294,34 +332,24 @@ impl FastMpc {
             }
         }
         let mut constraints = Vec::new();
-        let select_input = |k: usize, i: usize, sign: f64| {
-            let mut row = vec![0.0; nv];
-            row[k * nu + i] = sign;
-            row
-        };
-        let ball = |g: DMatrix<f64>,
-                    radius: f64,
-                    state: Option<(usize, Vec<usize>, Vec<f64>)>,
-                    cols: (usize, usize)| {
-            Constraint::Ball {
-                cols,
-                hessian: to_flat(&(g.transpose() * &g / radius)),
-                rows: g.nrows(),
-                h: vec![0.0; g.nrows()],
-                g: to_flat(&g),
-                radius,
-                state,
-            }
+        let (mut con_idx, mut con_centre) = (Vec::new(), Vec::new());
+        let mut push = |stage: usize, on_state: bool, kind: Kind, idx: &[usize], centre: &[f64]| {
+            let start = con_idx.len();
+            con_idx.extend_from_slice(idx);
+            con_centre.extend_from_slice(centre);
+            constraints.push(Constraint {
+                stage,
+                on_state,
+                kind,
+                span: (start, con_idx.len()),
+            });
         };
         for h in &model.spec.hard {
             match h {
                 HardConstraint::InputNorm { max } => {
+                    let idx: Vec<usize> = (0..nu).collect();
                     for k in 0..n {
-                        let mut g = DMatrix::zeros(nu, nv);
-                        for i in 0..nu {
-                            g[(i, k * nu + i)] = 1.0;
-                        }
-                        constraints.push(ball(g, *max, None, (k * nu, (k + 1) * nu)));
+                        push(k, false, Kind::Ball { radius: *max }, &idx, &vec![0.0; nu]);
                     }
                 }
                 HardConstraint::StateNorm {
@@ -330,33 +358,18 @@ impl FastMpc {
                     radius,
                 } => {
                     for k in 1..=n {
-                        let g = sens[k].select_rows(indices.iter());
-                        constraints.push(ball(
-                            g,
-                            *radius,
-                            Some((k, indices.clone(), center.clone())),
-                            (0, k * nu),
-                        ));
+                        push(k, true, Kind::Ball { radius: *radius }, indices, center);
                     }
                 }
                 HardConstraint::InputBox { lower, upper } => {
                     for k in 0..n {
                         for (i, (lo, hi)) in lower.iter().zip(upper).enumerate() {
-                            if hi.is_finite() {
-                                constraints.push(Constraint::Linear {
-                                    cols: (k * nu, (k + 1) * nu),
-                                    a: select_input(k, i, 1.0),
-                                    state: None,
-                                    offset: -hi,
-                                });
-                            }
-                            if lo.is_finite() {
-                                constraints.push(Constraint::Linear {
-                                    cols: (k * nu, (k + 1) * nu),
-                                    a: select_input(k, i, -1.0),
-                                    state: None,
-                                    offset: *lo,
-                                });
+                            for (finite, sign, bound) in
+                                [(hi.is_finite(), 1.0, *hi), (lo.is_finite(), -1.0, *lo)]
+                            {
+                                if finite {
+                                    push(k, false, Kind::Linear { sign, bound }, &[i], &[0.0]);
+                                }
                             }
                         }
                     }
@@ -364,22 +377,12 @@ impl FastMpc {
                 HardConstraint::StateBox { lower, upper } => {
                     for k in 1..=n {
                         for (i, (lo, hi)) in lower.iter().zip(upper).enumerate() {
-                            let row: Vec<f64> = sens[k].row(i).iter().copied().collect();
-                            if hi.is_finite() {
-                                constraints.push(Constraint::Linear {
-                                    cols: (0, k * nu),
-                                    a: row.clone(),
-                                    state: Some((k, i, 1.0, *hi)),
-                                    offset: 0.0,
-                                });
-                            }
-                            if lo.is_finite() {
-                                constraints.push(Constraint::Linear {
-                                    cols: (0, k * nu),
-                                    a: row.iter().map(|v| -v).collect(),
-                                    state: Some((k, i, -1.0, *lo)),
-                                    offset: 0.0,
-                                });
+                            for (finite, sign, bound) in
+                                [(hi.is_finite(), 1.0, *hi), (lo.is_finite(), -1.0, *lo)]
+                            {
+                                if finite {
+                                    push(k, true, Kind::Linear { sign, bound }, &[i], &[0.0]);
+                                }
                             }
                         }
                     }
@@ -388,21 +391,30 @@ impl FastMpc {
         }
         let m = constraints.len();
         let hard_backoff = model.spec.settings.hard_backoff;
+        let sens_flat = sens.iter().flat_map(to_flat).collect();
+        let stage_len = (n + 1) * nx;
         let work = Work {
+            x0: vec![0.0; nx],
             u: vec![0.0; nv],
             u_try: vec![0.0; nv],
             du: vec![0.0; nv],
+            x: vec![0.0; stage_len],
+            x_try: vec![0.0; stage_len],
+            dx: vec![0.0; stage_len],
             grad: vec![0.0; nv],
-            hess: vec![0.0; nv * nv],
-            hess_convex: vec![0.0; nv * nv],
+            stage_grad: vec![0.0; stage_len],
+            stage_hess: vec![0.0; stage_len * nx],
+            stage_hess_neg: vec![0.0; stage_len * nx],
+            stage_m: vec![0.0; stage_len * nx],
+            input_m: vec![0.0; n * nu * nu],
+            stage_y: vec![0.0; stage_len],
+            input_y: vec![0.0; nv],
+            ms: vec![0.0; nx * nv],
             kkt: vec![0.0; nv * nv],
             factor: vec![0.0; nv * nv],
             rhs: vec![0.0; nv],
             grad_b: vec![0.0; nv],
-            gf: vec![0.0; nv],
-            c: vec![0.0; m],
-            c_try: vec![0.0; m],
-            jac: vec![0.0; m * nv],
+            con_grad: vec![0.0; con_idx.len()],
             s: vec![0.0; m],
             s_try: vec![0.0; m],
             lambda: vec![0.0; m],
@@ -411,21 +423,24 @@ impl FastMpc {
             // by projecting the inputs afterwards.
             backoff: constraints
                 .iter()
-                .map(|c| if c.is_state() { hard_backoff } else { 0.0 })
+                .map(|c| if c.on_state { hard_backoff } else { 0.0 })
                 .collect(),
             tmp: vec![0.0; nv.max(nx).max(4)],
-            free: vec![0.0; (n + 1) * nx],
+            free: vec![0.0; stage_len],
             grad0: vec![0.0; nv],
         };
         let max_iterations = model.spec.settings.solver_max_iterations.max(50);
         Ok(Self {
             nv,
+            a: to_flat(&a),
+            b: to_flat(&b),
             powers,
             sens,
-            pos_sens,
-            pos_gram,
+            sens_flat,
             hess_quad: to_flat(&hess_quad),
             constraints,
+            con_idx,
+            con_centre,
             work,
             previous_inputs: None,
             stats: MpcStats::default(),
@@ -463,10 +478,11 @@ impl FastMpc {
         self.previous_inputs = None;
     }
 
-    /// Free response, cost gradient at zero and constraint offsets for this solve.
+    /// Free response and cost gradient at zero for this solve.
     fn prepare(&mut self, input: &MpcInput<'_>) {
         let (nx, n, nv) = (self.model.nx, self.model.n, self.nv);
         let w = &mut self.work;
+        w.x0.copy_from_slice(input.initial_state);
         for k in 0..=n {
             let out = &mut w.free[k * nx..(k + 1) * nx];
             out.fill(0.0);
@@ -508,143 +524,313 @@ impl FastMpc {
             }
         }
         debug_assert_eq!(w.grad0.len(), nv);
-        for c in &mut self.constraints {
-            match c {
-                Constraint::Ball {
-                    state: Some((k, idx, center)),
-                    h,
-                    ..
-                } => {
-                    for (j, (&i, c)) in idx.iter().zip(center.iter()).enumerate() {
-                        h[j] = w.free[*k * nx + i] - c;
+    }
+
+    /// `x` from `w.x0` and `u`.
+    #[inline(always)]
+    fn simulate(&self, d: Dims, u: &[f64], x: &mut [f64], x0: &[f64]) {
+        let (nx, nu) = (d.nx, d.nu);
+        x[..nx].copy_from_slice(x0);
+        simulate_into(&self.a, &self.b, nx, nu, u, x);
+    }
+
+    /// `out[..k·n_u] += S_kᵀ g` for every stage `k` (`g` flat `(N + 1) × n_x`).
+    #[inline(always)]
+    fn map_stages(&self, d: Dims, g: &[f64], out: &mut [f64]) {
+        let (nx, nu, nv) = (d.nx, d.nu, d.nv);
+        for k in 1..=d.n {
+            let cols = k * nu;
+            let sk = &self.sens_flat[k * nx * nv..(k + 1) * nx * nv];
+            for (r, &gr) in g[k * nx..(k + 1) * nx].iter().enumerate() {
+                if gr != 0.0 {
+                    for (o, s) in out[..cols].iter_mut().zip(&sk[r * nv..r * nv + cols]) {
+                        *o += s * gr;
                     }
                 }
-                Constraint::Linear {
-                    state: Some((k, i, sign, bound)),
-                    offset,
-                    ..
-                } => *offset = *sign * (w.free[*k * nx + *i] - *bound),
-                _ => {}
             }
         }
     }
 
-    /// The cost at `u` (quadratic part without constants, plus penalties on `k = 1..N`); with
-    /// `derivatives`, also writes the gradient and both Hessians into the work buffers.
-    fn cost(&self, keep_outs: &[KeepOut], u: &[f64], work: &mut Work, derivatives: bool) -> f64 {
-        let (nx, nv) = (self.model.nx, self.nv);
+    /// The local variable of constraint `con`: `x_k` or `u_k`.
+    #[inline(always)]
+    fn local<'a>(&self, d: Dims, con: &Constraint, x: &'a [f64], u: &'a [f64]) -> &'a [f64] {
+        let (nx, nu) = (d.nx, d.nu);
+        if con.on_state {
+            &x[con.stage * nx..(con.stage + 1) * nx]
+        } else {
+            &u[con.stage * nu..(con.stage + 1) * nu]
+        }
+    }
+
+    /// Slacks `s = −c − backoff` at `(u, x)`; with `grad`, also the local constraint gradients.
+    #[inline(always)]
+    fn slacks(
+        &self,
+        d: Dims,
+        u: &[f64],
+        x: &[f64],
+        backoff: &[f64],
+        s: &mut [f64],
+        mut grad: Option<&mut [f64]>,
+    ) {
+        for (i, con) in self.constraints.iter().enumerate() {
+            let v = self.local(d, con, x, u);
+            let (lo, hi) = con.span;
+            let c = match con.kind {
+                Kind::Ball { radius } => {
+                    let mut sq = 0.0;
+                    for j in lo..hi {
+                        let d = v[self.con_idx[j]] - self.con_centre[j];
+                        sq += d * d;
+                        if let Some(g) = grad.as_deref_mut() {
+                            g[j] = d / radius;
+                        }
+                    }
+                    (sq - radius * radius) / (2.0 * radius)
+                }
+                Kind::Linear { sign, bound } => {
+                    if let Some(g) = grad.as_deref_mut() {
+                        g[lo] = sign;
+                    }
+                    sign * (v[self.con_idx[lo]] - bound)
+                }
+            };
+            s[i] = -(c + backoff[i]);
+        }
+    }
+
+    /// Whether every constraint holds strictly (with its back-off) at `u`.
+    fn strictly_feasible(&self, u: &[f64], w: &mut Work) -> bool {
+        let mut x = std::mem::take(&mut w.x);
+        self.simulate(self.dims(), u, &mut x, &w.x0);
+        self.slacks(self.dims(), u, &x, &w.backoff, &mut w.s, None);
+        w.x = x;
+        w.s.iter().all(|s| *s > 1e-12)
+    }
+
+    /// The cost at `(u, x)` (quadratic part without constants, plus penalties on `k = 1..N`);
+    /// with `derivatives`, also its gradient `w.grad` and the per-stage Hessians.
+    #[inline(always)]
+    fn cost(
+        &self,
+        d: Dims,
+        keep_outs: &[KeepOut],
+        u: &[f64],
+        x: &[f64],
+        w: &mut Work,
+        derivatives: bool,
+    ) -> f64 {
+        let (nx, nv) = (d.nx, d.nv);
         let [px, py] = self.model.spec.position;
-        mat_vec(&self.hess_quad, nv, u, &mut work.tmp[..nv]);
-        let mut cost = 0.5 * dot(u, &work.tmp[..nv]) + dot(&work.grad0, u);
+        mat_vec(&self.hess_quad, nv, u, &mut w.tmp[..nv]);
+        let mut cost = 0.5 * dot(u, &w.tmp[..nv]) + dot(&w.grad0, u);
         if derivatives {
             for i in 0..nv {
-                work.grad[i] = work.tmp[i] + work.grad0[i];
+                w.grad[i] = w.tmp[i] + w.grad0[i];
             }
-            work.hess.copy_from_slice(&self.hess_quad);
-            work.hess_convex.copy_from_slice(&self.hess_quad);
+            w.stage_grad.fill(0.0);
+            w.stage_hess.fill(0.0);
+            w.stage_hess_neg.fill(0.0);
         }
         for ko in keep_outs {
             let class = &self.model.spec.keep_outs[ko.class];
-            let (w, eps, q) = (
+            let (weight, eps, q) = (
                 class.penalty.weight,
                 class.penalty.scale,
                 class.penalty.power,
             );
             let m2 = class.margin * class.margin;
-            for k in 1..=self.model.n {
-                let ps = &self.pos_sens[k];
-                let p = [
-                    work.free[k * nx + px] + dot(&ps[..nv], u),
-                    work.free[k * nx + py] + dot(&ps[nv..], u),
-                ];
-                let (f, gp) = ko.geometry.value_and_gradient(k, p);
+            for k in 1..=d.n {
+                let p = [x[k * nx + px], x[k * nx + py]];
+                let (f, gp) = match &ko.geometry {
+                    // The common case inline (the same formula as `value_and_gradient`).
+                    KeepOutGeometry::Point(o) => {
+                        let e = [p[0] - o[0], p[1] - o[1]];
+                        (e[0] * e[0] + e[1] * e[1], [2.0 * e[0], 2.0 * e[1]])
+                    }
+                    g => g.value_and_gradient(k, p),
+                };
                 let xi = m2 - f;
                 if xi <= 0.0 {
                     continue;
                 }
                 let t = xi / eps;
-                let tq2 = t.powf(q - 2.0);
-                cost += w * tq2 * t * t;
+                let tq2 = pow_small(t, q - 2.0);
+                cost += weight * tq2 * t * t;
                 if !derivatives {
                     continue;
                 }
-                // ∇f in U (Pᵀ ∇_p f), then the chain rule through ξ = m² − f.
-                let gf = &mut work.gf;
-                let (px_row, py_row) = ps.split_at(nv);
-                for ((g, a), b) in gf.iter_mut().zip(px_row).zip(py_row) {
-                    *g = a * gp[0] + b * gp[1];
-                }
-                let d1 = w * q * tq2 * t / eps; // dφ/dξ
-                let d2 = w * q * (q - 1.0) * tq2 / (eps * eps); // d²φ/dξ²
-                for (g, f) in work.grad.iter_mut().zip(gf.iter()) {
-                    *g -= d1 * f;
-                }
-                let range = (0, k * self.model.nu);
-                rank_one(&mut work.hess, nv, d2, gf, range);
-                rank_one(&mut work.hess_convex, nv, d2, gf, range);
-                // −dφ/dξ · Pᵀ ∇²_p f P, with ∇²_p f = 2 I for points (exact), 2 n nᵀ for shapes.
+                let d1 = weight * q * tq2 * t / eps; // dφ/dξ
+                let d2 = weight * q * (q - 1.0) * tq2 / (eps * eps); // d²φ/dξ²
+                // ∇_x φ = −dφ/dξ ∇f; ∇²_x φ = d²φ/dξ² ∇f ∇fᵀ − dφ/dξ ∇²f, with ∇²_p f = 2 I
+                // for points (exact), 2 n nᵀ for shapes.
+                let g = &mut w.stage_grad[k * nx..(k + 1) * nx];
+                g[px] -= d1 * gp[0];
+                g[py] -= d1 * gp[1];
+                let h = &mut w.stage_hess[k * nx * nx..(k + 1) * nx * nx];
+                h[px * nx + px] += d2 * gp[0] * gp[0];
+                h[px * nx + py] += d2 * gp[0] * gp[1];
+                h[py * nx + px] += d2 * gp[1] * gp[0];
+                h[py * nx + py] += d2 * gp[1] * gp[1];
+                let hn = &mut w.stage_hess_neg[k * nx * nx..(k + 1) * nx * nx];
                 match &ko.geometry {
                     KeepOutGeometry::Shape { .. } => {
-                        let norm = gp[0].hypot(gp[1]).max(1e-12);
-                        for j in 0..nv {
-                            gf[j] /= norm;
-                        }
-                        rank_one(&mut work.hess, nv, -2.0 * d1, gf, range);
+                        let norm2 = (gp[0] * gp[0] + gp[1] * gp[1]).max(1e-24);
+                        let c = -2.0 * d1 / norm2;
+                        hn[px * nx + px] += c * gp[0] * gp[0];
+                        hn[px * nx + py] += c * gp[0] * gp[1];
+                        hn[py * nx + px] += c * gp[1] * gp[0];
+                        hn[py * nx + py] += c * gp[1] * gp[1];
                     }
-                    _ => add_scaled(&mut work.hess, nv, -2.0 * d1, &self.pos_gram[k], range),
+                    _ => {
+                        hn[px * nx + px] -= 2.0 * d1;
+                        hn[py * nx + py] -= 2.0 * d1;
+                    }
                 }
             }
+        }
+        if derivatives {
+            let g = std::mem::take(&mut w.stage_grad);
+            self.map_stages(d, &g, &mut w.grad);
+            w.stage_grad = g;
         }
         cost
     }
 
-    /// Constraint values at `u` into `c`; with `jac`, also their gradients (rows of `nv`).
-    fn constraint_values(
+    /// `out = γ ∇J + Σ_i y_i ∇c_i` with `y_i = weight(i)`.
+    #[inline(always)]
+    fn dual_combination(
         &self,
-        u: &[f64],
-        c: &mut [f64],
-        mut jac: Option<&mut [f64]>,
-        tmp: &mut [f64],
+        d: Dims,
+        gamma: f64,
+        w: &mut Work,
+        weight: impl Fn(&Work, usize) -> f64,
     ) {
-        let nv = self.nv;
+        let (nx, nu) = (d.nx, d.nu);
+        w.stage_y.fill(0.0);
+        w.input_y.fill(0.0);
         for (i, con) in self.constraints.iter().enumerate() {
-            match con {
-                Constraint::Ball {
-                    g,
-                    rows,
-                    radius,
-                    h,
-                    cols,
-                    ..
-                } => {
-                    let r = &mut tmp[..*rows];
-                    for (l, rl) in r.iter_mut().enumerate() {
-                        *rl = dot(&g[l * nv + cols.0..l * nv + cols.1], &u[cols.0..cols.1]);
-                    }
-                    for (ri, hi) in r.iter_mut().zip(h) {
-                        *ri += hi;
-                    }
-                    c[i] = (dot(r, r) - radius * radius) / (2.0 * radius);
-                    if let Some(jac) = jac.as_deref_mut() {
-                        let row = &mut jac[i * nv..(i + 1) * nv];
-                        row.fill(0.0);
-                        for (l, rl) in r.iter().enumerate() {
-                            let scale = rl / radius;
-                            let gl = &g[l * nv + cols.0..l * nv + cols.1];
-                            for (x, gj) in row[cols.0..cols.1].iter_mut().zip(gl) {
-                                *x += gj * scale;
-                            }
+            let y = weight(w, i);
+            let (lo, hi) = con.span;
+            let (base, target) = if con.on_state {
+                (con.stage * nx, &mut w.stage_y)
+            } else {
+                (con.stage * nu, &mut w.input_y)
+            };
+            for j in lo..hi {
+                target[base + self.con_idx[j]] += y * w.con_grad[j];
+            }
+        }
+        for j in 0..d.nv {
+            w.rhs[j] = gamma * w.grad[j] + w.input_y[j];
+        }
+        let y = std::mem::take(&mut w.stage_y);
+        self.map_stages(d, &y, &mut w.rhs);
+        w.stage_y = y;
+    }
+
+    /// The Newton matrix into `w.factor` (lower triangle):
+    /// `γ ∇²J + Σ λ_i ∇²c_i + Jᵀ diag(λ/s) J`, with the penalties' negative curvature unless
+    /// `convex`.
+    #[inline(always)]
+    fn newton_matrix(&self, d: Dims, gamma: f64, convex: bool, w: &mut Work) {
+        let (nx, nu, n, nv) = (d.nx, d.nu, d.n, d.nv);
+        let nn = nx * nx;
+        for (m, (h, hn)) in w
+            .stage_m
+            .iter_mut()
+            .zip(w.stage_hess.iter().zip(&w.stage_hess_neg))
+        {
+            *m = if convex { gamma * h } else { gamma * (h + hn) };
+        }
+        w.input_m.fill(0.0);
+        for (i, con) in self.constraints.iter().enumerate() {
+            let (lo, hi) = con.span;
+            let (dim, block) = if con.on_state {
+                (nx, &mut w.stage_m[con.stage * nn..(con.stage + 1) * nn])
+            } else {
+                (
+                    nu,
+                    &mut w.input_m[con.stage * nu * nu..(con.stage + 1) * nu * nu],
+                )
+            };
+            let ratio = w.lambda[i] / w.s[i];
+            for a in lo..hi {
+                let ia = self.con_idx[a];
+                for b in lo..hi {
+                    block[ia * dim + self.con_idx[b]] += ratio * w.con_grad[a] * w.con_grad[b];
+                }
+                if let Kind::Ball { radius } = con.kind {
+                    block[ia * dim + ia] += w.lambda[i] / radius;
+                }
+            }
+        }
+        let k_mat = &mut w.factor;
+        for (f, h) in k_mat.iter_mut().zip(&self.hess_quad) {
+            *f = gamma * h;
+        }
+        for k in 1..=n {
+            let cols = k * nu;
+            let m = &w.stage_m[k * nn..(k + 1) * nn];
+            if m.iter().all(|v| *v == 0.0) {
+                continue;
+            }
+            let sk = &self.sens_flat[k * nx * nv..(k + 1) * nx * nv];
+            // ms = M_k S_k (rows of nv, first `cols` columns).
+            for r in 0..nx {
+                let out = &mut w.ms[r * nv..r * nv + cols];
+                out.fill(0.0);
+                for q in 0..nx {
+                    let mrq = m[r * nx + q];
+                    if mrq != 0.0 {
+                        for (o, s) in out.iter_mut().zip(&sk[q * nv..q * nv + cols]) {
+                            *o += mrq * s;
                         }
                     }
                 }
-                Constraint::Linear { a, offset, .. } => {
-                    c[i] = dot(a, u) + offset;
-                    if let Some(jac) = jac.as_deref_mut() {
-                        jac[i * nv..(i + 1) * nv].copy_from_slice(a);
+            }
+            // K[a][..=a] += Σ_r S_k[r][a] ms[r][..=a].
+            for a in 0..cols {
+                let row = &mut k_mat[a * nv..a * nv + a + 1];
+                for r in 0..nx {
+                    let sra = sk[r * nv + a];
+                    if sra != 0.0 {
+                        for (o, v) in row.iter_mut().zip(&w.ms[r * nv..r * nv + a + 1]) {
+                            *o += sra * v;
+                        }
                     }
                 }
             }
         }
+        for k in 0..n {
+            let block = &w.input_m[k * nu * nu..(k + 1) * nu * nu];
+            for a in 0..nu {
+                for b in 0..=a {
+                    k_mat[(k * nu + a) * nv + k * nu + b] += block[a * nu + b];
+                }
+            }
+        }
+    }
+
+    /// The full constraint Jacobian (`m × nv`, row-major) at the current point.
+    fn jacobian(&self, w: &Work) -> Vec<f64> {
+        let (nx, nu, nv) = (self.model.nx, self.model.nu, self.nv);
+        let mut jac = vec![0.0; self.constraints.len() * nv];
+        for (i, con) in self.constraints.iter().enumerate() {
+            let row = &mut jac[i * nv..(i + 1) * nv];
+            for j in con.span.0..con.span.1 {
+                let (idx, g) = (self.con_idx[j], w.con_grad[j]);
+                if con.on_state {
+                    let sk = &self.sens_flat[con.stage * nx * nv..(con.stage + 1) * nx * nv];
+                    for (o, s) in row.iter_mut().zip(&sk[idx * nv..(idx + 1) * nv]) {
+                        *o += g * s;
+                    }
+                } else {
+                    row[con.stage * nu + idx] += g;
+                }
+            }
+        }
+        jac
     }
 
     /// Solves one MPC problem.
@@ -669,13 +855,7 @@ impl FastMpc {
             first.iter().map(|v| 0.98 * v).collect(),
             brake.iter().map(|v| 0.98 * v).collect::<Vec<f64>>(),
         ] {
-            self.constraint_values(&candidate, &mut work.c, None, &mut work.tmp);
-            if work
-                .c
-                .iter()
-                .zip(&work.backoff)
-                .all(|(c, b)| c + b < -1e-12)
-            {
+            if self.strictly_feasible(&candidate, &mut work) {
                 start = Some(candidate);
                 break;
             }
@@ -738,23 +918,48 @@ impl FastMpc {
         keep_outs: &[KeepOut],
         w: &mut Work,
     ) -> Result<u32, (SubproblemStatus, u32)> {
-        let nv = self.nv;
+        let d = self.dims();
+        if d == PAPER_DIMS {
+            self.interior_point_in(PAPER_DIMS, keep_outs, w)
+        } else {
+            self.interior_point_in(d, keep_outs, w)
+        }
+    }
+
+    fn dims(&self) -> Dims {
+        Dims {
+            nx: self.model.nx,
+            nu: self.model.nu,
+            n: self.model.n,
+            nv: self.nv,
+        }
+    }
+
+    #[inline(always)]
+    fn interior_point_in(
+        &self,
+        d: Dims,
+        keep_outs: &[KeepOut],
+        w: &mut Work,
+    ) -> Result<u32, (SubproblemStatus, u32)> {
+        let (nx, nu, nv) = (d.nx, d.nu, d.nv);
         let m = self.constraints.len();
         // Scaled dual residual (the cost gradient is scaled to at most 100, so this is 1e-8
         // relative) and complementarity.
         let (tol_dual, tol) = (1e-6, 1e-8);
-        let u0 = w.u.clone();
-        let mut cost = self.cost(keep_outs, &u0, w, true);
+        let (mut u, mut x) = (std::mem::take(&mut w.u), std::mem::take(&mut w.x));
+        let (mut u_try, mut x_try) = (std::mem::take(&mut w.u_try), std::mem::take(&mut w.x_try));
+        self.simulate(d, &u, &mut x, &w.x0);
+        let mut cost = self.cost(d, keep_outs, &u, &x, w, true);
         let gamma = 100.0 / max_abs(&w.grad).max(100.0);
-        let mut mu: f64 = 0.1;
-        self.constraint_values(&u0, &mut w.c, Some(&mut w.jac), &mut w.tmp);
-        for i in 0..m {
-            w.s[i] = -(w.c[i] + w.backoff[i]);
-        }
+        let mut mu: f64 = MU0;
+        let mut grads = std::mem::take(&mut w.con_grad);
+        self.slacks(d, &u, &x, &w.backoff, &mut w.s, Some(&mut grads));
+        w.con_grad = grads;
         // Initial duals: the least-squares multipliers of the scaled cost gradient
         // (argmin ‖γ∇J + Jᵀλ‖), kept at least μ/s, so that the first Newton matrices already
         // carry the curvature of the constraints the cost pushes against.
-        let jm = DMatrix::from_row_slice(m, nv, &w.jac);
+        let jm = DMatrix::from_row_slice(m, nv, &self.jacobian(w));
         let g = nalgebra::DVector::from_iterator(nv, w.grad.iter().map(|v| -gamma * v));
         let least_squares = (&jm * jm.transpose() + DMatrix::identity(m, m) * 1e-8)
             .cholesky()
@@ -767,21 +972,17 @@ impl FastMpc {
             };
         }
         let mut iterations = 0;
-        while iterations < self.max_iterations {
+        let result = loop {
+            if iterations >= self.max_iterations {
+                break Err((SubproblemStatus::MaxIterations, iterations));
+            }
             iterations += 1;
             // Dual residual γ∇J + Jᵀλ and complementarity.
-            for j in 0..nv {
-                w.rhs[j] = gamma * w.grad[j];
-            }
-            for (row, l) in w.jac.chunks_exact(nv).zip(&w.lambda) {
-                for (x, r) in w.rhs.iter_mut().zip(row) {
-                    *x += l * r;
-                }
-            }
+            self.dual_combination(d, gamma, w, |w, i| w.lambda[i]);
             let dual_err = max_abs(&w.rhs);
             let comp = (0..m).fold(0.0_f64, |a, i| a.max(w.s[i] * w.lambda[i]));
             if dual_err <= tol_dual && comp <= tol {
-                return Ok(iterations);
+                break Ok(iterations);
             }
             // Monotone barrier update once the barrier problem is solved well enough.
             loop {
@@ -793,33 +994,23 @@ impl FastMpc {
                 }
             }
             // ∇B = γ∇J + Jᵀ(μ/s); K = γ∇²J + Σ λ_i ∇²c_i + Jᵀ diag(λ/s) J.
-            for j in 0..nv {
-                w.rhs[j] = gamma * w.grad[j];
-            }
-            w.kkt.fill(0.0);
-            for (i, con) in self.constraints.iter().enumerate() {
-                let row = &w.jac[i * nv..(i + 1) * nv];
-                let weight = mu / w.s[i];
-                for (x, r) in w.rhs.iter_mut().zip(row) {
-                    *x += weight * r;
-                }
-                let range = con.cols();
-                rank_one(&mut w.kkt, nv, w.lambda[i] / w.s[i], row, range);
-                if let Constraint::Ball { hessian, .. } = con {
-                    add_scaled(&mut w.kkt, nv, w.lambda[i], hessian, range);
-                }
-            }
+            self.dual_combination(d, gamma, w, |w, i| mu / w.s[i]);
             w.grad_b.copy_from_slice(&w.rhs);
+            // Inertia correction: the exact Newton matrix if it is positive definite, else the
+            // matrix without the penalties' negative curvature (Gauss–Newton in the keep-outs,
+            // positive semidefinite), regularised only if that still fails.
             let mut solved = false;
-            for convex in [false, true] {
-                let h = if convex { &w.hess_convex } else { &w.hess };
-                let diag_max = (0..nv).fold(1.0_f64, |a, j| {
-                    a.max((gamma * h[j * nv + j] + w.kkt[j * nv + j]).abs())
-                });
+            self.newton_matrix(d, gamma, false, w);
+            w.du.copy_from_slice(&w.grad_b);
+            if cholesky_solve(&mut w.factor, nv, &mut w.du) {
+                solved = true;
+            } else {
+                self.newton_matrix(d, gamma, true, w);
+                w.kkt.copy_from_slice(&w.factor);
+                let diag_max = (0..nv).fold(1.0_f64, |a, j| a.max(w.kkt[j * nv + j].abs()));
                 let mut delta = 0.0;
                 for _ in 0..8 {
                     w.factor.copy_from_slice(&w.kkt);
-                    add_scaled(&mut w.factor, nv, gamma, h, (0, nv));
                     for j in 0..nv {
                         w.factor[j * nv + j] += delta;
                     }
@@ -834,59 +1025,61 @@ impl FastMpc {
                         delta * 100.0
                     };
                 }
-                if solved {
-                    break;
-                }
             }
             if !solved {
-                return Err((SubproblemStatus::NumericalError, iterations));
+                break Err((SubproblemStatus::NumericalError, iterations));
             }
             for v in w.du.iter_mut() {
                 *v = -*v;
             }
             let slope = dot(&w.grad_b, &w.du);
-            // Dual direction Δλ = diag(λ/s) J Δu + μ/s − λ.
-            for i in 0..m {
-                let jd = dot(&w.jac[i * nv..(i + 1) * nv], &w.du);
+            // The direction's states, and the dual direction Δλ = diag(λ/s) J Δu + μ/s − λ.
+            w.dx[..nx].fill(0.0);
+            simulate_into(&self.a, &self.b, nx, nu, &w.du, &mut w.dx);
+            for (i, con) in self.constraints.iter().enumerate() {
+                let dv = self.local(d, con, &w.dx, &w.du);
+                let (lo, hi) = con.span;
+                let mut jd = 0.0;
+                for j in lo..hi {
+                    jd += w.con_grad[j] * dv[self.con_idx[j]];
+                }
                 w.dlambda[i] = w.lambda[i] / w.s[i] * jd + mu / w.s[i] - w.lambda[i];
             }
-            let log_sum = |s: &[f64]| s.iter().map(|v| v.ln()).sum::<f64>();
             let b0 = gamma * cost - mu * log_sum(&w.s);
             let mut alpha = 1.0_f64;
             let mut accepted = None;
             for _ in 0..40 {
                 for j in 0..nv {
-                    w.u_try[j] = w.u[j] + alpha * w.du[j];
+                    u_try[j] = u[j] + alpha * w.du[j];
                 }
-                let u_try = std::mem::take(&mut w.u_try);
-                self.constraint_values(&u_try, &mut w.c_try, None, &mut w.tmp);
-                let mut interior = true;
-                for i in 0..m {
-                    w.s_try[i] = -(w.c_try[i] + w.backoff[i]);
-                    interior &= w.s_try[i] >= 0.005 * w.s[i];
+                for j in 0..(d.n + 1) * nx {
+                    x_try[j] = x[j] + alpha * w.dx[j];
                 }
+                let mut s_try = std::mem::take(&mut w.s_try);
+                self.slacks(d, &u_try, &x_try, &w.backoff, &mut s_try, None);
+                let interior = s_try.iter().zip(&w.s).all(|(t, s)| *t >= 0.005 * s);
                 if interior {
-                    let c_try = self.cost(keep_outs, &u_try, w, false);
-                    if gamma * c_try - mu * log_sum(&w.s_try) <= b0 + 1e-4 * alpha * slope.min(0.0)
-                    {
+                    let c_try = self.cost(d, keep_outs, &u_try, &x_try, w, false);
+                    if gamma * c_try - mu * log_sum(&s_try) <= b0 + 1e-4 * alpha * slope.min(0.0) {
                         accepted = Some(c_try);
                     }
                 }
-                w.u_try = u_try;
+                w.s_try = s_try;
                 if accepted.is_some() {
                     break;
                 }
                 alpha *= 0.5;
             }
-            let Some(_) = accepted else {
-                return Err((SubproblemStatus::InsufficientProgress, iterations));
-            };
+            if accepted.is_none() {
+                break Err((SubproblemStatus::InsufficientProgress, iterations));
+            }
             let step = alpha * max_abs(&w.du);
-            std::mem::swap(&mut w.u, &mut w.u_try);
+            std::mem::swap(&mut u, &mut u_try);
+            std::mem::swap(&mut x, &mut x_try);
             // Stagnation at the smallest barrier parameter: converged to what double precision
             // resolves.
-            if step <= 1e-13 * max_abs(&w.u).max(1.0) && mu <= tol && dual_err <= 100.0 * tol_dual {
-                return Ok(iterations);
+            if step <= 1e-13 * max_abs(&u).max(1.0) && mu <= tol && dual_err <= 100.0 * tol_dual {
+                break Ok(iterations);
             }
             let alpha_d = (0..m)
                 .filter(|&i| w.dlambda[i] < 0.0)
@@ -895,16 +1088,17 @@ impl FastMpc {
             for i in 0..m {
                 w.lambda[i] += alpha_d * w.dlambda[i];
             }
-            let u = w.u.clone();
-            cost = self.cost(keep_outs, &u, w, true);
-            self.constraint_values(&u, &mut w.c, Some(&mut w.jac), &mut w.tmp);
+            cost = self.cost(d, keep_outs, &u, &x, w, true);
+            let mut grads = std::mem::take(&mut w.con_grad);
+            self.slacks(d, &u, &x, &w.backoff, &mut w.s, Some(&mut grads));
+            w.con_grad = grads;
             for i in 0..m {
-                w.s[i] = -(w.c[i] + w.backoff[i]);
                 // Keep each λ_i s_i within a factor of μ (IPOPT's safeguard).
                 w.lambda[i] = w.lambda[i].clamp(mu / (KAPPA * w.s[i]), KAPPA * mu / w.s[i]);
             }
-        }
-        Err((SubproblemStatus::MaxIterations, iterations))
+        };
+        (w.u, w.x, w.u_try, w.x_try) = (u, x, u_try, x_try);
+        result
     }
 }
 
@@ -921,6 +1115,19 @@ mod tests {
         assert!((b[0] - 0.5).abs() < 1e-12 && b[1].abs() < 1e-12, "{b:?}");
         let mut indefinite = vec![1.0, 2.0, 2.0, 1.0];
         assert!(!cholesky_solve(&mut indefinite, 2, &mut [1.0, 1.0]));
+    }
+
+    #[test]
+    fn log_sum_matches_the_sum_of_logarithms() {
+        let s: [f64; 10] = [
+            1e-120, 3.0, 1e-90, 1e-90, 7e120, 0.5, 1e-12, 1e-12, 1e-12, 2.0,
+        ];
+        let direct: f64 = s.iter().map(|v| v.ln()).sum();
+        assert!(
+            (log_sum(&s) - direct).abs() < 1e-12 * direct.abs(),
+            "{}",
+            log_sum(&s)
+        );
     }
 
     #[test]

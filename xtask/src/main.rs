@@ -5,11 +5,12 @@
 //!
 //! ```text
 //! cargo xtask test [ARGS...]   cargo test --workspace [ARGS...]
-//! cargo xtask demo [ARGS...]   cargo run --release --example mpc_demo [ARGS...]
+//!                              cargo test --release -p hrl-learn --test predator_prey_training -- --ignored
+//! cargo xtask demo [ARGS...]   cargo run --release --example predator_prey [ARGS...]
 //! cargo xtask ci               cargo fmt --all -- --check
 //!                              cargo clippy --workspace --all-targets -- -D warnings
 //!                              cargo doc --workspace --no-deps
-//!                              cargo test --workspace
+//!                              then the two `test` commands
 //! ```
 //!
 //! Extra arguments are appended verbatim to the cargo command, so `cargo xtask test -- --nocapture`
@@ -34,8 +35,11 @@ const USAGE: &str = "\
 Usage: cargo xtask <TASK> [ARGS...]
 
 Tasks:
-  test [ARGS...]   run all tests: cargo test --workspace [ARGS...]
-  demo [ARGS...]   run the MPC demo: cargo run --release --example mpc_demo [ARGS...]
+  test [ARGS...]   run all tests: cargo test --workspace [ARGS...], then the MAPPO
+                   training test in release (cargo test --release -p hrl-learn
+                   --test predator_prey_training -- --ignored)
+  demo [ARGS...]   the predator-prey example (a short ROI-guided training run, evaluation
+                   and a rendered episode): cargo run --release --example predator_prey [ARGS...]
   ci               what CI runs: cargo fmt --all -- --check,
                    cargo clippy --workspace --all-targets -- -D warnings,
                    cargo doc --workspace --no-deps, then `test`
@@ -80,13 +84,19 @@ impl Task {
         !matches!(self, Self::Ci)
     }
 
-    /// The cargo argument lists the task runs, in order; `extra` is appended to the last one.
+    /// The cargo argument lists the task runs, in order; `extra` is appended to the main one
+    /// (`cargo test --workspace` for `test`, the `run` for `demo`).
     fn steps(self, extra: &[OsString]) -> Vec<Vec<OsString>> {
-        let test = |extra: &[OsString]| with_extra(&["test", "--workspace"], extra);
+        let test = |extra: &[OsString]| {
+            vec![
+                with_extra(&["test", "--workspace"], extra),
+                with_extra(&RELEASE_TRAINING_TEST, &[]),
+            ]
+        };
         match self {
-            Self::Test => vec![test(extra)],
+            Self::Test => test(extra),
             Self::Demo => vec![with_extra(
-                &["run", "--release", "--example", "mpc_demo"],
+                &["run", "--release", "--example", "predator_prey"],
                 extra,
             )],
             Self::Ci => vec![
@@ -103,11 +113,25 @@ impl Task {
                     &[],
                 ),
                 with_extra(&["doc", "--workspace", "--no-deps"], &[]),
-                test(extra),
-            ],
+            ]
+            .into_iter()
+            .chain(test(extra))
+            .collect(),
         }
     }
 }
+
+/// The test that trains MAPPO for minutes, `#[ignore]`d in debug builds and run in release.
+const RELEASE_TRAINING_TEST: [&str; 8] = [
+    "test",
+    "--release",
+    "-p",
+    "hrl-learn",
+    "--test",
+    "predator_prey_training",
+    "--",
+    "--ignored",
+];
 
 /// `base` followed by `extra`, as owned arguments.
 fn with_extra(base: &[&str], extra: &[OsString]) -> Vec<OsString> {
@@ -270,14 +294,10 @@ mod tests {
         assert_eq!(task, Task::Test);
         assert_eq!(
             task.steps(&extra),
-            vec![args(&[
-                "test",
-                "--workspace",
-                "-p",
-                "hrl-core",
-                "--",
-                "--nocapture"
-            ])]
+            vec![
+                args(&["test", "--workspace", "-p", "hrl-core", "--", "--nocapture"]),
+                args(&RELEASE_TRAINING_TEST),
+            ]
         );
         // `demo -- --help` reaches the example, not xtask's usage.
         assert!(matches!(
@@ -304,12 +324,13 @@ mod tests {
                     "warnings"
                 ]),
                 args(&["doc", "--workspace", "--no-deps"]),
-                Task::Test.steps(&[]).concat(),
+                args(&["test", "--workspace"]),
+                args(&RELEASE_TRAINING_TEST),
             ]
         );
         assert_eq!(
             Task::Demo.steps(&[]),
-            vec![args(&["run", "--release", "--example", "mpc_demo"])]
+            vec![args(&["run", "--release", "--example", "predator_prey"])]
         );
     }
 

@@ -39,16 +39,33 @@ impl Scheme {
 /// The paper's disk ROI, with an optionally randomised radius: each episode draws its radius
 /// uniformly from `[min_radius, max_radius]` (from the episode's seed); equal bounds give the
 /// fixed radius of training (10 m), `[5, 15]` the paper's generalisation test.
+///
+/// In files: `{"type": "random_radius_disk", "min_radius": 5, "max_radius": 15}`; the bounds are
+/// checked on deserialisation as by [`new`](Self::new).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "RandomRadiusDiskFields", deny_unknown_fields)]
 pub struct RandomRadiusDisk {
     /// Smallest radius \[m\].
     pub min_radius: f64,
     /// Largest radius \[m\].
     pub max_radius: f64,
     /// The radius of the current episode \[m\].
-    #[serde(skip, default)]
+    #[serde(skip)]
     radius: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RandomRadiusDiskFields {
+    min_radius: f64,
+    max_radius: f64,
+}
+
+impl TryFrom<RandomRadiusDiskFields> for RandomRadiusDisk {
+    type Error = EnvError;
+    fn try_from(f: RandomRadiusDiskFields) -> Result<Self, EnvError> {
+        RandomRadiusDisk::new(f.min_radius, f.max_radius)
+    }
 }
 
 impl RandomRadiusDisk {
@@ -111,14 +128,37 @@ impl RoiSpace for RandomRadiusDisk {
             self.min_radius
         };
     }
+
+    fn bounding_radius(&self) -> Option<f64> {
+        Some(self.radius)
+    }
 }
 
 /// Settings of the schemes' low-level layer.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+///
+/// The ROI is any [`RoiSpace`], named by its `type` in a settings file (TOML shown; JSON alike):
+///
+/// ```
+/// # use hrl_envs::predator_prey::SchemeSettings;
+/// let settings: SchemeSettings = toml::from_str(r#"
+///     [roi]
+///     type = "annulus_sector"
+///     inner_radius = 2.0
+///     outer_radius = 8.0
+///     angular_width = 3.14
+///     heading = "away_from_agent"
+/// "#)?;
+/// assert_eq!(settings.roi.bounding_radius(), Some(8.0));
+/// // Left out, the paper's fixed 10 m disk.
+/// let default: SchemeSettings = toml::from_str("")?;
+/// assert_eq!(default.roi.bounding_radius(), Some(10.0));
+/// # Ok::<(), toml::de::Error>(())
+/// ```
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SchemeSettings {
-    /// The ROI of the ROI-guided scheme.
-    pub roi: RandomRadiusDisk,
+    /// The ROI of the ROI-guided scheme (default: [`RandomRadiusDisk::paper`]).
+    pub roi: Box<dyn RoiSpace>,
     /// MPC parameters (paper defaults; the dynamics, limits and world radius come from the
     /// environment's configuration).
     pub mpc: DoubleIntegratorParams,
@@ -129,15 +169,15 @@ pub struct SchemeSettings {
 impl Default for SchemeSettings {
     fn default() -> Self {
         Self {
-            roi: RandomRadiusDisk::paper(),
+            roi: Box::new(RandomRadiusDisk::paper()),
             mpc: DoubleIntegratorParams::predator(),
             backend: hrl_mpc::Backend::Auto,
         }
     }
 }
 
-/// The ROI-guided scheme's environment type.
-pub type RoiEnv = Hierarchical<PredatorPrey, RoiTargets<RandomRadiusDisk>, MpcController>;
+/// The ROI-guided scheme's environment type (the ROI design is chosen at run time).
+pub type RoiEnv = Hierarchical<PredatorPrey, RoiTargets<Box<dyn RoiSpace>>, MpcController>;
 /// The end-to-end scheme's environment type.
 pub type EndToEndEnv = Hierarchical<PredatorPrey, AccelerationBox, PassThrough>;
 /// The shielding scheme's environment type.
@@ -230,18 +270,18 @@ impl SchemeEnv {
     }
 
     /// The current frame for a renderer (with the ROI disks of the ROI-guided scheme, given the
-    /// last actions).
+    /// last actions: each ROI's [bounding disk](RoiSpace::bounding_radius), none for a design
+    /// without one).
     pub fn frame(&self, actions: &[HybridAction]) -> Frame {
         match self {
             SchemeEnv::Roi(e) => {
-                let radius = e.command_map().0.radius();
+                let radius = e.command_map().0.bounding_radius();
                 let env = e.env();
                 let rois: Vec<Option<([f64; 2], f64)>> = actions
                     .iter()
                     .map(|a| {
-                        env.prey()
-                            .get(a.index)
-                            .map(|p| ([p.position.x, p.position.y], radius))
+                        let p = env.prey().get(a.index)?;
+                        Some(([p.position.x, p.position.y], radius?))
                     })
                     .collect();
                 env.frame(&rois)
@@ -278,6 +318,12 @@ impl MultiAgentEnv for SchemeEnv {
     }
     fn global_state(&self, out: &mut [f32]) {
         dispatch!(self, e => e.global_state(out))
+    }
+    fn return_bounds(&self) -> Option<(f64, f64)> {
+        dispatch!(self, e => e.return_bounds())
+    }
+    fn task_completed(&self) -> Option<bool> {
+        dispatch!(self, e => e.task_completed())
     }
     fn step(&mut self, actions: &[HybridAction]) -> Result<StepOutcome, CoreError> {
         dispatch!(self, e => e.step(actions))
@@ -323,5 +369,122 @@ mod tests {
         assert!(radii.iter().any(|r| *r < 8.0) && radii.iter().any(|r| *r > 12.0));
         assert!(RandomRadiusDisk::new(0.0, 1.0).is_err());
         assert!(RandomRadiusDisk::new(3.0, 2.0).is_err());
+    }
+
+    #[test]
+    fn random_radius_disk_is_validated_on_deserialisation() {
+        let roi: Box<dyn RoiSpace> =
+            serde_json::from_str(r#"{"type":"random_radius_disk","min_radius":4,"max_radius":6}"#)
+                .unwrap();
+        // Usable before the first reset: the middle of the range.
+        assert_eq!(roi.bounding_radius(), Some(5.0));
+        for bad in [
+            r#"{"type":"random_radius_disk","min_radius":-1,"max_radius":6}"#,
+            r#"{"type":"random_radius_disk","min_radius":7,"max_radius":6}"#,
+        ] {
+            let err = serde_json::from_str::<Box<dyn RoiSpace>>(bad)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("ROI radius range"), "{err}");
+        }
+        let json =
+            serde_json::to_string(&(Box::new(RandomRadiusDisk::paper()) as Box<dyn RoiSpace>))
+                .unwrap();
+        assert_eq!(
+            json,
+            r#"{"type":"random_radius_disk","min_radius":10.0,"max_radius":10.0}"#
+        );
+    }
+
+    #[test]
+    fn scheme_settings_name_any_roi_design() {
+        let settings: SchemeSettings = toml::from_str(
+            r#"
+            backend = "auto"
+            [roi]
+            type = "voronoi_disk"
+            radius = 7.0
+            margin = 1.0
+            "#,
+        )
+        .unwrap();
+        assert_eq!(settings.roi.bounding_radius(), Some(7.0));
+        // Round trip through JSON keeps the design.
+        let json = serde_json::to_string(&settings).unwrap();
+        assert!(json.contains(r#""type":"voronoi_disk""#), "{json}");
+        let back: SchemeSettings = serde_json::from_str(&json).unwrap();
+        assert_eq!(serde_json::to_string(&back).unwrap(), json);
+        // The default is the paper's disk.
+        let default: SchemeSettings = toml::from_str("").unwrap();
+        assert_eq!(
+            serde_json::to_value(&default.roi).unwrap(),
+            serde_json::json!({"type": "random_radius_disk", "min_radius": 10.0, "max_radius": 10.0})
+        );
+        // An unknown design lists the known ones; a bad value names its field.
+        let err = toml::from_str::<SchemeSettings>("[roi]\ntype = \"hexagon\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("hexagon") && err.contains("annulus_sector") && err.contains("disk"),
+            "{err}"
+        );
+        let err = toml::from_str::<SchemeSettings>(
+            "[roi]\ntype = \"annulus_sector\"\ninner_radius = 1\nouter_radius = 2\nangular_width = 9\nheading = \"toward_agent\"\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("angular_width"), "{err}");
+        let err = toml::from_str::<SchemeSettings>("rois = 3\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("rois"), "{err}");
+    }
+
+    #[test]
+    fn roi_scheme_maps_actions_through_the_configured_design() {
+        use hrl_core::{AnnulusSector, Environment, SectorHeading};
+        let config = PredatorPreyConfig::layout(super::super::Layout::One);
+        let roi = AnnulusSector::new(3.0, 6.0, 1.0, SectorHeading::AwayFromAgent).unwrap();
+        let settings = SchemeSettings {
+            roi: Box::new(roi),
+            ..SchemeSettings::default()
+        };
+        let mut env = SchemeEnv::new(Scheme::Roi, config, settings).unwrap();
+        env.reset(5);
+        assert_eq!(env.action_spec().n_params, 2);
+        let mut refs = Vec::new();
+        for step in 0..5 {
+            let actions: Vec<HybridAction> = (0..env.n_agents())
+                .map(|i| HybridAction::new(i % 3, [0.2 * step as f64, 0.9]))
+                .collect();
+            env.env().references(0, &mut refs);
+            let predators: Vec<Vec2> = (0..env.n_agents())
+                .map(|i| env.env().predators()[i].position)
+                .collect();
+            env.step(&actions).unwrap();
+            let SchemeEnv::Roi(e) = &env else {
+                panic!("built as the ROI scheme");
+            };
+            for (i, (command, action)) in e.last_commands().iter().zip(&actions).enumerate() {
+                let hrl_core::Command::Target(t) = command else {
+                    panic!("ROI scheme gave {command:?}");
+                };
+                let expected = roi.map(
+                    refs[action.index],
+                    predators[i],
+                    action.params[0],
+                    action.params[1],
+                );
+                assert!((t - expected).norm() < 1e-12, "{t} vs {expected}");
+            }
+            // The renderer draws the design's bounding disk.
+            let frame = env.frame(&actions);
+            assert!(
+                frame
+                    .predators
+                    .iter()
+                    .all(|p| p.roi.is_some_and(|(_, r)| r == 6.0))
+            );
+        }
     }
 }

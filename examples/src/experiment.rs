@@ -1,0 +1,488 @@
+//! The predator–prey experiment behind the `predator_prey` CLI: what to train (scheme,
+//! layout, environment, low-level settings, learner settings), read from flags or a TOML
+//! experiment file, and the train / evaluate / render jobs on it.
+//!
+//! A TOML experiment file (examples in `examples/configs/`) has these keys, all optional:
+//!
+//! ```toml
+//! scheme = "roi"        # roi | e2e | shield
+//! layout = 2            # 1 | 2 | 3
+//! preset = "fast"       # fast | paper: the learner defaults the [mappo] table overrides
+//! [env]                 # PredatorPreyConfig fields overriding the layout's values
+//! [scheme_settings]     # SchemeSettings: roi (a typetag ROI design), mpc, backend
+//! [mappo]               # MappoConfig fields overriding the preset
+//! ```
+//!
+//! An unknown or ill-typed field is an error naming it (`mappo.gama: unknown field ...`).
+
+use std::path::{Path, PathBuf};
+
+use hrl_core::{MultiAgentEnv, Policy, RandomPolicy};
+use hrl_envs::predator_prey::render::{RenderOptions, animated_svg, summary_svg};
+use hrl_envs::predator_prey::{
+    EpisodeSummary, EvalMetrics, Layout, PredatorPreyConfig, RandomRadiusDisk, Scheme, SchemeEnv,
+    SchemeSettings, ScriptedPincer, evaluate, run_episode,
+};
+use hrl_learn::{MappoConfig, PolicySnapshot, Preset, TrainedPolicy};
+use serde::{Deserialize, Serialize};
+
+/// A scheme by its command-line name: `roi`, `e2e` or `shield`.
+///
+/// # Errors
+/// Any other name.
+pub fn parse_scheme(name: &str) -> Result<Scheme, String> {
+    match name {
+        "roi" => Ok(Scheme::Roi),
+        "e2e" | "end_to_end" => Ok(Scheme::EndToEnd),
+        "shield" | "shielding" => Ok(Scheme::Shielding),
+        other => Err(format!(
+            "unknown scheme `{other}`, expected roi, e2e or shield"
+        )),
+    }
+}
+
+/// A layout by number.
+///
+/// # Errors
+/// Anything but 1, 2 or 3.
+pub fn parse_layout(number: u8) -> Result<Layout, String> {
+    Layout::try_from(number).map_err(|e| format!("layout {number}: {e}"))
+}
+
+/// Everything a training run is made of.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Experiment {
+    /// The action scheme.
+    pub scheme: Scheme,
+    /// The layout.
+    pub layout: Layout,
+    /// The environment (the layout's values unless overridden).
+    pub env: PredatorPreyConfig,
+    /// The low-level layer (ROI design, MPC, backend).
+    pub scheme_settings: SchemeSettings,
+    /// The learner.
+    pub mappo: MappoConfig,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ExperimentFile {
+    scheme: Option<String>,
+    layout: Option<u8>,
+    preset: Option<String>,
+    env: Option<toml::Table>,
+    scheme_settings: Option<toml::Value>,
+    mappo: Option<toml::Table>,
+}
+
+/// `base` with the fields of `overrides` replaced, deserialised back with the offending
+/// field's path in any error.
+fn overlay<T: Serialize + serde::de::DeserializeOwned>(
+    base: &T,
+    overrides: Option<toml::Table>,
+    section: &str,
+) -> Result<T, String> {
+    let Some(overrides) = overrides else {
+        let value = toml::Value::try_from(base).map_err(|e| format!("[{section}]: {e}"))?;
+        return value.try_into().map_err(|e| format!("[{section}]: {e}"));
+    };
+    let mut value = toml::Value::try_from(base).map_err(|e| format!("[{section}]: {e}"))?;
+    if let toml::Value::Table(table) = &mut value {
+        for (key, v) in overrides {
+            table.insert(key, v);
+        }
+    }
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let field = e.path().to_string();
+        format!("{section}.{field}: {}", e.into_inner())
+    })
+}
+
+impl Experiment {
+    /// The defaults for `scheme` on `layout` with the learner `preset`.
+    pub fn new(scheme: Scheme, layout: Layout, preset: Preset) -> Self {
+        Self {
+            scheme,
+            layout,
+            env: PredatorPreyConfig::layout(layout),
+            scheme_settings: SchemeSettings::default(),
+            mappo: MappoConfig::preset(preset),
+        }
+    }
+
+    /// Reads a TOML experiment file.
+    ///
+    /// # Errors
+    /// A file that cannot be read, is not TOML, or has an unknown or ill-typed field (named).
+    pub fn from_file(path: &Path) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("cannot read experiment file {}: {e}", path.display()))?;
+        Self::from_toml(&text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// Parses a TOML experiment.
+    ///
+    /// # Errors
+    /// Not TOML, or an unknown or ill-typed field (named), or settings that do not validate.
+    pub fn from_toml(text: &str) -> Result<Self, String> {
+        let file: ExperimentFile = toml::from_str(text).map_err(|e| e.message().to_string())?;
+        let scheme = parse_scheme(file.scheme.as_deref().unwrap_or("roi"))?;
+        let layout = parse_layout(file.layout.unwrap_or(1))?;
+        let preset: Preset = file
+            .preset
+            .as_deref()
+            .unwrap_or("fast")
+            .parse()
+            .map_err(|e: hrl_learn::LearnError| e.to_string())?;
+        let base = Self::new(scheme, layout, preset);
+        let env = overlay(&base.env, file.env, "env")?;
+        env.validate().map_err(|e| format!("[env]: {e}"))?;
+        let scheme_settings = match file.scheme_settings {
+            Some(v) => serde_path_to_error::deserialize(v).map_err(|e| {
+                let field = e.path().to_string();
+                format!("scheme_settings.{field}: {}", e.into_inner())
+            })?,
+            None => SchemeSettings::default(),
+        };
+        let mappo = overlay(&base.mappo, file.mappo, "mappo")?;
+        mappo.validate().map_err(|e| format!("[mappo]: {e}"))?;
+        Ok(Self {
+            scheme,
+            layout,
+            env,
+            scheme_settings,
+            mappo,
+        })
+    }
+
+    /// One environment of the experiment.
+    ///
+    /// # Errors
+    /// Settings the environment rejects.
+    pub fn make_env(&self) -> Result<SchemeEnv, String> {
+        SchemeEnv::new(self.scheme, self.env.clone(), self.scheme_settings.clone())
+            .map_err(|e| e.to_string())
+    }
+
+    /// The experiment as checkpoint metadata (so that `eval --policy PATH` knows what it is).
+    pub fn to_meta(&self) -> serde_json::Value {
+        serde_json::to_value(self).unwrap_or(serde_json::Value::Null)
+    }
+
+    /// The experiment a checkpoint was trained on.
+    ///
+    /// # Errors
+    /// Metadata that is not an experiment (e.g. a checkpoint of another program).
+    pub fn from_meta(meta: &serde_json::Value) -> Result<Self, String> {
+        serde_json::from_value(meta.clone()).map_err(|e| {
+            format!(
+                "the checkpoint does not say which predator–prey experiment it was trained on ({e})"
+            )
+        })
+    }
+
+    /// A short label, e.g. `roi-layout2`.
+    pub fn label(&self) -> String {
+        format!(
+            "{}-layout{}",
+            self.scheme.short_name(),
+            u8::from(self.layout)
+        )
+    }
+}
+
+/// Which policy to run.
+#[derive(Debug, Clone)]
+pub enum PolicyChoice {
+    /// The scripted pincer (ROI scheme only).
+    Scripted,
+    /// Uniformly random actions.
+    Random,
+    /// A trained policy from a checkpoint, run deterministically.
+    Trained(Box<PolicySnapshot>),
+}
+
+impl PolicyChoice {
+    /// `scripted`, `random`, or the path of a checkpoint directory.
+    ///
+    /// # Errors
+    /// A path that is not a readable checkpoint.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        match text {
+            "scripted" => Ok(Self::Scripted),
+            "random" => Ok(Self::Random),
+            path => PolicySnapshot::load(Path::new(path))
+                .map(|s| Self::Trained(Box::new(s)))
+                .map_err(|e| {
+                    format!(
+                        "--policy {path}: {e} (expected scripted, random or a checkpoint directory)"
+                    )
+                }),
+        }
+    }
+
+    /// A label for tables.
+    pub fn label(&self) -> &'static str {
+        match self {
+            Self::Scripted => "scripted",
+            Self::Random => "random",
+            Self::Trained(_) => "trained",
+        }
+    }
+}
+
+/// A policy of any [`PolicyChoice`], as one type.
+#[derive(Debug)]
+pub enum AnyPolicy {
+    /// Scripted.
+    Scripted(ScriptedPincer),
+    /// Random.
+    Random(RandomPolicy),
+    /// Trained.
+    Trained(Box<TrainedPolicy>),
+}
+
+impl Policy for AnyPolicy {
+    fn act(
+        &mut self,
+        observation: &[f32],
+        spec: &hrl_core::ActionSpec,
+        rng: &mut dyn rand::RngCore,
+    ) -> hrl_core::HybridAction {
+        match self {
+            Self::Scripted(p) => p.act(observation, spec, rng),
+            Self::Random(p) => p.act(observation, spec, rng),
+            Self::Trained(p) => p.act(observation, spec, rng),
+        }
+    }
+
+    fn act_batch(
+        &mut self,
+        observations: &[f32],
+        spec: &hrl_core::ActionSpec,
+        rng: &mut dyn rand::RngCore,
+        out: &mut [hrl_core::HybridAction],
+    ) {
+        match self {
+            Self::Scripted(p) => p.act_batch(observations, spec, rng, out),
+            Self::Random(p) => p.act_batch(observations, spec, rng, out),
+            Self::Trained(p) => p.act_batch(observations, spec, rng, out),
+        }
+    }
+}
+
+impl Experiment {
+    /// Checks that `policy` can run on this experiment, and returns a maker of it.
+    ///
+    /// # Errors
+    /// The scripted policy on another scheme than ROI, or a trained policy made for other
+    /// observation or action sizes.
+    pub fn policy_maker(
+        &self,
+        policy: &PolicyChoice,
+    ) -> Result<impl Fn() -> AnyPolicy + Sync + use<>, String> {
+        if matches!(policy, PolicyChoice::Scripted) && self.scheme != Scheme::Roi {
+            return Err("the scripted policy picks ROI targets: use --scheme roi".into());
+        }
+        if let PolicyChoice::Trained(snapshot) = policy {
+            let env = self.make_env()?;
+            snapshot
+                .check_compatible(env.observation_len(), &env.action_spec())
+                .map_err(|e| e.to_string())?;
+            TrainedPolicy::new(snapshot, true).map_err(|e| e.to_string())?;
+        }
+        let config = self.env.clone();
+        let policy = policy.clone();
+        Ok(move || match &policy {
+            PolicyChoice::Scripted => AnyPolicy::Scripted(ScriptedPincer::new(&config)),
+            PolicyChoice::Random => AnyPolicy::Random(RandomPolicy),
+            PolicyChoice::Trained(snapshot) => AnyPolicy::Trained(Box::new(
+                TrainedPolicy::new(snapshot, true).expect("checked above: the snapshot builds"),
+            )),
+        })
+    }
+
+    /// Evaluates `policy` over `episodes` episodes from `seed` (all cores); with `random_roi`
+    /// the ROI radius is drawn from [5, 15] m per episode.
+    ///
+    /// # Errors
+    /// A policy that does not fit, or an environment error.
+    pub fn evaluate(
+        &self,
+        policy: &PolicyChoice,
+        episodes: usize,
+        seed: u64,
+        random_roi: bool,
+    ) -> Result<(EvalMetrics, Vec<EpisodeSummary>), String> {
+        let mut exp = self.clone();
+        if random_roi {
+            exp.scheme_settings.roi =
+                Box::new(RandomRadiusDisk::new(5.0, 15.0).map_err(|e| e.to_string())?);
+        }
+        let make_policy = exp.policy_maker(policy)?;
+        evaluate(
+            || SchemeEnv::new(exp.scheme, exp.env.clone(), exp.scheme_settings.clone()),
+            make_policy,
+            episodes,
+            seed,
+        )
+        .map_err(|e| e.to_string())
+    }
+
+    /// Renders the episode of `seed` under `policy` into `out_dir`: an animated SVG and a
+    /// still summary SVG; returns their paths.
+    ///
+    /// # Errors
+    /// A policy that does not fit, an environment error, or files that cannot be written.
+    pub fn render(
+        &self,
+        policy: &PolicyChoice,
+        seed: u64,
+        out_dir: &Path,
+    ) -> Result<(PathBuf, PathBuf), String> {
+        let make_policy = self.policy_maker(policy)?;
+        let mut policy_impl = make_policy();
+        let mut env = self.make_env()?;
+        env.reset(seed);
+        let mut frames = vec![env.frame(&[])];
+        let summary = run_episode(&mut env, &mut policy_impl, seed, |env, actions| {
+            frames.push(env.frame(actions));
+        })
+        .map_err(|e| e.to_string())?;
+        let caught = env.env().caught().iter().filter(|c| **c).count();
+        let mut record = env.env().record(format!(
+            "layout {} · {} · {} policy · seed {seed} · {} steps, {caught}/{} caught",
+            u8::from(self.layout),
+            self.scheme.short_name(),
+            policy.label(),
+            summary.steps,
+            self.env.n_prey
+        ));
+        record.frames = frames;
+        std::fs::create_dir_all(out_dir)
+            .map_err(|e| format!("cannot create {}: {e}", out_dir.display()))?;
+        let stem = format!("{}_{}_seed{seed}", self.label(), policy.label());
+        let animated = out_dir.join(format!("{stem}_episode.svg"));
+        let still = out_dir.join(format!("{stem}_summary.svg"));
+        let options = RenderOptions::default();
+        std::fs::write(&animated, animated_svg(&record, &options))
+            .map_err(|e| format!("cannot write {}: {e}", animated.display()))?;
+        std::fs::write(&still, summary_svg(&record, &options))
+            .map_err(|e| format!("cannot write {}: {e}", still.display()))?;
+        Ok((animated, still))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn experiment_files_overlay_the_preset_and_name_bad_fields() {
+        let exp = Experiment::from_toml(
+            "scheme = \"shield\"\nlayout = 3\npreset = \"paper\"\n[mappo]\nseed = 4\ntotal_steps = 1000\n[env]\nmax_steps = 100\n",
+        )
+        .unwrap();
+        assert_eq!(exp.scheme, Scheme::Shielding);
+        assert_eq!(exp.layout, Layout::Three);
+        assert_eq!(exp.mappo.seed, 4);
+        assert_eq!(
+            exp.mappo.actor_hidden,
+            vec![512, 512, 256, 256],
+            "from the paper preset"
+        );
+        assert_eq!(exp.env.max_steps, 100);
+        assert_eq!(
+            exp.env.obstacle_count(),
+            PredatorPreyConfig::layout(Layout::Three).obstacle_count()
+        );
+        for (text, needle) in [
+            ("[mappo]\ngama = 0.9\n", "mappo.gama"),
+            ("[mappo]\ngamma = \"high\"\n", "mappo.gamma"),
+            ("[mappo]\ngamma = 2.0\n", "gamma"),
+            ("[env]\nmax_steps = -3\n", "env.max_steps"),
+            ("scheme = \"greedy\"\n", "unknown scheme"),
+            ("layout = 4\n", "layout 4"),
+            ("colour = 1\n", "colour"),
+            ("[scheme_settings.roi]\ntype = \"hexagon\"\n", "hexagon"),
+            ("scheme = [\n", ""),
+        ] {
+            let err = Experiment::from_toml(text).unwrap_err();
+            assert!(err.contains(needle), "{text:?}: {err}");
+        }
+    }
+
+    #[test]
+    fn metadata_round_trips() {
+        let exp = Experiment::new(Scheme::Roi, Layout::Two, Preset::Fast);
+        let back = Experiment::from_meta(&exp.to_meta()).unwrap();
+        assert_eq!(back.label(), "roi-layout2");
+        assert_eq!(back.env, exp.env);
+        assert!(Experiment::from_meta(&serde_json::json!({"x": 1})).is_err());
+    }
+}
+
+/// What a training run produced.
+#[derive(Debug, Clone)]
+pub struct TrainOutcome {
+    /// The run directory (curve, plot, checkpoint).
+    pub run: hrl_learn::RunDir,
+    /// The curve.
+    pub curve: Vec<hrl_learn::CurveRow>,
+    /// Seconds of training in total.
+    pub wall_time_s: f64,
+}
+
+impl Experiment {
+    /// Trains (or with `resume`, continues the run in `out` up to `total_steps` when given),
+    /// with a progress bar, writing curve, plot and checkpoints into `out`.
+    ///
+    /// # Errors
+    /// An `out` that already holds a run (without `resume`), a missing or mismatched
+    /// checkpoint (with it), or a failure during training.
+    pub fn train(
+        &self,
+        out: &Path,
+        resume: bool,
+        total_steps: Option<u64>,
+    ) -> Result<TrainOutcome, String> {
+        let run = hrl_learn::RunDir::new(out);
+        let make_env = |_| {
+            self.make_env()
+                .map_err(hrl_learn::LearnError::InvalidConfig)
+        };
+        let mut learner = if resume {
+            hrl_learn::Mappo::resume(&run.checkpoint(), make_env, total_steps)
+                .map_err(|e| format!("--resume: {e}"))?
+        } else {
+            if run.checkpoint().join("checkpoint.json").exists() {
+                return Err(format!(
+                    "{} already holds a training run: pass --resume to continue it, or choose another --out",
+                    out.display()
+                ));
+            }
+            let mut mappo = self.mappo.clone();
+            if let Some(steps) = total_steps {
+                mappo.total_steps = steps;
+            }
+            hrl_learn::Mappo::new(mappo, make_env, self.to_meta()).map_err(|e| e.to_string())?
+        };
+        std::fs::create_dir_all(out)
+            .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+        let text = toml::to_string(self).map_err(|e| e.to_string())?;
+        std::fs::write(out.join("experiment.toml"), text)
+            .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+        let total = learner.config().total_steps;
+        let mut progress = hrl_learn::ProgressObserver::new(total, learner.counters().env_steps, 1);
+        learner
+            .train(Some(&run), &mut progress)
+            .map_err(|e| e.to_string())?;
+        let curve = hrl_learn::curve::read_curve(&run.curve()).map_err(|e| e.to_string())?;
+        Ok(TrainOutcome {
+            wall_time_s: learner.counters().wall_time_s,
+            run,
+            curve,
+        })
+    }
+}

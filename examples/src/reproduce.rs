@@ -1,0 +1,269 @@
+//! `predator_prey reproduce`: every scheme × layout trained within a step budget, evaluated
+//! over the paper's 1,000 episodes, and written as the paper's Tables 1 and 2 side by side with
+//! ours, plus one training-curve figure per layout (the paper's Fig. 5). Runs that already hold
+//! a finished checkpoint are not trained again, and unfinished ones are resumed, so the job can
+//! be continued across sessions.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use hrl_envs::predator_prey::{EvalMetrics, Scheme};
+use hrl_learn::{CurveRow, Preset};
+
+use crate::experiment::{Experiment, PolicyChoice, parse_layout, parse_scheme};
+
+/// What to reproduce.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Environment steps per run.
+    pub steps: u64,
+    /// Learner preset (`fast` or `paper`).
+    pub preset: String,
+    /// Evaluation episodes per run.
+    pub episodes: usize,
+    /// Seed of every run.
+    pub seed: u64,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Layouts.
+    pub layouts: Vec<u8>,
+    /// Schemes (`roi`, `e2e`, `shield`).
+    pub schemes: Vec<String>,
+}
+
+/// The paper's Table 1: millions of steps to 80 % of the final reward, averaged over layouts.
+pub const PAPER_STEPS_TO_80: [(Scheme, f64); 3] = [
+    (Scheme::Roi, 2.288),
+    (Scheme::EndToEnd, 7.125),
+    (Scheme::Shielding, 4.039),
+];
+
+/// The paper's Table 2: (layout, scheme) → (full capture %, avg. capture time, collisions per
+/// 1,000 episodes where reported).
+pub fn paper_metrics(layout: u8, scheme: Scheme) -> (f64, Option<f64>, Option<f64>) {
+    match (layout, scheme) {
+        (1, Scheme::Roi) => (100.0, Some(65.02), None),
+        (1, Scheme::EndToEnd) => (98.89, Some(98.45), None),
+        (1, Scheme::Shielding) => (98.76, Some(96.21), None),
+        (2, Scheme::Roi) => (99.98, Some(75.18), None),
+        (2, Scheme::EndToEnd) => (81.41, Some(194.7), None),
+        (2, Scheme::Shielding) => (93.13, Some(171.8), None),
+        (3, Scheme::Roi) => (99.4, Some(75.25), Some(6.0)),
+        (3, Scheme::EndToEnd) => (0.8, None, Some(986.0)),
+        (_, _) => (96.57, Some(144.7), Some(6.0)),
+    }
+}
+
+struct RunResult {
+    exp: Experiment,
+    curve: Vec<CurveRow>,
+    metrics: EvalMetrics,
+    wall_time_s: f64,
+}
+
+fn fmt_opt(x: Option<f64>, digits: usize) -> String {
+    x.map_or_else(|| "–".into(), |v| format!("{v:.digits$}"))
+}
+
+/// Runs everything and writes `out/results.md` and `out/curves_layout<n>.svg`.
+///
+/// # Errors
+/// Bad options, or a failing run.
+pub fn run(options: &Options) -> Result<(), String> {
+    let preset: Preset = options
+        .preset
+        .parse()
+        .map_err(|e: hrl_learn::LearnError| e.to_string())?;
+    let schemes: Vec<Scheme> = options
+        .schemes
+        .iter()
+        .map(|s| parse_scheme(s))
+        .collect::<Result<_, _>>()?;
+    let mut results: Vec<RunResult> = Vec::new();
+    for &layout_number in &options.layouts {
+        let layout = parse_layout(layout_number)?;
+        for &scheme in &schemes {
+            let mut exp = Experiment::new(scheme, layout, preset);
+            exp.mappo.seed = options.seed;
+            exp.mappo.total_steps = options.steps;
+            let dir = options.out.join(exp.label());
+            let ckpt = dir.join("checkpoint");
+            let done_steps = hrl_learn::Checkpoint::load(&ckpt)
+                .ok()
+                .and_then(|c| c.training.map(|t| t.counters.env_steps));
+            let outcome = match done_steps {
+                Some(done) if done >= options.steps => {
+                    println!(
+                        "{}: trained already ({done} steps), evaluating",
+                        exp.label()
+                    );
+                    None
+                }
+                Some(done) => {
+                    println!("{}: resuming at {done} steps", exp.label());
+                    Some(exp.train(&dir, true, Some(options.steps))?)
+                }
+                None => {
+                    println!("{}: training {} steps", exp.label(), options.steps);
+                    Some(exp.train(&dir, false, None)?)
+                }
+            };
+            let curve = hrl_learn::curve::read_curve(&dir.join("curve.jsonl"))
+                .map_err(|e| e.to_string())?;
+            let wall_time_s = outcome
+                .map(|o| o.wall_time_s)
+                .or_else(|| curve.last().map(|r| r.wall_time_s))
+                .unwrap_or(0.0);
+            let policy = PolicyChoice::parse(&ckpt.to_string_lossy())?;
+            let (metrics, _) = exp.evaluate(&policy, options.episodes, 1_000_000, false)?;
+            println!(
+                "{}: full capture {:.1} %, avg. capture time {}, collision episodes per 1,000 {:.0}",
+                exp.label(),
+                100.0 * metrics.full_capture_rate,
+                fmt_opt(metrics.avg_capture_time, 1),
+                metrics.collision_episodes_per_1000
+            );
+            results.push(RunResult {
+                exp,
+                curve,
+                metrics,
+                wall_time_s,
+            });
+        }
+    }
+    // The generalisation test: ROI-guided on layout 3 with random ROI radii.
+    let random_roi = match results
+        .iter()
+        .find(|r| r.exp.scheme == Scheme::Roi && u8::from(r.exp.layout) == 3)
+    {
+        Some(r) => {
+            let policy = PolicyChoice::parse(
+                &options
+                    .out
+                    .join(r.exp.label())
+                    .join("checkpoint")
+                    .to_string_lossy(),
+            )?;
+            Some(
+                r.exp
+                    .evaluate(&policy, options.episodes, 1_000_000, true)?
+                    .0,
+            )
+        }
+        None => None,
+    };
+    write_report(options, &results, random_roi.as_ref())
+}
+
+fn write_report(
+    options: &Options,
+    results: &[RunResult],
+    random_roi: Option<&EvalMetrics>,
+) -> Result<(), String> {
+    std::fs::create_dir_all(&options.out)
+        .map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "# Predator–prey: the paper's results and ours\n\nGenerated by `cargo run --release --example predator_prey -- reproduce --steps {} --preset {} --episodes {} --seed {}`.\nThe paper trains 20 M steps per run with the paper preset; these runs train {} steps with preset `{}`.\n",
+        options.steps,
+        options.preset,
+        options.episodes,
+        options.seed,
+        options.steps,
+        options.preset
+    );
+    let _ = writeln!(
+        md,
+        "## Table 1: environment steps to 80 % of the final reward [millions]\n"
+    );
+    let _ = writeln!(
+        md,
+        "| scheme | paper (mean of layouts) | ours, per layout | ours, mean |\n| --- | --- | --- | --- |"
+    );
+    for (scheme, paper) in PAPER_STEPS_TO_80 {
+        let ours: Vec<(u8, Option<u64>)> = results
+            .iter()
+            .filter(|r| r.exp.scheme == scheme)
+            .map(|r| {
+                (
+                    u8::from(r.exp.layout),
+                    hrl_learn::curve::steps_to_fraction_of_final(&r.curve, 0.8, 5),
+                )
+            })
+            .collect();
+        if ours.is_empty() {
+            continue;
+        }
+        let per: Vec<String> = ours
+            .iter()
+            .map(|(l, s)| format!("L{l}: {}", fmt_opt(s.map(|s| s as f64 / 1e6), 3)))
+            .collect();
+        let known: Vec<f64> = ours
+            .iter()
+            .filter_map(|(_, s)| s.map(|s| s as f64 / 1e6))
+            .collect();
+        let mean = (!known.is_empty()).then(|| known.iter().sum::<f64>() / known.len() as f64);
+        let _ = writeln!(
+            md,
+            "| {} | {paper:.3} | {} | {} |",
+            scheme.short_name(),
+            per.join(", "),
+            fmt_opt(mean, 3)
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\n## Table 2: {} evaluation episodes per run (paper: 1,000)\n\n| layout | scheme | full capture [%] paper / ours | avg. capture time paper / ours | collision episodes per 1,000 paper / ours | mean normalised reward (ours) | training wall time [s] |\n| --- | --- | --- | --- | --- | --- | --- |",
+        options.episodes
+    );
+    for r in results {
+        let layout = u8::from(r.exp.layout);
+        let (capture, time, collisions) = paper_metrics(layout, r.exp.scheme);
+        let m = &r.metrics;
+        let _ = writeln!(
+            md,
+            "| {layout} | {} | {capture:.2} / {:.2} | {} / {} | {} / {:.0} | {:.3} | {:.0} |",
+            r.exp.scheme.short_name(),
+            100.0 * m.full_capture_rate,
+            fmt_opt(time, 2),
+            fmt_opt(m.avg_capture_time, 2),
+            fmt_opt(collisions, 0),
+            m.collision_episodes_per_1000,
+            m.mean_normalized_reward,
+            r.wall_time_s
+        );
+    }
+    if let Some(m) = random_roi {
+        let _ = writeln!(
+            md,
+            "\n## ROI radius drawn from [5, 15] m (layout 3, ROI-guided trained at 10 m)\n\n| | paper | ours |\n| --- | --- | --- |\n| full capture [%] | 99.5 | {:.2} |\n| avg. capture time | 78.61 | {} |\n| collision events in all episodes | 5 | {:.0} |",
+            100.0 * m.full_capture_rate,
+            fmt_opt(m.avg_capture_time, 2),
+            m.collision_events_per_1000 * m.episodes as f64 / 1000.0
+        );
+    }
+    let _ = writeln!(md, "\n## Training curves\n");
+    let mut layouts: Vec<u8> = results.iter().map(|r| u8::from(r.exp.layout)).collect();
+    layouts.dedup();
+    for layout in layouts {
+        let series: Vec<(String, Vec<CurveRow>)> = results
+            .iter()
+            .filter(|r| u8::from(r.exp.layout) == layout)
+            .map(|r| (r.exp.scheme.short_name().to_string(), r.curve.clone()))
+            .collect();
+        let path = options.out.join(format!("curves_layout{layout}.svg"));
+        hrl_learn::curve::plot_curves(&path, &format!("layout {layout}"), &series)
+            .map_err(|e| e.to_string())?;
+        let _ = writeln!(md, "![layout {layout}](curves_layout{layout}.svg)\n");
+    }
+    let _ = writeln!(
+        md,
+        "Machine: {} threads (rayon).",
+        rayon::current_num_threads()
+    );
+    let path = options.out.join("results.md");
+    std::fs::write(&path, md).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    println!("results: {}", path.display());
+    Ok(())
+}
