@@ -313,7 +313,7 @@ fn render(args: RenderArgs) -> Result<(), String> {
 fn demo() -> Result<(), String> {
     let out = Path::new("runs/demo");
     let mut exp = Experiment::new(Scheme::Roi, parse_layout(1)?, Preset::Fast);
-    exp.mappo.total_steps = 100_000;
+    exp.mappo.total_steps = 400_000;
     println!(
         "hrl predator–prey demo: ROI-guided MAPPO on layout 1, {} env steps (preset fast), then \
          evaluation and a rendered episode. Outputs go to {}. (`--help` lists the commands.)\n",
