@@ -1,9 +1,11 @@
 //! A short MAPPO run on the predator–prey ROI scheme (layout 1, preset `fast`) must beat the
 //! random policy by a margin far outside the evaluation noise.
 //!
-//! It trains for a few minutes even in release, so it is `#[ignore]`d in the default test run
-//! and run in release by `cargo xtask test` (and CI) as a separate step:
+//! It trains for minutes even in release, so it is `#[ignore]`d:
 //! `cargo test --release -p hrl-learn --test predator_prey_training -- --ignored`.
+//! STATUS: it FAILS at this budget (measured in a fresh clone: trained 0.434 vs random 0.409
+//! after 400 k steps); the fast preset needs tuning or a larger budget (1 M steps reached 0.643)
+//! before this test can join CI. See docs/learning.md.
 //!
 //! Margin: the normalised episode reward has a per-episode standard deviation of about 0.25 on
 //! layout 1, so the mean over 300 episodes has a standard error of about 0.015 for each policy

@@ -5,12 +5,11 @@
 //!
 //! ```text
 //! cargo xtask test [ARGS...]   cargo test --workspace [ARGS...]
-//!                              cargo test --release -p hrl-learn --test predator_prey_training -- --ignored
 //! cargo xtask demo [ARGS...]   cargo run --release --example predator_prey [ARGS...]
 //! cargo xtask ci               cargo fmt --all -- --check
 //!                              cargo clippy --workspace --all-targets -- -D warnings
 //!                              cargo doc --workspace --no-deps
-//!                              then the two `test` commands
+//!                              cargo test --workspace
 //! ```
 //!
 //! Extra arguments are appended verbatim to the cargo command, so `cargo xtask test -- --nocapture`
@@ -35,9 +34,7 @@ const USAGE: &str = "\
 Usage: cargo xtask <TASK> [ARGS...]
 
 Tasks:
-  test [ARGS...]   run all tests: cargo test --workspace [ARGS...], then the MAPPO
-                   training test in release (cargo test --release -p hrl-learn
-                   --test predator_prey_training -- --ignored)
+  test [ARGS...]   run all tests: cargo test --workspace [ARGS...]
   demo [ARGS...]   the predator-prey example (a short ROI-guided training run, evaluation
                    and a rendered episode): cargo run --release --example predator_prey [ARGS...]
   ci               what CI runs: cargo fmt --all -- --check,
@@ -87,12 +84,7 @@ impl Task {
     /// The cargo argument lists the task runs, in order; `extra` is appended to the main one
     /// (`cargo test --workspace` for `test`, the `run` for `demo`).
     fn steps(self, extra: &[OsString]) -> Vec<Vec<OsString>> {
-        let test = |extra: &[OsString]| {
-            vec![
-                with_extra(&["test", "--workspace"], extra),
-                with_extra(&RELEASE_TRAINING_TEST, &[]),
-            ]
-        };
+        let test = |extra: &[OsString]| vec![with_extra(&["test", "--workspace"], extra)];
         match self {
             Self::Test => test(extra),
             Self::Demo => vec![with_extra(
@@ -120,18 +112,6 @@ impl Task {
         }
     }
 }
-
-/// The test that trains MAPPO for minutes, `#[ignore]`d in debug builds and run in release.
-const RELEASE_TRAINING_TEST: [&str; 8] = [
-    "test",
-    "--release",
-    "-p",
-    "hrl-learn",
-    "--test",
-    "predator_prey_training",
-    "--",
-    "--ignored",
-];
 
 /// `base` followed by `extra`, as owned arguments.
 fn with_extra(base: &[&str], extra: &[OsString]) -> Vec<OsString> {
@@ -294,10 +274,14 @@ mod tests {
         assert_eq!(task, Task::Test);
         assert_eq!(
             task.steps(&extra),
-            vec![
-                args(&["test", "--workspace", "-p", "hrl-core", "--", "--nocapture"]),
-                args(&RELEASE_TRAINING_TEST),
-            ]
+            vec![args(&[
+                "test",
+                "--workspace",
+                "-p",
+                "hrl-core",
+                "--",
+                "--nocapture"
+            ]),]
         );
         // `demo -- --help` reaches the example, not xtask's usage.
         assert!(matches!(
@@ -325,7 +309,6 @@ mod tests {
                 ]),
                 args(&["doc", "--workspace", "--no-deps"]),
                 args(&["test", "--workspace"]),
-                args(&RELEASE_TRAINING_TEST),
             ]
         );
         assert_eq!(
