@@ -36,7 +36,7 @@ enum Command {
     Train(TrainArgs),
     /// Evaluate a checkpoint or a baseline policy with the paper's metrics (Markdown table).
     Eval(EvalArgs),
-    /// Render one episode as an animated SVG and a still summary SVG.
+    /// Render one episode as an animated SVG and a still summary (SVG and PNG).
     Render(RenderArgs),
     /// Train and evaluate every scheme × layout within a step budget; write the paper's
     /// Tables 1 and 2 side by side with ours, and the training-curve figures.
@@ -303,7 +303,7 @@ fn render(args: RenderArgs) -> Result<(), String> {
     let exp = experiment_for(&policy, args.scheme.as_deref(), args.layout, 2)?;
     let (animated, still) = exp.render(&policy, args.seed, &args.out)?;
     println!(
-        "animated episode: {}\nsummary:          {}",
+        "animated episode: {}\nsummary:          {} (and .svg)",
         animated.display(),
         still.display()
     );
@@ -343,7 +343,7 @@ fn demo() -> Result<(), String> {
     }
     let (animated, still) = exp.render(&trained, 3, &out.join("render"))?;
     println!(
-        "\noutputs:\n  training curve   {}\n  curve plot       {}\n  checkpoint       {}\n  animated episode {}\n  episode summary  {}\n\nnext: `cargo run --release --example predator_prey -- eval --policy {}` or `-- --help`",
+        "\noutputs:\n  training curve   {}\n  curve plot       {}\n  checkpoint       {}\n  animated episode {}\n  episode summary  {} (and .svg)\n\nnext: `cargo run --release --example predator_prey -- eval --policy {}` or `-- --help`",
         outcome.run.curve().display(),
         outcome.run.plot().display(),
         checkpoint.display(),

@@ -330,8 +330,8 @@ impl Experiment {
         .map_err(|e| e.to_string())
     }
 
-    /// Renders the episode of `seed` under `policy` into `out_dir`: an animated SVG and a
-    /// still summary SVG; returns their paths.
+    /// Renders the episode of `seed` under `policy` into `out_dir`: an animated SVG, and a
+    /// still summary as SVG and PNG; returns the paths of the animation and of the PNG.
     ///
     /// # Errors
     /// A policy that does not fit, an environment error, or files that cannot be written.
@@ -368,9 +368,13 @@ impl Experiment {
         let options = RenderOptions::default();
         std::fs::write(&animated, animated_svg(&record, &options))
             .map_err(|e| format!("cannot write {}: {e}", animated.display()))?;
-        std::fs::write(&still, summary_svg(&record, &options))
+        let summary = summary_svg(&record, &options);
+        std::fs::write(&still, &summary)
             .map_err(|e| format!("cannot write {}: {e}", still.display()))?;
-        Ok((animated, still))
+        let png = still.with_extension("png");
+        std::fs::write(&png, svg_to_png(&summary)?)
+            .map_err(|e| format!("cannot write {}: {e}", png.display()))?;
+        Ok((animated, png))
     }
 }
 
@@ -484,5 +488,42 @@ impl Experiment {
             run,
             curve,
         })
+    }
+}
+
+/// Rasterises an SVG document to PNG bytes (resvg; text in the system's fonts, when it has any).
+///
+/// # Errors
+/// A document resvg cannot parse, or an empty image.
+pub fn svg_to_png(svg: &str) -> Result<Vec<u8>, String> {
+    let mut options = resvg::usvg::Options::default();
+    options.fontdb_mut().load_system_fonts();
+    let tree =
+        resvg::usvg::Tree::from_str(svg, &options).map_err(|e| format!("SVG to PNG: {e}"))?;
+    let size = tree.size().to_int_size();
+    let mut pixmap = resvg::tiny_skia::Pixmap::new(size.width(), size.height())
+        .ok_or_else(|| "SVG to PNG: the image is empty".to_string())?;
+    pixmap.fill(resvg::tiny_skia::Color::WHITE);
+    resvg::render(
+        &tree,
+        resvg::tiny_skia::Transform::default(),
+        &mut pixmap.as_mut(),
+    );
+    pixmap.encode_png().map_err(|e| format!("SVG to PNG: {e}"))
+}
+
+#[cfg(test)]
+mod png_tests {
+    #[test]
+    fn svg_rasterises_to_a_png_of_its_size() {
+        let png = super::svg_to_png(
+            "<svg xmlns='http://www.w3.org/2000/svg' width='40' height='30'><circle cx='20' cy='15' r='10' fill='red'/></svg>",
+        )
+        .unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+        // IHDR: width and height, big-endian, at bytes 16..24.
+        assert_eq!(u32::from_be_bytes([png[16], png[17], png[18], png[19]]), 40);
+        assert_eq!(u32::from_be_bytes([png[20], png[21], png[22], png[23]]), 30);
+        assert!(super::svg_to_png("<svg").is_err());
     }
 }

@@ -128,6 +128,13 @@ pub struct MappoConfig {
     pub checkpoint_every: u64,
     /// Where tensors live.
     pub device: DeviceChoice,
+    /// libtorch intra-op threads while collecting rollouts; 0 keeps libtorch's default (one
+    /// per core). The environment copies are stepped by rayon on every core, and libtorch's
+    /// OpenMP workers spin-wait after each forward pass, so with more than one thread here
+    /// the two fight over the cores (measured on 2 cores: several times slower).
+    pub rollout_torch_threads: usize,
+    /// libtorch intra-op threads during the PPO update; 0 keeps libtorch's default.
+    pub learn_torch_threads: usize,
 }
 
 impl Default for MappoConfig {
@@ -165,6 +172,8 @@ impl MappoConfig {
             activation: Activation::Relu,
             checkpoint_every: 10,
             device: DeviceChoice::Auto,
+            rollout_torch_threads: 1,
+            learn_torch_threads: 0,
         };
         match preset {
             Preset::Fast => fast,

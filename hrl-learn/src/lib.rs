@@ -60,5 +60,5 @@ pub use error::LearnError;
 pub use gae::{StepEnd, gae};
 pub use policy::{PolicySnapshot, TrainedPolicy};
 pub use progress::ProgressObserver;
-pub use trainer::{Counters, Mappo, Quiet, RunDir, TrainObserver};
+pub use trainer::{Counters, Mappo, Quiet, Rollout, RunDir, TrainObserver};
 pub use value_norm::ValueNorm;

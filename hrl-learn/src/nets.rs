@@ -110,6 +110,31 @@ pub fn to_vec(tensor: &Tensor) -> Result<Vec<f32>, tch::TchError> {
     )
 }
 
+/// libtorch's intra-op thread count for a scope: set by [`TorchThreads::limit`], restored
+/// to what it was when dropped.
+#[derive(Debug)]
+pub(crate) struct TorchThreads {
+    previous: i32,
+}
+
+impl TorchThreads {
+    /// Sets `threads` intra-op threads until the guard drops; `0` changes nothing.
+    pub(crate) fn limit(threads: usize) -> Option<Self> {
+        if threads == 0 {
+            return None;
+        }
+        let previous = tch::get_num_threads();
+        tch::set_num_threads(i32::try_from(threads).unwrap_or(i32::MAX));
+        Some(Self { previous })
+    }
+}
+
+impl Drop for TorchThreads {
+    fn drop(&mut self) {
+        tch::set_num_threads(self.previous);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -131,5 +156,17 @@ mod tests {
             let mut again = ChaCha8Rng::seed_from_u64(4);
             assert!(w.equal(&orthogonal(rows, cols, 2.0, &mut again)));
         }
+    }
+
+    #[test]
+    fn torch_threads_are_restored_when_the_guard_drops() {
+        let before = tch::get_num_threads();
+        {
+            let _guard = TorchThreads::limit(1);
+            assert_eq!(tch::get_num_threads(), 1);
+        }
+        assert_eq!(tch::get_num_threads(), before);
+        assert!(TorchThreads::limit(0).is_none());
+        assert_eq!(tch::get_num_threads(), before);
     }
 }

@@ -18,7 +18,7 @@ use crate::checkpoint::{self, Checkpoint, PolicyMeta, TrainingState};
 use crate::curve::{self, CurveRow};
 use crate::dist::{ActionDist, RowParams, head_width};
 use crate::gae::{StepEnd, gae};
-use crate::nets::{Mlp, matrix, to_vec};
+use crate::nets::{Mlp, TorchThreads, matrix, to_vec};
 use crate::{LearnError, MappoConfig, ValueNorm};
 
 /// Counters of a training run (saved in checkpoints).
@@ -110,9 +110,11 @@ struct EpisodeStats {
     lengths: Vec<usize>,
 }
 
-/// The rollout of one update, flattened sample-major: sample `s = (t · n_envs + e) · n_agents + a`.
+/// The rollout of one update (from [`Mappo::collect`]), flattened sample-major: sample
+/// `s = (t · n_envs + e) · n_agents + a`.
 #[derive(Debug, Default)]
-struct Batch {
+pub struct Rollout {
+    stats: EpisodeStats,
     obs: Vec<f32>,
     critic_in: Vec<f32>,
     index: Vec<i64>,
@@ -415,8 +417,9 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
     /// An environment error (e.g. a rejected action).
     pub fn update(&mut self) -> Result<CurveRow, LearnError> {
         let started = Instant::now();
-        let (batch, stats) = self.rollout()?;
-        let losses = self.learn(&batch)?;
+        let batch = self.collect()?;
+        let losses = self.learn_losses(&batch)?;
+        let stats = batch.stats;
         let steps = self.config.steps_per_update as u64;
         self.counters.updates += 1;
         self.counters.env_steps += steps;
@@ -494,14 +497,22 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         }
     }
 
-    fn rollout(&mut self) -> Result<(Batch, EpisodeStats), LearnError> {
+    /// Runs the rollout of the next update: `steps_per_update` environment steps with the
+    /// current policy. [`update`](Self::update) is `collect` then the PPO step on its result;
+    /// the two halves are public for benchmarks.
+    ///
+    /// # Errors
+    /// An environment error.
+    pub fn collect(&mut self) -> Result<Rollout, LearnError> {
+        let _threads = TorchThreads::limit(self.config.rollout_torch_threads);
         let (n_envs, n_agents, t_len) =
             (self.config.n_envs, self.n_agents, self.config.rollout_len());
         let rows = n_envs * n_agents;
         let width = self.state_len + n_agents;
         let (obs_len, n_params) = (self.obs_len, self.spec.n_params);
         let n_samples = t_len * rows;
-        let mut batch = Batch {
+        let mut batch = Rollout {
+            stats: EpisodeStats::default(),
             obs: vec![0.0; n_samples * obs_len],
             critic_in: vec![0.0; n_samples * width],
             index: vec![0; n_samples],
@@ -513,7 +524,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             end: vec![StepEnd::Continues; n_samples],
             active: vec![0.0; n_samples],
         };
-        let mut stats = EpisodeStats::default();
+        let mut stats = std::mem::take(&mut batch.stats);
         // Every rollout starts fresh episodes, seeded by (seed, update, env, episode): a
         // checkpoint at an update boundary then holds everything an exact resume needs.
         for e in 0..n_envs {
@@ -681,10 +692,21 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                 }
             }
         }
-        Ok((batch, stats))
+        batch.stats = stats;
+        Ok(batch)
     }
 
-    fn learn(&mut self, batch: &Batch) -> Result<Losses, LearnError> {
+    /// The PPO step (epochs × minibatches on both networks) on `rollout`, without advancing
+    /// the counters; returns the mean policy loss.
+    ///
+    /// # Errors
+    /// libtorch failed.
+    pub fn learn(&mut self, rollout: &Rollout) -> Result<f64, LearnError> {
+        Ok(self.learn_losses(rollout)?.policy_loss)
+    }
+
+    fn learn_losses(&mut self, batch: &Rollout) -> Result<Losses, LearnError> {
+        let _threads = TorchThreads::limit(self.config.learn_torch_threads);
         let (n_envs, n_agents, t_len) =
             (self.config.n_envs, self.n_agents, self.config.rollout_len());
         let n_samples = t_len * n_envs * n_agents;

@@ -5,7 +5,10 @@
 use std::path::PathBuf;
 
 use hrl_core::testing::Waypoints;
-use hrl_core::{AccelerationBox, Hierarchical, MultiAgentEnv, PassThrough, Policy};
+use hrl_core::{
+    AccelerationBox, ActionSpec, CoreError, Hierarchical, HybridAction, MultiAgentEnv, PassThrough,
+    Policy, StepOutcome,
+};
 use hrl_learn::{
     Checkpoint, CurveRow, LearnError, Mappo, MappoConfig, PolicySnapshot, Preset, Quiet, RunDir,
     TrainedPolicy, curve,
@@ -211,4 +214,94 @@ fn the_same_seed_gives_the_same_run_and_another_seed_another() {
     };
     assert_eq!(run(1), run(1));
     assert_ne!(run(1), run(2));
+}
+
+/// `Env` with agent 1's rewards replaced by `agent_1_reward` and, when `agent_1_done`, agent 1
+/// reported done throughout.
+struct PaidSecondAgent {
+    inner: Env,
+    agent_1_reward: f64,
+    agent_1_done: bool,
+}
+
+impl MultiAgentEnv for PaidSecondAgent {
+    fn n_agents(&self) -> usize {
+        self.inner.n_agents()
+    }
+    fn observation_len(&self) -> usize {
+        self.inner.observation_len()
+    }
+    fn global_state_len(&self) -> usize {
+        self.inner.global_state_len()
+    }
+    fn action_spec(&self) -> ActionSpec {
+        self.inner.action_spec()
+    }
+    fn reset(&mut self, seed: u64) {
+        self.inner.reset(seed);
+    }
+    fn observe(&self, agent_idx: usize, out: &mut [f32]) {
+        self.inner.observe(agent_idx, out);
+    }
+    fn global_state(&self, out: &mut [f32]) {
+        self.inner.global_state(out);
+    }
+    fn agent_done(&self, agent_idx: usize) -> bool {
+        self.agent_1_done && agent_idx == 1
+    }
+    fn step(&mut self, actions: &[HybridAction]) -> Result<StepOutcome, CoreError> {
+        let mut outcome = self.inner.step(actions)?;
+        outcome.rewards[1] = self.agent_1_reward;
+        Ok(outcome)
+    }
+}
+
+/// Two updates with agent 1 paid `agent_1_reward`: the losses, the value normaliser and the
+/// actor.
+fn train_paid(
+    agent_1_reward: f64,
+    agent_1_done: bool,
+) -> (Vec<(f64, f64, f64)>, hrl_learn::ValueNorm, PolicySnapshot) {
+    let make = |e: usize| {
+        Ok(PaidSecondAgent {
+            inner: make_env(e)?,
+            agent_1_reward,
+            agent_1_done,
+        })
+    };
+    let mut learner = Mappo::new(config(), make, serde_json::Value::Null).expect("learner");
+    let losses = (0..2)
+        .map(|_| {
+            let row = learner.update().expect("update");
+            (row.policy_loss, row.value_loss, row.entropy)
+        })
+        .collect();
+    (
+        losses,
+        learner.value_norm().clone(),
+        learner.snapshot().expect("snapshot"),
+    )
+}
+
+#[test]
+fn agents_that_are_done_are_masked_out_of_every_loss() {
+    let (losses, norm, actor) = train_paid(0.0, true);
+    let (big_losses, big_norm, big_actor) = train_paid(250.0, true);
+    assert_eq!(
+        losses, big_losses,
+        "a done agent's rewards leaked into the losses"
+    );
+    assert_eq!(
+        norm, big_norm,
+        "a done agent's returns leaked into the value normaliser"
+    );
+    assert!(
+        actor == big_actor,
+        "a done agent's rewards changed the actor"
+    );
+    // With agent 1 active, what it is paid must matter (so the test can fail).
+    let (active, _, active_actor) = train_paid(0.0, false);
+    let (big_active, _, big_active_actor) = train_paid(250.0, false);
+    assert_ne!(active, big_active);
+    assert!(active_actor != big_active_actor);
 }
