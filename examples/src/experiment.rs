@@ -498,6 +498,12 @@ impl Experiment {
 pub fn svg_to_png(svg: &str) -> Result<Vec<u8>, String> {
     let mut options = resvg::usvg::Options::default();
     options.fontdb_mut().load_system_fonts();
+    if options.fontdb.is_empty() && svg.contains("<text") {
+        eprintln!(
+            "note: no system fonts found, so the PNG has no text (the SVG has it); \
+             install one (e.g. the Debian package fonts-dejavu-core) for labelled PNGs"
+        );
+    }
     let tree =
         resvg::usvg::Tree::from_str(svg, &options).map_err(|e| format!("SVG to PNG: {e}"))?;
     let size = tree.size().to_int_size();

@@ -1,16 +1,18 @@
 //! A short MAPPO run on the predator–prey ROI scheme (layout 1, preset `fast`) must beat the
-//! random policy by a margin far outside the evaluation noise.
+//! random policy by a margin far outside the seed-to-seed and evaluation noise.
 //!
-//! It trains for minutes even in release, so it is `#[ignore]`d:
+//! It trains for about two minutes in release, so it is `#[ignore]`d in the debug test run;
+//! `cargo xtask test` runs it in release:
 //! `cargo test --release -p hrl-learn --test predator_prey_training -- --ignored`.
-//! STATUS: it FAILS at this budget (measured in a fresh clone: trained 0.434 vs random 0.409
-//! after 400 k steps); the fast preset needs tuning or a larger budget (1 M steps reached 0.643)
-//! before this test can join CI. See docs/learning.md.
 //!
-//! Margin: the normalised episode reward has a per-episode standard deviation of about 0.25 on
-//! layout 1, so the mean over 300 episodes has a standard error of about 0.015 for each policy
-//! and 0.02 for their difference. Measured (docs/learning.md): random 0.391; after 100 k steps
-//! 0.446; after 1 M steps 0.643. The test asks for 0.08 (four standard errors) after 400 k steps.
+//! Noise, measured (docs/learning.md, 300 deterministic evaluation episodes from seed
+//! 1,000,000, 2-core VM): after 600 k steps seeds 0, 1, 2 reach a mean normalised reward of
+//! 0.585, 0.591 and 0.616 (seed-to-seed standard deviation about 0.016); the random policy gets
+//! 0.409. The per-episode standard deviation is about 0.25, so each mean has a standard error
+//! of about 0.015 and a difference of two means about 0.02. After 300 k steps the seeds were
+//! still far apart (0.593, 0.460, 0.524), which is why the budget is 600 k. The margin, 0.10,
+//! is five standard errors of the evaluation difference, and the worst measured seed clears
+//! it by 0.076 (about three combined standard deviations of seed spread and evaluation).
 
 use hrl_core::{MultiAgentEnv, RandomPolicy};
 use hrl_envs::predator_prey::{
@@ -19,7 +21,7 @@ use hrl_envs::predator_prey::{
 use hrl_learn::{LearnError, Mappo, MappoConfig, Preset, Quiet, TrainedPolicy};
 
 const EPISODES: usize = 300;
-const MARGIN: f64 = 0.08;
+const MARGIN: f64 = 0.10;
 
 fn make_env() -> Result<SchemeEnv, hrl_envs::EnvError> {
     SchemeEnv::new(
@@ -30,10 +32,10 @@ fn make_env() -> Result<SchemeEnv, hrl_envs::EnvError> {
 }
 
 #[test]
-#[ignore = "trains for minutes: run in release (cargo xtask test does)"]
+#[ignore = "trains for about two minutes: run in release (cargo xtask test does)"]
 fn a_short_fast_run_beats_the_random_policy() {
     let config = MappoConfig {
-        total_steps: 400_000,
+        total_steps: 600_000,
         seed: 0,
         device: hrl_learn::DeviceChoice::Cpu,
         ..MappoConfig::preset(Preset::Fast)

@@ -4,7 +4,9 @@
 //! The alias in `.cargo/config.toml` makes `cargo xtask <task>` run this binary:
 //!
 //! ```text
-//! cargo xtask test [ARGS...]   cargo test --workspace [ARGS...]
+//! cargo xtask test [ARGS...]   cargo test --workspace [ARGS...]; without ARGS, then the
+//!                              release checks (RELEASE_CHECKS: the training test, the
+//!                              tutorial examples, the CLI end to end)
 //! cargo xtask demo [ARGS...]   cargo run --release --example predator_prey [ARGS...]
 //! cargo xtask ci               cargo fmt --all -- --check
 //!                              cargo clippy --workspace --all-targets -- -D warnings
@@ -34,7 +36,9 @@ const USAGE: &str = "\
 Usage: cargo xtask <TASK> [ARGS...]
 
 Tasks:
-  test [ARGS...]   run all tests: cargo test --workspace [ARGS...]
+  test [ARGS...]   run all tests: cargo test --workspace, then in release the training
+                   test, the tutorial examples and the CLI end to end (tiny budgets, into
+                   target/xtask-smoke); with ARGS only cargo test --workspace [ARGS...]
   demo [ARGS...]   the predator-prey example (a short ROI-guided training run, evaluation
                    and a rendered episode): cargo run --release --example predator_prey [ARGS...]
   ci               what CI runs: cargo fmt --all -- --check,
@@ -84,7 +88,14 @@ impl Task {
     /// The cargo argument lists the task runs, in order; `extra` is appended to the main one
     /// (`cargo test --workspace` for `test`, the `run` for `demo`).
     fn steps(self, extra: &[OsString]) -> Vec<Vec<OsString>> {
-        let test = |extra: &[OsString]| vec![with_extra(&["test", "--workspace"], extra)];
+        // `cargo test --workspace`, then (unless arguments narrow it down) the release checks.
+        let test = |extra: &[OsString]| {
+            let mut steps = vec![with_extra(&["test", "--workspace"], extra)];
+            if extra.is_empty() {
+                steps.extend(RELEASE_CHECKS.iter().map(|check| with_extra(check, &[])));
+            }
+            steps
+        };
         match self {
             Self::Test => test(extra),
             Self::Demo => vec![with_extra(
@@ -112,6 +123,102 @@ impl Task {
         }
     }
 }
+
+/// Where the CLI checks of [`RELEASE_CHECKS`] write (cleared before they run).
+const SMOKE_DIR: &str = "target/xtask-smoke";
+
+/// What `cargo xtask test` runs after `cargo test --workspace` when given no arguments: the
+/// checks that need a release build, in order. The training test (minutes even in release),
+/// the two tutorial examples, and the CLI end to end (train with an experiment file, eval,
+/// render, reproduce) on tiny budgets into `target/xtask-smoke`.
+const RELEASE_CHECKS: &[&[&str]] = &[
+    &[
+        "test",
+        "--release",
+        "-p",
+        "hrl-learn",
+        "--test",
+        "predator_prey_training",
+        "--",
+        "--ignored",
+    ],
+    &[
+        "run",
+        "--release",
+        "--example",
+        "custom_roi",
+        "--",
+        "--episodes",
+        "4",
+    ],
+    &[
+        "run",
+        "--release",
+        "--example",
+        "coverage",
+        "--",
+        "--episodes",
+        "4",
+    ],
+    &[
+        "run",
+        "--release",
+        "--example",
+        "predator_prey",
+        "--",
+        "train",
+        "--config",
+        "examples/configs/train_roi_annulus.toml",
+        "--steps",
+        "8000",
+        "--out",
+        "target/xtask-smoke/annulus",
+        "--eval-episodes",
+        "8",
+    ],
+    &[
+        "run",
+        "--release",
+        "--example",
+        "predator_prey",
+        "--",
+        "eval",
+        "--policy",
+        "target/xtask-smoke/annulus/checkpoint",
+        "--episodes",
+        "8",
+        "--json",
+        "target/xtask-smoke/annulus/eval.json",
+    ],
+    &[
+        "run",
+        "--release",
+        "--example",
+        "predator_prey",
+        "--",
+        "render",
+        "--policy",
+        "target/xtask-smoke/annulus/checkpoint",
+        "--out",
+        "target/xtask-smoke/render",
+    ],
+    &[
+        "run",
+        "--release",
+        "--example",
+        "predator_prey",
+        "--",
+        "reproduce",
+        "--steps",
+        "8000",
+        "--episodes",
+        "8",
+        "--layouts",
+        "3",
+        "--out",
+        "target/xtask-smoke/reproduce",
+    ],
+];
 
 /// `base` followed by `extra`, as owned arguments.
 fn with_extra(base: &[&str], extra: &[OsString]) -> Vec<OsString> {
@@ -182,6 +289,22 @@ fn failure_code(code: Option<i32>) -> u8 {
 fn run(toolchain: &Toolchain, task: Task, extra: &[OsString]) -> ExitCode {
     let steps = task.steps(extra);
     let total = steps.len();
+    // The CLI checks write fresh runs (`train` refuses a folder that holds one).
+    let smoke = toolchain.root().join(SMOKE_DIR);
+    if steps
+        .iter()
+        .flatten()
+        .any(|arg| arg.to_str().is_some_and(|arg| arg.starts_with(SMOKE_DIR)))
+        && let Err(error) = std::fs::remove_dir_all(&smoke)
+        && error.kind() != std::io::ErrorKind::NotFound
+    {
+        eprintln!(
+            "xtask {}: error: could not clear {}: {error}",
+            task.name(),
+            smoke.display()
+        );
+        return ExitCode::FAILURE;
+    }
     for (index, args) in steps.iter().enumerate() {
         let shown = format!("cargo {}", display_args(args));
         let env: String = toolchain
@@ -309,7 +432,21 @@ mod tests {
                 ]),
                 args(&["doc", "--workspace", "--no-deps"]),
                 args(&["test", "--workspace"]),
+                args(RELEASE_CHECKS[0]),
+                args(RELEASE_CHECKS[1]),
+                args(RELEASE_CHECKS[2]),
+                args(RELEASE_CHECKS[3]),
+                args(RELEASE_CHECKS[4]),
+                args(RELEASE_CHECKS[5]),
+                args(RELEASE_CHECKS[6]),
             ]
+        );
+        assert_eq!(Task::Test.steps(&[]).len(), 1 + RELEASE_CHECKS.len());
+        assert!(
+            RELEASE_CHECKS
+                .iter()
+                .any(|c| c.contains(&"predator_prey_training")),
+            "the training test runs in release"
         );
         assert_eq!(
             Task::Demo.steps(&[]),
