@@ -41,6 +41,19 @@ enum Command {
     /// Train and evaluate every scheme × layout within a step budget; write the paper's
     /// Tables 1 and 2 side by side with ours, and the training-curve figures.
     Reproduce(ReproduceArgs),
+    /// Write the policy of a checkpoint as a small policy-only checkpoint (the actor and what
+    /// inference needs, no critic or optimiser state), e.g. to commit or share it.
+    Export(ExportArgs),
+}
+
+#[derive(Debug, Args)]
+struct ExportArgs {
+    /// A training or policy-only checkpoint directory (e.g. runs/roi-layout1/checkpoint).
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// The policy-only checkpoint directory to write (replaced atomically if it exists).
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -310,6 +323,28 @@ fn render(args: RenderArgs) -> Result<(), String> {
     Ok(())
 }
 
+fn export(args: ExportArgs) -> Result<(), String> {
+    let snapshot = hrl_learn::PolicySnapshot::load(&args.checkpoint)
+        .map_err(|e| format!("--checkpoint: {e}"))?;
+    snapshot
+        .save(&args.out)
+        .map_err(|e| format!("--out: {e}"))?;
+    let bytes: u64 = std::fs::read_dir(&args.out)
+        .map_err(|e| format!("cannot list {}: {e}", args.out.display()))?
+        .filter_map(|entry| entry.ok()?.metadata().ok())
+        .map(|m| m.len())
+        .sum();
+    println!(
+        "policy of {} written to {} ({:.1} MB); use it with `eval --policy {}` or `render --policy {}`",
+        args.checkpoint.display(),
+        args.out.display(),
+        bytes as f64 / 1e6,
+        args.out.display(),
+        args.out.display()
+    );
+    Ok(())
+}
+
 fn demo() -> Result<(), String> {
     let out = Path::new("runs/demo");
     let mut exp = Experiment::new(Scheme::Roi, parse_layout(1)?, Preset::Fast);
@@ -361,6 +396,7 @@ fn main() -> ExitCode {
         Some(Command::Train(args)) => train(args),
         Some(Command::Eval(args)) => eval(args),
         Some(Command::Render(args)) => render(args),
+        Some(Command::Export(args)) => export(args),
         Some(Command::Reproduce(args)) => {
             hrl_examples::reproduce::run(&hrl_examples::reproduce::Options {
                 steps: args.steps,
