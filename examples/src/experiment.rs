@@ -95,7 +95,7 @@ fn overlay<T: Serialize + serde::de::DeserializeOwned>(
     }
     serde_path_to_error::deserialize(value).map_err(|e| {
         let field = e.path().to_string();
-        format!("{section}.{field}: {}", e.into_inner())
+        format!("{section}.{field}: {}", e.into_inner().message())
     })
 }
 
@@ -141,7 +141,7 @@ impl Experiment {
         let scheme_settings = match file.scheme_settings {
             Some(v) => serde_path_to_error::deserialize(v).map_err(|e| {
                 let field = e.path().to_string();
-                format!("scheme_settings.{field}: {}", e.into_inner())
+                format!("scheme_settings.{field}: {}", e.into_inner().message())
             })?,
             None => SchemeSettings::default(),
         };
