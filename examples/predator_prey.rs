@@ -335,10 +335,10 @@ fn export(args: ExportArgs) -> Result<(), String> {
         .map(|m| m.len())
         .sum();
     println!(
-        "policy of {} written to {} ({:.1} MB); use it with `eval --policy {}` or `render --policy {}`",
+        "policy of {} written to {} ({:.0} kB); use it with `eval --policy {}` or `render --policy {}`",
         args.checkpoint.display(),
         args.out.display(),
-        bytes as f64 / 1e6,
+        bytes as f64 / 1e3,
         args.out.display(),
         args.out.display()
     );

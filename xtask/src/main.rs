@@ -130,7 +130,8 @@ const SMOKE_DIR: &str = "target/xtask-smoke";
 /// What `cargo xtask test` runs after `cargo test --workspace` when given no arguments: the
 /// checks that need a release build, in order. The training test (minutes even in release),
 /// the two tutorial examples, and the CLI end to end (train with an experiment file, eval,
-/// render, reproduce) on tiny budgets into `target/xtask-smoke`.
+/// export, a committed checkpoint of `results/checkpoints`, render, reproduce) on tiny budgets
+/// into `target/xtask-smoke`.
 const RELEASE_CHECKS: &[&[&str]] = &[
     &[
         "test",
@@ -189,6 +190,43 @@ const RELEASE_CHECKS: &[&[&str]] = &[
         "8",
         "--json",
         "target/xtask-smoke/annulus/eval.json",
+    ],
+    &[
+        "run",
+        "--release",
+        "--example",
+        "predator_prey",
+        "--",
+        "export",
+        "--checkpoint",
+        "target/xtask-smoke/annulus/checkpoint",
+        "--out",
+        "target/xtask-smoke/annulus-policy",
+    ],
+    &[
+        "run",
+        "--release",
+        "--example",
+        "predator_prey",
+        "--",
+        "eval",
+        "--policy",
+        "target/xtask-smoke/annulus-policy",
+        "--episodes",
+        "8",
+    ],
+    &[
+        "run",
+        "--release",
+        "--example",
+        "predator_prey",
+        "--",
+        "eval",
+        "--policy",
+        "results/checkpoints/roi-layout3",
+        "--episodes",
+        "8",
+        "--random-roi",
     ],
     &[
         "run",
@@ -439,6 +477,9 @@ mod tests {
                 args(RELEASE_CHECKS[4]),
                 args(RELEASE_CHECKS[5]),
                 args(RELEASE_CHECKS[6]),
+                args(RELEASE_CHECKS[7]),
+                args(RELEASE_CHECKS[8]),
+                args(RELEASE_CHECKS[9]),
             ]
         );
         assert_eq!(Task::Test.steps(&[]).len(), 1 + RELEASE_CHECKS.len());
