@@ -5,7 +5,7 @@
 //!
 //! ```text
 //! cargo xtask test [ARGS...]   cargo test --workspace [ARGS...]; without ARGS, then the
-//!                              release checks (RELEASE_CHECKS: the training test, the
+//!                              release checks (RELEASE_TESTS, CLI_CHECKS: the training test, the
 //!                              tutorial examples, the CLI end to end)
 //! cargo xtask demo [ARGS...]   cargo run --release --example predator_prey [ARGS...]
 //! cargo xtask ci               cargo fmt --all -- --check
@@ -92,7 +92,7 @@ impl Task {
         let test = |extra: &[OsString]| {
             let mut steps = vec![with_extra(&["test", "--workspace"], extra)];
             if extra.is_empty() {
-                steps.extend(RELEASE_CHECKS.iter().map(|check| with_extra(check, &[])));
+                steps.extend(release_checks());
             }
             steps
         };
@@ -124,15 +124,12 @@ impl Task {
     }
 }
 
-/// Where the CLI checks of [`RELEASE_CHECKS`] write (cleared before they run).
+/// Where the CLI checks of [`CLI_CHECKS`] write (cleared before they run).
 const SMOKE_DIR: &str = "target/xtask-smoke";
 
-/// What `cargo xtask test` runs after `cargo test --workspace` when given no arguments: the
-/// checks that need a release build, in order. The training test (minutes even in release),
-/// the two tutorial examples, and the CLI end to end (train with an experiment file, eval,
-/// export, a committed checkpoint of `results/checkpoints`, render, reproduce) on tiny budgets
-/// into `target/xtask-smoke`.
-const RELEASE_CHECKS: &[&[&str]] = &[
+/// The release-only tests `cargo xtask test` runs after `cargo test --workspace` when given no
+/// arguments: the training test (minutes even in release) and the two tutorial examples.
+const RELEASE_TESTS: &[&[&str]] = &[
     &[
         "test",
         "--release",
@@ -161,12 +158,16 @@ const RELEASE_CHECKS: &[&[&str]] = &[
         "--episodes",
         "4",
     ],
+];
+
+/// How the predator–prey CLI is run; [`CLI_CHECKS`] are its arguments.
+const CLI: &[&str] = &["run", "--release", "--example", "predator_prey", "--"];
+
+/// The CLI end to end, after [`RELEASE_TESTS`], on tiny budgets into [`SMOKE_DIR`]: train with
+/// an experiment file, eval, export, eval of the export and of a committed checkpoint of
+/// `results/checkpoints`, render, reproduce.
+const CLI_CHECKS: &[&[&str]] = &[
     &[
-        "run",
-        "--release",
-        "--example",
-        "predator_prey",
-        "--",
         "train",
         "--config",
         "examples/configs/train_roi_annulus.toml",
@@ -178,11 +179,6 @@ const RELEASE_CHECKS: &[&[&str]] = &[
         "8",
     ],
     &[
-        "run",
-        "--release",
-        "--example",
-        "predator_prey",
-        "--",
         "eval",
         "--policy",
         "target/xtask-smoke/annulus/checkpoint",
@@ -192,11 +188,6 @@ const RELEASE_CHECKS: &[&[&str]] = &[
         "target/xtask-smoke/annulus/eval.json",
     ],
     &[
-        "run",
-        "--release",
-        "--example",
-        "predator_prey",
-        "--",
         "export",
         "--checkpoint",
         "target/xtask-smoke/annulus/checkpoint",
@@ -204,11 +195,6 @@ const RELEASE_CHECKS: &[&[&str]] = &[
         "target/xtask-smoke/annulus-policy",
     ],
     &[
-        "run",
-        "--release",
-        "--example",
-        "predator_prey",
-        "--",
         "eval",
         "--policy",
         "target/xtask-smoke/annulus-policy",
@@ -216,11 +202,6 @@ const RELEASE_CHECKS: &[&[&str]] = &[
         "8",
     ],
     &[
-        "run",
-        "--release",
-        "--example",
-        "predator_prey",
-        "--",
         "eval",
         "--policy",
         "results/checkpoints/roi-layout3",
@@ -229,11 +210,6 @@ const RELEASE_CHECKS: &[&[&str]] = &[
         "--random-roi",
     ],
     &[
-        "run",
-        "--release",
-        "--example",
-        "predator_prey",
-        "--",
         "render",
         "--policy",
         "target/xtask-smoke/annulus/checkpoint",
@@ -241,11 +217,6 @@ const RELEASE_CHECKS: &[&[&str]] = &[
         "target/xtask-smoke/render",
     ],
     &[
-        "run",
-        "--release",
-        "--example",
-        "predator_prey",
-        "--",
         "reproduce",
         "--steps",
         "8000",
@@ -257,6 +228,20 @@ const RELEASE_CHECKS: &[&[&str]] = &[
         "target/xtask-smoke/reproduce",
     ],
 ];
+
+/// The cargo argument lists of [`RELEASE_TESTS`] then [`CLI_CHECKS`], in order.
+fn release_checks() -> Vec<Vec<OsString>> {
+    let cli_args = |check: &[&str]| check.iter().map(OsString::from).collect::<Vec<_>>();
+    RELEASE_TESTS
+        .iter()
+        .map(|check| with_extra(check, &[]))
+        .chain(
+            CLI_CHECKS
+                .iter()
+                .map(|check| with_extra(CLI, &cli_args(check))),
+        )
+        .collect()
+}
 
 /// `base` followed by `extra`, as owned arguments.
 fn with_extra(base: &[&str], extra: &[OsString]) -> Vec<OsString> {
@@ -470,24 +455,35 @@ mod tests {
                 ]),
                 args(&["doc", "--workspace", "--no-deps"]),
                 args(&["test", "--workspace"]),
-                args(RELEASE_CHECKS[0]),
-                args(RELEASE_CHECKS[1]),
-                args(RELEASE_CHECKS[2]),
-                args(RELEASE_CHECKS[3]),
-                args(RELEASE_CHECKS[4]),
-                args(RELEASE_CHECKS[5]),
-                args(RELEASE_CHECKS[6]),
-                args(RELEASE_CHECKS[7]),
-                args(RELEASE_CHECKS[8]),
-                args(RELEASE_CHECKS[9]),
             ]
+            .into_iter()
+            .chain(release_checks())
+            .collect::<Vec<_>>()
         );
-        assert_eq!(Task::Test.steps(&[]).len(), 1 + RELEASE_CHECKS.len());
+        let test = Task::Test.steps(&[]);
+        assert_eq!(test.len(), 1 + RELEASE_TESTS.len() + CLI_CHECKS.len());
         assert!(
-            RELEASE_CHECKS
-                .iter()
-                .any(|c| c.contains(&"predator_prey_training")),
+            test.iter()
+                .any(|step| step.contains(&OsString::from("predator_prey_training"))),
             "the training test runs in release"
+        );
+        assert_eq!(
+            test.last().map(|step| step[..CLI.len()].to_vec()),
+            Some(args(CLI)),
+            "the CLI checks run the predator_prey example"
+        );
+        assert_eq!(
+            test[1 + RELEASE_TESTS.len()][..CLI.len() + 3],
+            args(&[
+                "run",
+                "--release",
+                "--example",
+                "predator_prey",
+                "--",
+                "train",
+                "--config",
+                "examples/configs/train_roi_annulus.toml"
+            ])[..],
         );
         assert_eq!(
             Task::Demo.steps(&[]),
