@@ -152,6 +152,11 @@ struct EvalArgs {
     /// Also write the metrics as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Replace the low-level settings (ROI design, MPC parameters, backend) with those of this
+    /// TOML file, as the [scheme_settings] section of an experiment file (e.g. another MPC
+    /// tuning: `[mpc]` / `w_obs = 1000.0`; left-out fields take the defaults).
+    #[arg(long)]
+    settings: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -280,13 +285,16 @@ fn experiment_for(
 
 fn eval(args: EvalArgs) -> Result<(), String> {
     let policy = PolicyChoice::parse(&args.policy)?;
-    let exp = experiment_for(&policy, args.scheme.as_deref(), args.layout, 1)?;
+    let mut exp = experiment_for(&policy, args.scheme.as_deref(), args.layout, 1)?;
+    if let Some(path) = &args.settings {
+        exp.scheme_settings = Experiment::scheme_settings_from_file(path)?;
+    }
     let start = std::time::Instant::now();
     let (metrics, episodes) = exp.evaluate(&policy, args.episodes, args.seed, args.random_roi)?;
     let steps: usize = episodes.iter().map(|e| e.steps).sum();
     print_metrics(
         &format!(
-            "{} · {} policy{} · {} episodes from seed {}",
+            "{} · {} policy{}{} · {} episodes from seed {}",
             exp.label(),
             policy.label(),
             if args.random_roi {
@@ -294,6 +302,9 @@ fn eval(args: EvalArgs) -> Result<(), String> {
             } else {
                 ""
             },
+            args.settings
+                .as_ref()
+                .map_or_else(String::new, |p| format!(" · settings {}", p.display())),
             args.episodes,
             args.seed
         ),

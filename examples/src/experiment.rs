@@ -156,6 +156,22 @@ impl Experiment {
         })
     }
 
+    /// Reads a low-level settings file (TOML: `backend`, `[roi]`, `[mpc]`, as the
+    /// `[scheme_settings]` section of an experiment file; left-out fields take the defaults).
+    ///
+    /// # Errors
+    /// A file that cannot be read, is not TOML, or has an unknown or ill-typed field (named).
+    pub fn scheme_settings_from_file(path: &Path) -> Result<SchemeSettings, String> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("cannot read settings file {}: {e}", path.display()))?;
+        let value: toml::Value =
+            toml::from_str(&text).map_err(|e| format!("{}: {}", path.display(), e.message()))?;
+        serde_path_to_error::deserialize(value).map_err(|e| {
+            let field = e.path().to_string();
+            format!("{}: {field}: {}", path.display(), e.into_inner().message())
+        })
+    }
+
     /// One environment of the experiment.
     ///
     /// # Errors

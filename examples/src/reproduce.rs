@@ -88,9 +88,23 @@ pub fn run(options: &Options) -> Result<(), String> {
             exp.mappo.total_steps = options.steps;
             let dir = options.out.join(exp.label());
             let ckpt = dir.join("checkpoint");
-            let done_steps = hrl_learn::Checkpoint::load(&ckpt)
-                .ok()
-                .and_then(|c| c.training.map(|t| t.counters.env_steps));
+            let existing = hrl_learn::Checkpoint::load(&ckpt).ok();
+            // A run that exists is continued and evaluated with the settings it was trained
+            // with (stored in its checkpoint), not with today's defaults.
+            if let Some(c) = &existing {
+                exp = Experiment::from_meta(&c.meta)
+                    .map_err(|e| format!("{}: {e}", ckpt.display()))?;
+                if exp.scheme != scheme || exp.layout != layout {
+                    return Err(format!(
+                        "{} holds a {} run, expected {}",
+                        ckpt.display(),
+                        exp.label(),
+                        dir.file_name()
+                            .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+                    ));
+                }
+            }
+            let done_steps = existing.and_then(|c| c.training.map(|t| t.counters.env_steps));
             let outcome = match done_steps {
                 Some(done) if done >= options.steps => {
                     println!(

@@ -343,3 +343,31 @@ fn the_scripted_pincer_captures_everything_in_most_layout_one_episodes() {
         "{metrics:?} vs {random:?}"
     );
 }
+
+#[test]
+fn the_tracking_mpc_keeps_the_scripted_pincer_off_the_obstacles() {
+    // Layout-2 episodes in which the pincer hit an obstacle when the tracking MPC had
+    // W_obs = 1000 (docs/results.md): the far ROI targets behind obstacles outweighed the
+    // keep-outs' penalty.
+    let config = PredatorPreyConfig::layout(Layout::Two);
+    let seeds = [1_000_017_u64, 1_000_018, 1_000_025, 1_000_047];
+    let obstacle_hits = |settings: &SchemeSettings| -> (usize, usize) {
+        let mut env = SchemeEnv::new(Scheme::Roi, config.clone(), settings.clone()).unwrap();
+        let mut policy = ScriptedPincer::new(&config);
+        let summaries: Vec<_> = seeds
+            .iter()
+            .map(|&seed| run_episode(&mut env, &mut policy, seed, |_, _| {}).unwrap())
+            .collect();
+        (
+            summaries.iter().map(|s| s.obstacle_collisions).sum(),
+            summaries.iter().map(|s| s.collisions).sum(),
+        )
+    };
+    let (hits, all) = obstacle_hits(&SchemeSettings::default());
+    assert_eq!(hits, 0, "{hits} obstacle collisions ({all} in all)");
+    let mut weak = SchemeSettings::default();
+    weak.mpc.w_obs = 1000.0;
+    let (weak_hits, weak_all) = obstacle_hits(&weak);
+    assert!(weak_hits > 0, "the same episodes with W_obs = 1000");
+    assert!(weak_all >= weak_hits);
+}

@@ -85,7 +85,7 @@ impl DoubleIntegratorParams {
             r0: [100.0, 100.0],
             rs: [1.0, 1.0],
             w_sep: 1000.0,
-            w_obs: 1000.0,
+            w_obs: 100_000.0,
             eps_sep: 1.0,
             eps_obs: 1.0,
             q_power: 4.0,

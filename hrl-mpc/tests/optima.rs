@@ -4,8 +4,8 @@
 
 use hrl_core::{AgentState, Command, ControlLimits, LowLevelController, Obstacle, Scene, Vec2};
 use hrl_mpc::{
-    ClarabelMpc, DoubleIntegratorParams, Fallback, HardConstraint, KeepOut, KeepOutClass,
-    KeepOutGeometry, LinearDynamics, MpcController, MpcError, MpcInput, MpcKind, MpcSolution,
+    Backend, ClarabelMpc, DoubleIntegratorParams, Fallback, HardConstraint, KeepOut, KeepOutClass,
+    KeepOutGeometry, LinearDynamics, Mpc, MpcController, MpcError, MpcInput, MpcKind, MpcSolution,
     MpcSpec, MpcStatus, OBSTACLE_CLASS, Objective, SEPARATION_CLASS, ScpSettings, SlackPenalty,
     SolveFailure, WarmStart,
 };
@@ -1416,4 +1416,39 @@ fn controller_does_not_silently_use_another_time_step() {
             "planned p_1 = {p1:?}, the scene's model gives {expected:?}"
         );
     }
+}
+
+/// Closest approach to the obstacle centre of the closed loop at full speed towards it, the
+/// target far behind it.
+fn closest_approach_at_full_speed(params: &DoubleIntegratorParams) -> f64 {
+    let (start, target, centre) = ([-8.0, 0.0, params.v_max, 0.0], [20.0, 0.3], [0.0, 0.0]);
+    let spec = params.tracking_spec(0, 1).expect("the preset is valid");
+    let mut mpc = Mpc::new(spec, Backend::Auto).expect("the fast path fits the preset");
+    let mut x = start;
+    let mut closest = f64::INFINITY;
+    for _ in 0..30 {
+        let s = mpc
+            .solve(&MpcInput {
+                initial_state: &x,
+                reference: &target,
+                keep_outs: &[obstacle(centre)],
+                warm_start: WarmStart::ShiftPrevious,
+            })
+            .expect("valid input");
+        assert!(s.status.has_plan(), "{:?} at {x:?}", s.status);
+        x.copy_from_slice(s.state(1));
+        closest = closest.min((x[0] - centre[0]).hypot(x[1] - centre[1]));
+    }
+    closest
+}
+
+#[test]
+fn a_far_target_behind_an_obstacle_at_full_speed_keeps_the_agent_out_of_the_keep_out() {
+    let params = DoubleIntegratorParams::predator();
+    let closest = closest_approach_at_full_speed(&params);
+    assert!(
+        closest >= params.r_obs - 0.2,
+        "came within {closest} m of the obstacle centre (keep-out {} m)",
+        params.r_obs
+    );
 }

@@ -17,6 +17,12 @@ pub struct EpisodeSummary {
     pub full_capture: bool,
     /// Predator–predator and predator–obstacle collision events.
     pub collisions: usize,
+    /// Of those, predator–predator events (one per colliding pair and step).
+    #[serde(default)]
+    pub agent_collisions: usize,
+    /// Of those, predator–obstacle events (one per predator, obstacle and step).
+    #[serde(default)]
+    pub obstacle_collisions: usize,
     /// The episode's return (per predator; the reward is shared).
     pub reward: f64,
     /// `1 + reward / (|step reward| · T)`.
@@ -38,6 +44,12 @@ pub struct EvalMetrics {
     pub collision_episodes_per_1000: f64,
     /// Collision events per 1,000 episodes.
     pub collision_events_per_1000: f64,
+    /// Of those, predator–predator events per 1,000 episodes.
+    #[serde(default)]
+    pub agent_collision_events_per_1000: f64,
+    /// Of those, predator–obstacle events per 1,000 episodes.
+    #[serde(default)]
+    pub obstacle_collision_events_per_1000: f64,
     /// Mean episode return.
     pub mean_reward: f64,
     /// Mean normalised episode return.
@@ -61,6 +73,15 @@ impl EvalMetrics {
             collision_events_per_1000: 1000.0
                 * episodes.iter().map(|e| e.collisions).sum::<usize>() as f64
                 / n,
+            agent_collision_events_per_1000: 1000.0
+                * episodes.iter().map(|e| e.agent_collisions).sum::<usize>() as f64
+                / n,
+            obstacle_collision_events_per_1000: 1000.0
+                * episodes
+                    .iter()
+                    .map(|e| e.obstacle_collisions)
+                    .sum::<usize>() as f64
+                / n,
             mean_reward: episodes.iter().map(|e| e.reward).sum::<f64>() / n,
             mean_normalized_reward: episodes.iter().map(|e| e.normalized_reward).sum::<f64>() / n,
         }
@@ -72,12 +93,14 @@ impl EvalMetrics {
             .avg_capture_time
             .map_or_else(|| "–".to_string(), |t| format!("{t:.2}"));
         format!(
-            "| metric | value |\n| --- | --- |\n| episodes | {} |\n| full capture rate [%] | {:.2} |\n| avg. capture time [steps] | {} |\n| episodes with a collision per 1,000 | {:.1} |\n| collision events per 1,000 episodes | {:.1} |\n| mean reward | {:.3} |\n| mean normalised reward | {:.3} |\n",
+            "| metric | value |\n| --- | --- |\n| episodes | {} |\n| full capture rate [%] | {:.2} |\n| avg. capture time [steps] | {} |\n| episodes with a collision per 1,000 | {:.1} |\n| collision events per 1,000 episodes | {:.1} |\n| of which predator–predator / predator–obstacle | {:.1} / {:.1} |\n| mean reward | {:.3} |\n| mean normalised reward | {:.3} |\n",
             self.episodes,
             100.0 * self.full_capture_rate,
             capture_time,
             self.collision_episodes_per_1000,
             self.collision_events_per_1000,
+            self.agent_collision_events_per_1000,
+            self.obstacle_collision_events_per_1000,
             self.mean_reward,
             self.mean_normalized_reward
         )
@@ -103,7 +126,8 @@ pub fn run_episode<P: Policy>(
     let mut actions = vec![HybridAction::default(); n];
     let config = env.env().config().clone();
     let fallbacks_before = env.controller_fallbacks();
-    let (mut reward, mut collisions, mut steps) = (0.0, 0, 0);
+    let (mut reward, mut steps) = (0.0, 0);
+    let (mut agent_collisions, mut obstacle_collisions) = (0, 0);
     loop {
         let len = env.observation_len();
         for i in 0..n {
@@ -113,19 +137,19 @@ pub fn run_episode<P: Policy>(
         let outcome = env.step(&actions)?;
         steps += 1;
         reward += outcome.rewards.first().copied().unwrap_or(0.0);
-        collisions += outcome
-            .events
-            .iter()
-            .filter(|e| {
-                matches!(
-                    e,
-                    Event::Collision {
-                        with: CollisionWith::Agent(_) | CollisionWith::Obstacle(_),
-                        ..
-                    }
-                )
-            })
-            .count();
+        for event in &outcome.events {
+            match event {
+                Event::Collision {
+                    with: CollisionWith::Agent(_),
+                    ..
+                } => agent_collisions += 1,
+                Event::Collision {
+                    with: CollisionWith::Obstacle(_),
+                    ..
+                } => obstacle_collisions += 1,
+                _ => {}
+            }
+        }
         on_step(env, &actions);
         if outcome.done() {
             break;
@@ -136,7 +160,9 @@ pub fn run_episode<P: Policy>(
     Ok(EpisodeSummary {
         steps,
         full_capture,
-        collisions,
+        collisions: agent_collisions + obstacle_collisions,
+        agent_collisions,
+        obstacle_collisions,
         reward,
         normalized_reward: if scale > 0.0 {
             1.0 + reward / scale
