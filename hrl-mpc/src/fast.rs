@@ -44,6 +44,14 @@ const KAPPA: f64 = 1e10;
 /// often).
 const MU0: f64 = 3.0;
 
+/// Iterations allowed past the scaled dual tolerance towards the stricter one (see
+/// `interior_point_in`).
+const EXTRA_ITERATIONS: u32 = 10;
+/// The most the dual tolerance is tightened for a start deep in a keep-out (see
+/// `interior_point_in`): 1e-3 gave 482 of 500 shielding problems within 1e-3 of the best known
+/// (465 untightened, 484 unlimited) for 9 % more instructions (unlimited: 15 %).
+const DUAL_TIGHTENING_LIMIT: f64 = 1e-3;
+
 /// Why a spec cannot use the fast path.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Unsupported(pub String);
@@ -950,8 +958,21 @@ impl FastMpc {
         let (mut u, mut x) = (std::mem::take(&mut w.u), std::mem::take(&mut w.x));
         let (mut u_try, mut x_try) = (std::mem::take(&mut w.u_try), std::mem::take(&mut w.x_try));
         self.simulate(d, &u, &mut x, &w.x0);
+        // The quadratic cost's gradient at the start, for the dual tolerance below.
+        mat_vec(&self.hess_quad, nv, &u, &mut w.tmp[..nv]);
+        let quad_grad = (0..nv).fold(0.0_f64, |a, i| a.max((w.tmp[i] + w.grad0[i]).abs()));
         let mut cost = self.cost(d, keep_outs, &u, &x, w, true);
         let gamma = 100.0 / max_abs(&w.grad).max(100.0);
+        // The dual tolerance in the scale of the quadratic cost: when the keep-out penalties'
+        // gradient at the start is orders larger (a start deep in a keep-out), γ is as much
+        // smaller, and `tol_dual` on γ∇J alone would accept points far from stationary once the
+        // penalty has vanished.
+        let (tol_dual_loose, tol_dual) = (
+            tol_dual,
+            tol_dual * (gamma * quad_grad.max(100.0) / 100.0).clamp(DUAL_TIGHTENING_LIMIT, 1.0),
+        );
+        // The first iteration that met the scaled tolerance: the stricter one gets a few more.
+        let mut loosely_converged_at = None;
         let mut mu: f64 = MU0;
         let mut grads = std::mem::take(&mut w.con_grad);
         self.slacks(d, &u, &x, &w.backoff, &mut w.s, Some(&mut grads));
@@ -974,15 +995,28 @@ impl FastMpc {
         let mut iterations = 0;
         let result = loop {
             if iterations >= self.max_iterations {
-                break Err((SubproblemStatus::MaxIterations, iterations));
+                // The stricter tolerance out of reach: a point that meets the scaled one is
+                // still a solution.
+                break if loosely_converged_at.is_some() {
+                    Ok(iterations)
+                } else {
+                    Err((SubproblemStatus::MaxIterations, iterations))
+                };
             }
             iterations += 1;
             // Dual residual γ∇J + Jᵀλ and complementarity.
             self.dual_combination(d, gamma, w, |w, i| w.lambda[i]);
             let dual_err = max_abs(&w.rhs);
             let comp = (0..m).fold(0.0_f64, |a, i| a.max(w.s[i] * w.lambda[i]));
-            if dual_err <= tol_dual && comp <= tol {
+            if comp <= tol && dual_err <= tol_dual {
                 break Ok(iterations);
+            }
+            if comp <= tol && dual_err <= tol_dual_loose {
+                match loosely_converged_at {
+                    Some(first) if iterations >= first + EXTRA_ITERATIONS => break Ok(iterations),
+                    Some(_) => {}
+                    None => loosely_converged_at = Some(iterations),
+                }
             }
             // Monotone barrier update once the barrier problem is solved well enough.
             loop {
@@ -1078,7 +1112,10 @@ impl FastMpc {
             std::mem::swap(&mut x, &mut x_try);
             // Stagnation at the smallest barrier parameter: converged to what double precision
             // resolves.
-            if step <= 1e-13 * max_abs(&u).max(1.0) && mu <= tol && dual_err <= 100.0 * tol_dual {
+            if step <= 1e-13 * max_abs(&u).max(1.0)
+                && mu <= tol
+                && dual_err <= 100.0 * tol_dual_loose
+            {
                 break Ok(iterations);
             }
             let alpha_d = (0..m)

@@ -240,3 +240,43 @@ fn infeasible_start_is_handed_to_clarabel_and_falls_back() {
     assert_eq!(clarabel.map(|c| c.fallbacks), Some(1));
     assert_eq!(handed_over, 1);
 }
+
+#[test]
+fn a_start_deep_in_a_keep_out_is_still_solved_to_stationarity() {
+    // Shielding instance 435 of `mpc_solve --generate shield --count 500 --seed 2`: the
+    // braking-free start lies deep in an obstacle keep-out, so the scaled cost gradient is
+    // dominated by the penalty. With the dual tolerance on that scale alone the fast path
+    // stopped at 0.2220 (26 % above clarabel's 0.1761), a point from which a local method
+    // still descends.
+    let params = DoubleIntegratorParams::predator();
+    let spec = params.shielding_spec(1, 3).unwrap();
+    let point = |class, p: [f64; 2]| KeepOut {
+        class,
+        geometry: KeepOutGeometry::Point(p),
+    };
+    let keep_outs = [
+        point(SEPARATION_CLASS, [8.201339652143558, 6.501236580222838]),
+        point(OBSTACLE_CLASS, [9.537379315677033, 7.943075228239201]),
+        point(OBSTACLE_CLASS, [7.489994779481203, 10.82931679237094]),
+        point(OBSTACLE_CLASS, [11.382774982461806, 7.485811334825313]),
+    ];
+    let x0 = [
+        7.783081723141522,
+        15.33710129500423,
+        0.11150426257890055,
+        -0.5761508862347817,
+    ];
+    let u_ref = [0.22319528404703426, -0.5555599985220984];
+    let mut fast = FastMpc::new(spec.clone()).unwrap();
+    let mut clarabel = ClarabelMpc::new(spec).unwrap();
+    let f = solve(&mut |i| fast.solve(i).unwrap(), &x0, &u_ref, &keep_outs);
+    let c = solve(&mut |i| clarabel.solve(i).unwrap(), &x0, &u_ref, &keep_outs);
+    assert!(f.status.has_plan() && c.status.has_plan());
+    assert_valid(&f, &params);
+    assert!(
+        f.objective <= c.objective * (1.0 + 1e-3),
+        "fast {} vs clarabel {}",
+        f.objective,
+        c.objective
+    );
+}
