@@ -152,9 +152,10 @@ struct EvalArgs {
     /// Also write the metrics as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
-    /// Replace the low-level settings (ROI design, MPC parameters, backend) with those of this
-    /// TOML file, as the [scheme_settings] section of an experiment file (e.g. another MPC
-    /// tuning: `[mpc]` / `w_obs = 1000.0`; left-out fields take the defaults).
+    /// Override the low-level settings (ROI design, MPC parameters, backend) with those of this
+    /// TOML file, laid out as the [scheme_settings] section of an experiment file: e.g. another
+    /// MPC tuning, `[mpc]` / `w_obs = 1000.0`; what the file leaves out stays as the
+    /// checkpoint's.
     #[arg(long)]
     settings: Option<PathBuf>,
 }
@@ -287,7 +288,7 @@ fn eval(args: EvalArgs) -> Result<(), String> {
     let policy = PolicyChoice::parse(&args.policy)?;
     let mut exp = experiment_for(&policy, args.scheme.as_deref(), args.layout, 1)?;
     if let Some(path) = &args.settings {
-        exp.scheme_settings = Experiment::scheme_settings_from_file(path)?;
+        exp.scheme_settings = exp.scheme_settings_overridden_by(path)?;
     }
     let start = std::time::Instant::now();
     let (metrics, episodes) = exp.evaluate(&policy, args.episodes, args.seed, args.random_roi)?;

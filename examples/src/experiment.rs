@@ -156,16 +156,32 @@ impl Experiment {
         })
     }
 
-    /// Reads a low-level settings file (TOML: `backend`, `[roi]`, `[mpc]`, as the
-    /// `[scheme_settings]` section of an experiment file; left-out fields take the defaults).
+    /// This experiment's low-level settings overridden by a settings file (TOML: `backend`,
+    /// `[roi]`, `[mpc]`, as the `[scheme_settings]` section of an experiment file): `[mpc]`
+    /// fields replace single MPC parameters, a `[roi]` table replaces the whole ROI design,
+    /// and what the file leaves out stays as it is.
     ///
     /// # Errors
     /// A file that cannot be read, is not TOML, or has an unknown or ill-typed field (named).
-    pub fn scheme_settings_from_file(path: &Path) -> Result<SchemeSettings, String> {
+    pub fn scheme_settings_overridden_by(&self, path: &Path) -> Result<SchemeSettings, String> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| format!("cannot read settings file {}: {e}", path.display()))?;
-        let value: toml::Value =
+        let file: toml::Table =
             toml::from_str(&text).map_err(|e| format!("{}: {}", path.display(), e.message()))?;
+        let mut value = toml::Value::try_from(&self.scheme_settings)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        if let toml::Value::Table(table) = &mut value {
+            for (key, v) in file {
+                match (table.get_mut(&key), v) {
+                    (Some(toml::Value::Table(mpc)), toml::Value::Table(fields)) if key == "mpc" => {
+                        mpc.extend(fields);
+                    }
+                    (_, v) => {
+                        table.insert(key, v);
+                    }
+                }
+            }
+        }
         serde_path_to_error::deserialize(value).map_err(|e| {
             let field = e.path().to_string();
             format!("{}: {field}: {}", path.display(), e.into_inner().message())
@@ -431,6 +447,41 @@ mod tests {
             let err = Experiment::from_toml(text).unwrap_err();
             assert!(err.contains(needle), "{text:?}: {err}");
         }
+    }
+
+    #[test]
+    fn settings_files_override_single_fields_and_name_bad_ones() {
+        let mut exp = Experiment::from_toml(
+            "[scheme_settings.roi]\ntype = \"random_radius_disk\"\nmin_radius = 6.0\nmax_radius = 6.0\n[scheme_settings.mpc]\nw_sep = 7.0\n",
+        )
+        .unwrap();
+        let dir = std::env::temp_dir().join(format!("hrl-settings-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("mpc.toml");
+        std::fs::write(&file, "[mpc]\nw_obs = 123.0\n").unwrap();
+        exp.scheme_settings = exp.scheme_settings_overridden_by(&file).unwrap();
+        assert_eq!(exp.scheme_settings.mpc.w_obs, 123.0);
+        assert_eq!(exp.scheme_settings.mpc.w_sep, 7.0, "kept: not in the file");
+        assert_eq!(
+            exp.scheme_settings.roi.bounding_radius(),
+            Some(6.0),
+            "kept: not in the file"
+        );
+        for (text, needle) in [
+            ("[mpc]\nw_ob = 1.0\n", "mpc.w_ob"),
+            ("[mpc]\nw_obs = \"big\"\n", "mpc.w_obs"),
+            ("[roi]\ntype = \"hexagon\"\n", "hexagon"),
+            ("[mpc\n", "mpc.toml"),
+        ] {
+            std::fs::write(&file, text).unwrap();
+            let err = exp.scheme_settings_overridden_by(&file).unwrap_err();
+            assert!(err.contains(needle), "{text:?}: {err}");
+        }
+        let err = exp
+            .scheme_settings_overridden_by(&dir.join("missing.toml"))
+            .unwrap_err();
+        assert!(err.contains("cannot read settings file"), "{err}");
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

@@ -165,7 +165,7 @@ const CLI: &[&str] = &["run", "--release", "--example", "predator_prey", "--"];
 
 /// The CLI end to end, after [`RELEASE_TESTS`], on tiny budgets into [`SMOKE_DIR`]: train with
 /// an experiment file, eval, export, eval of the export and of a committed checkpoint of
-/// `results/checkpoints`, render, reproduce.
+/// `results/checkpoints` (with a settings override), render, reproduce.
 const CLI_CHECKS: &[&[&str]] = &[
     &[
         "train",
@@ -208,6 +208,8 @@ const CLI_CHECKS: &[&[&str]] = &[
         "--episodes",
         "8",
         "--random-roi",
+        "--settings",
+        "examples/configs/mpc_w_obs_1000.toml",
     ],
     &[
         "render",

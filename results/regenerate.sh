@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Regenerates every number in docs/results.md from the committed checkpoints (no training):
+#   bash results/regenerate.sh
+# Evaluation is deterministic (1,000 episodes from seed 1,000,000; arg-max index, Beta modes).
+# About 15 minutes on the project's 2-core VM. Writes JSON next to the runs and prints tables.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+pp() { cargo run --release --quiet --example predator_prey -- "$@"; }
+
+# Tables 1 and 2, the curves and the random-radius test of the fast-preset runs (evaluates only:
+# every run there is trained to its budget).
+pp reproduce --steps 600000 --preset fast --episodes 1000 --seed 0 --out results/fast-600k
+
+# The paper-preset runs and the committed ROI-guided policies.
+for layout in 1 2 3; do
+  pp eval --policy "results/paper/roi-layout$layout/checkpoint" --episodes 1000 \
+    --json "results/paper/roi-layout$layout/eval-1000.json"
+  pp eval --policy "results/checkpoints/roi-layout$layout" --episodes 1000
+done
+pp eval --policy results/checkpoints/roi-layout3 --episodes 1000 --random-roi \
+  --json results/paper/roi-layout3/eval-1000-random-roi.json
+
+# Why ROI-guided collided: the scripted pincer under three obstacle weights, and the ROI policies
+# trained with W_obs = 1000 evaluated under both weights.
+mkdir -p results/ablation-w-obs
+for layout in 2 3; do
+  for w in 1000 10000 100000; do
+    pp eval --layout "$layout" --episodes 1000 --settings "examples/configs/mpc_w_obs_$w.toml" \
+      --json "results/ablation-w-obs/scripted-layout$layout-w$w.json"
+  done
+  for w in 1000 100000; do
+    pp eval --policy "results/fast-600k-wobs1000/roi-layout$layout/checkpoint" --episodes 1000 \
+      --settings "examples/configs/mpc_w_obs_$w.toml" \
+      --json "results/ablation-w-obs/roi-wobs1000-policy-layout$layout-w$w.json"
+  done
+done
