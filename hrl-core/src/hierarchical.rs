@@ -5,8 +5,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    ActionSpec, Command, CoreError, Environment, Event, HybridAction, LowLevelController,
-    MultiAgentEnv, RoiSpace, Scene, StepOutcome, Vec2,
+    ActionSpec, Command, ControlLimits, CoreError, Environment, Event, HybridAction,
+    LowLevelController, MultiAgentEnv, RoiSpace, Scene, StepOutcome, Vec2,
 };
 
 /// Maps a policy action to a [`Command`] for the low-level controller.
@@ -102,7 +102,11 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C>
     /// `make_controller(agent_idx)`.
     pub fn new(env: E, command_map: M, make_controller: impl FnMut(usize) -> C) -> Self {
         let n = env.n_agents();
-        let limits = env.control_limits(0);
+        // A placeholder: every step sets the agent's own limits before `Environment::scene`.
+        let limits = ControlLimits {
+            max_acceleration: 0.0,
+            max_speed: 0.0,
+        };
         Self {
             controllers: (0..n).map(make_controller).collect(),
             scene: Scene::new(0, Default::default(), limits, 1.0),
@@ -200,6 +204,7 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> MultiAgentEnv for Hie
         }
         let mut fallbacks = Vec::new();
         for (agent_idx, action) in actions.iter().enumerate() {
+            self.scene.limits = self.env.control_limits(agent_idx);
             self.env.scene(agent_idx, &mut self.scene);
             self.env.references(agent_idx, &mut self.references);
             let command = self
