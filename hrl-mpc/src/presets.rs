@@ -16,7 +16,9 @@ pub const OBSTACLE_CLASS: usize = 1;
 
 /// Parameters of the paper's per-agent MPC (planar double integrator, state
 /// `[px, py, vx, vy]`, input `[ax, ay]`). Every field has the paper's value (predator bounds)
-/// as default; `W`, `ε` (not given by the paper) default to 1000 and 1.
+/// as default; the penalty weights and scales, which the paper does not give, default to
+/// `W_sep = 1000`, `W_obs = 100,000` (obstacles first: with 1000 a far tracking target
+/// outweighed the obstacle keep-out, docs/mpc.md) and `ε = 1`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DoubleIntegratorParams {
