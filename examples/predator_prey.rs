@@ -202,6 +202,11 @@ struct ReproduceArgs {
     /// Only these schemes (default: roi, e2e, shield).
     #[arg(long, value_delimiter = ',')]
     schemes: Option<Vec<String>>,
+    /// Train nothing: evaluate every run in --out as far as it is trained (runs of different
+    /// budgets side by side), skipping scheme × layout pairs without a run; --steps, --preset
+    /// and --seed are then ignored.
+    #[arg(long)]
+    evaluate_only: bool,
 }
 
 fn print_metrics(title: &str, metrics: &hrl_envs::predator_prey::EvalMetrics) {
@@ -412,6 +417,7 @@ fn main() -> ExitCode {
         Some(Command::Reproduce(args)) => {
             hrl_examples::reproduce::run(&hrl_examples::reproduce::Options {
                 steps: args.steps,
+                evaluate_only: args.evaluate_only,
                 preset: args.preset,
                 episodes: args.episodes,
                 seed: args.seed,

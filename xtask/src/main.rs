@@ -165,7 +165,8 @@ const CLI: &[&str] = &["run", "--release", "--example", "predator_prey", "--"];
 
 /// The CLI end to end, after [`RELEASE_TESTS`], on tiny budgets into [`SMOKE_DIR`]: train with
 /// an experiment file, eval, export, eval of the export and of a committed checkpoint of
-/// `results/checkpoints` (with a settings override), render, reproduce.
+/// `results/checkpoints` (with a settings override), render, reproduce (training, then
+/// evaluating only).
 const CLI_CHECKS: &[&[&str]] = &[
     &[
         "train",
@@ -226,6 +227,14 @@ const CLI_CHECKS: &[&[&str]] = &[
         "8",
         "--layouts",
         "3",
+        "--out",
+        "target/xtask-smoke/reproduce",
+    ],
+    &[
+        "reproduce",
+        "--evaluate-only",
+        "--episodes",
+        "8",
         "--out",
         "target/xtask-smoke/reproduce",
     ],
