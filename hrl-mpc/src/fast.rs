@@ -30,7 +30,7 @@ use crate::error::MpcError;
 use crate::plan::Model;
 use crate::problem::{
     Convergence, KeepOut, KeepOutGeometry, MpcInput, MpcSolution, MpcStatus, SolveFailure,
-    SubproblemStatus,
+    SubproblemStatus, WarmStart,
 };
 use crate::spec::{HardConstraint, MpcSpec, Objective};
 
@@ -850,19 +850,33 @@ impl FastMpc {
         let (nx, n) = (self.model.nx, self.model.n);
         self.stats.solves += 1;
         self.prepare(input);
-        // The first strictly feasible start among: the warm start (or zero inputs), the same
-        // shrunk into the input constraints' interior, the braking plan shrunk likewise.
+        // The first strictly feasible start among: the warm start, the same shrunk into the
+        // input constraints' interior, the braking plan shrunk likewise. Without a warm start,
+        // the braking plan (shrunk) comes first, then zero inputs: coasting from a moving start
+        // runs deep into the keep-outs ahead, and the iteration started there ends in a worse
+        // local optimum far more often (measured in docs/mpc.md).
+        let warm = match input.warm_start {
+            WarmStart::Inputs(_) => true,
+            WarmStart::ShiftPrevious => self.previous_inputs.is_some(),
+            WarmStart::Cold => false,
+        };
         let first = self
             .model
             .initial_inputs(input.warm_start, self.previous_inputs.as_deref());
         let brake = self.model.fallback_inputs(input.initial_state);
+        let shrunk_brake: Vec<f64> = brake.iter().map(|v| 0.98 * v).collect();
+        let candidates: [Option<Vec<f64>>; 3] = if warm {
+            [
+                Some(first.clone()),
+                Some(first.iter().map(|v| 0.98 * v).collect()),
+                Some(shrunk_brake),
+            ]
+        } else {
+            [Some(shrunk_brake), Some(first), None]
+        };
         let mut work = std::mem::take(&mut self.work);
         let mut start = None;
-        for candidate in [
-            first.clone(),
-            first.iter().map(|v| 0.98 * v).collect(),
-            brake.iter().map(|v| 0.98 * v).collect::<Vec<f64>>(),
-        ] {
+        for candidate in candidates.into_iter().flatten() {
             if self.strictly_feasible(&candidate, &mut work) {
                 start = Some(candidate);
                 break;

@@ -280,3 +280,74 @@ fn a_start_deep_in_a_keep_out_is_still_solved_to_stationarity() {
         c.objective
     );
 }
+
+#[test]
+fn a_cold_start_with_speed_begins_from_the_braking_plan() {
+    // Tracking instances 40 and 24 of `mpc_solve --generate tracking --count 500 --seed 1`:
+    // agents moving towards keep-outs. Started from zero inputs (coasting) the fast path ended
+    // 23 % above clarabel-SCP on 40 and hit its iteration limit on 24; started from the braking
+    // plan, as every cold solve now is, it matches or beats clarabel on both.
+    let params = DoubleIntegratorParams::predator();
+    let point = |class, p: [f64; 2]| KeepOut {
+        class,
+        geometry: KeepOutGeometry::Point(p),
+    };
+    let instances = [
+        (
+            [
+                8.769648974355025,
+                13.453617925205975,
+                0.08590701019435043,
+                0.6700916609841813,
+            ],
+            [10.623108350366326, 13.329195912271246],
+            [
+                point(SEPARATION_CLASS, [7.368618920000802, 13.542078999350883]),
+                point(OBSTACLE_CLASS, [11.897781631417606, 14.637640714783586]),
+                point(OBSTACLE_CLASS, [12.518120513654964, 14.186922981687356]),
+                point(OBSTACLE_CLASS, [7.905706459007231, 15.851215732784581]),
+            ],
+        ),
+        (
+            [
+                -15.165717775826021,
+                8.87088743162613,
+                1.1742195563508988,
+                -0.56514478046513,
+            ],
+            [9.961050972984177, -15.687569215626793],
+            [
+                point(SEPARATION_CLASS, [-8.63026307024576, 4.645354009513372]),
+                point(OBSTACLE_CLASS, [-10.774605728671292, 4.199760272148294]),
+                point(OBSTACLE_CLASS, [-12.695036026603201, 4.713274772592687]),
+                point(OBSTACLE_CLASS, [-8.447244616901019, 2.5063695074264234]),
+            ],
+        ),
+    ];
+    for (x0, target, keep_outs) in &instances {
+        let spec = params.tracking_spec(1, 3).expect("paper tracking spec");
+        let mut fast = FastMpc::new(spec.clone()).expect("fast path for the paper spec");
+        let mut clarabel = ClarabelMpc::new(spec).expect("clarabel for the paper spec");
+        let f = solve(
+            &mut |i| fast.solve(i).expect("valid input"),
+            x0,
+            target,
+            keep_outs,
+        );
+        let c = solve(
+            &mut |i| clarabel.solve(i).expect("valid input"),
+            x0,
+            target,
+            keep_outs,
+        );
+        assert!(f.status.has_plan(), "fast path: {:?}", f.status);
+        assert!(c.status.has_plan());
+        assert_valid(&f, &params);
+        assert!(
+            f.objective <= c.objective * (1.0 + 1e-3),
+            "fast {} vs clarabel {}",
+            f.objective,
+            c.objective
+        );
+    }
+}
