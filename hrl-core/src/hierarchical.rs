@@ -95,6 +95,9 @@ pub struct Hierarchical<E, M, C> {
     references: Vec<Vec2>,
     controls: Vec<Vec2>,
     commands: Vec<Command>,
+    share_plans: bool,
+    /// Each controller's last plan shifted to start at the current step (when sharing).
+    shared_plans: Vec<Vec<Vec2>>,
 }
 
 impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C> {
@@ -113,8 +116,60 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C>
             references: Vec::with_capacity(env.n_references()),
             controls: vec![Vec2::zeros(); n],
             commands: vec![Command::Acceleration(Vec2::zeros()); n],
+            share_plans: false,
+            shared_plans: vec![Vec::new(); n],
             env,
             command_map,
+        }
+    }
+
+    /// With `share = true`, every agent's controller sees each neighbour's plan from the previous
+    /// step (decentralised MPC with plan exchange: all agents plan simultaneously from what the
+    /// others planned one step earlier), shifted to start now and extended by one step at
+    /// constant velocity, as [`Neighbour::planned_positions`](crate::Neighbour); neighbours the
+    /// environment does not identify ([`Neighbour::agent_idx`](crate::Neighbour) `None`),
+    /// neighbours whose controller does not plan, and plans that do not start where the neighbour
+    /// now is (it fell back, or the environment clipped its motion) stay current positions.
+    /// Off by default.
+    #[must_use]
+    pub fn with_shared_plans(mut self, share: bool) -> Self {
+        self.share_plans = share;
+        self
+    }
+
+    /// Whether neighbours see each other's plans ([`with_shared_plans`](Self::with_shared_plans)).
+    pub fn shares_plans(&self) -> bool {
+        self.share_plans
+    }
+
+    /// Snapshots every controller's last plan, shifted by one step.
+    fn snapshot_plans(&mut self) {
+        for (shared, controller) in self.shared_plans.iter_mut().zip(&self.controllers) {
+            shared.clear();
+            let plan = controller.planned_positions();
+            if plan.len() >= 2 {
+                let (last, before) = (plan[plan.len() - 1], plan[plan.len() - 2]);
+                shared.extend_from_slice(&plan[1..]);
+                shared.push(last + (last - before));
+            }
+        }
+    }
+
+    /// Fills the scene's neighbours' plans from the snapshot (see `with_shared_plans`).
+    fn fill_neighbour_plans(&mut self) {
+        // A plan that starts farther than this from where the neighbour is was not followed.
+        const START_TOLERANCE: f64 = 1e-6;
+        for nb in &mut self.scene.neighbours {
+            let Some(plan) = nb.agent_idx.and_then(|j| self.shared_plans.get(j)) else {
+                continue;
+            };
+            if nb.planned_positions.is_empty()
+                && plan
+                    .first()
+                    .is_some_and(|p0| (p0 - nb.state.position).norm() <= START_TOLERANCE)
+            {
+                nb.planned_positions.clone_from(plan);
+            }
         }
     }
 
@@ -203,9 +258,15 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> MultiAgentEnv for Hie
             spec.check(agent_idx, action)?;
         }
         let mut fallbacks = Vec::new();
+        if self.share_plans {
+            self.snapshot_plans();
+        }
         for (agent_idx, action) in actions.iter().enumerate() {
             self.scene.limits = self.env.control_limits(agent_idx);
             self.env.scene(agent_idx, &mut self.scene);
+            if self.share_plans {
+                self.fill_neighbour_plans();
+            }
             self.env.references(agent_idx, &mut self.references);
             let command = self
                 .command_map
@@ -299,5 +360,100 @@ mod tests {
         );
         let c = AccelerationBox.command(&HybridAction::new(0, [1.0, 0.25]), &[], &scene);
         assert_eq!(c, Command::Acceleration(Vec2::new(0.75, -0.375)));
+    }
+
+    /// Plans its positions at constant velocity over 3 steps; applies `accel` (so with a
+    /// non-zero one it does not follow its plan); records the neighbour plans it was shown.
+    #[derive(Debug, Default)]
+    struct PlanSpy {
+        accel: Vec2,
+        planned: Vec<Vec2>,
+        seen: Vec<Vec<Vec<Vec2>>>,
+    }
+
+    impl LowLevelController for PlanSpy {
+        fn control(&mut self, scene: &Scene, _command: &Command) -> crate::ControlOutcome {
+            self.seen.push(
+                scene
+                    .neighbours
+                    .iter()
+                    .map(|nb| nb.planned_positions.clone())
+                    .collect(),
+            );
+            let a = scene.agent;
+            self.planned = (0..=3)
+                .map(|k| a.position + a.velocity * (k as f64 * scene.dt))
+                .collect();
+            crate::ControlOutcome {
+                acceleration: self.accel,
+                fell_back: false,
+            }
+        }
+        fn reset(&mut self) {
+            self.planned.clear();
+        }
+        fn planned_positions(&self) -> &[Vec2] {
+            &self.planned
+        }
+    }
+
+    fn spy_env(share: bool, accel: Vec2) -> Hierarchical<Waypoints, AccelerationBox, PlanSpy> {
+        let mut env = Hierarchical::new(Waypoints::new(2), AccelerationBox, |_| PlanSpy {
+            accel,
+            ..PlanSpy::default()
+        })
+        .with_shared_plans(share);
+        env.reset(5);
+        env
+    }
+
+    fn coast(env: &mut Hierarchical<Waypoints, AccelerationBox, PlanSpy>) {
+        // AccelerationBox maps 0.5 to zero; the spy ignores the command anyway.
+        let actions = [
+            HybridAction::new(0, [0.5, 0.5]),
+            HybridAction::new(0, [0.5, 0.5]),
+        ];
+        env.step(&actions).unwrap();
+    }
+
+    #[test]
+    fn shared_plans_reach_the_neighbours_shifted_by_one_step() {
+        let mut env = spy_env(true, Vec2::zeros());
+        assert!(env.shares_plans());
+        // Give the agents some speed first, so that a shifted plan differs from an unshifted one.
+        env.env_mut().agents[0].velocity = Vec2::new(0.3, -0.1);
+        env.env_mut().agents[1].velocity = Vec2::new(-0.2, 0.2);
+        coast(&mut env);
+        let plan_of_1 = env.controllers()[1].planned.clone();
+        let position_of_1 = env.env().agents[1].position;
+        coast(&mut env);
+        let seen = &env.controllers()[0].seen;
+        // The first step has no plans to share yet.
+        assert!(seen[0][0].is_empty());
+        // The second: agent 1's plan of the first step, from k = 1 on, extended at constant
+        // velocity, starting where agent 1 now is.
+        let shown = &seen[1][0];
+        assert_eq!(shown.len(), 4);
+        assert_eq!(shown[..3], plan_of_1[1..]);
+        let extended = plan_of_1[3] + (plan_of_1[3] - plan_of_1[2]);
+        assert!((shown[3] - extended).norm() < 1e-12);
+        assert!((shown[0] - position_of_1).norm() < 1e-9);
+        // A reset forgets them.
+        env.reset(6);
+        coast(&mut env);
+        assert!(env.controllers()[0].seen.last().unwrap()[0].is_empty());
+    }
+
+    #[test]
+    fn plans_are_not_shared_unless_asked_or_when_not_followed() {
+        let mut env = spy_env(false, Vec2::zeros());
+        coast(&mut env);
+        coast(&mut env);
+        assert!(env.controllers()[0].seen[1][0].is_empty());
+        // Accelerating off its constant-velocity plan, an agent's plan does not start where it is.
+        let mut env = spy_env(true, Vec2::new(0.1, 0.0));
+        coast(&mut env);
+        coast(&mut env);
+        assert!(env.controllers()[0].seen[1][0].is_empty());
     }
 }

@@ -447,6 +447,7 @@ mod tests {
             .map(|q| Neighbour {
                 state: AgentState::new(*q, Vec2::zeros()),
                 planned_positions: Vec::new(),
+                agent_idx: None,
             })
             .collect();
         scene

@@ -23,6 +23,10 @@ pub struct Neighbour {
     /// Its planned positions for steps `k = 0..=N` of the horizon, when it shares them
     /// (decentralised MPC with plan exchange); empty otherwise.
     pub planned_positions: Vec<Vec2>,
+    /// Which agent of the environment it is, when the environment says so: a
+    /// [`Hierarchical`](crate::Hierarchical) with shared plans fills
+    /// [`planned_positions`](Self::planned_positions) from that agent's controller.
+    pub agent_idx: Option<usize>,
 }
 
 /// A static obstacle: any parry shape at a pose.

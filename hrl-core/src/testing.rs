@@ -13,7 +13,7 @@ use crate::{
 /// agent is within 0.5 m of a waypoint and is truncated after 100 steps.
 #[derive(Debug, Clone)]
 pub struct Waypoints {
-    agents: Vec<AgentState>,
+    pub(crate) agents: Vec<AgentState>,
     waypoints: [Vec2; 3],
     limits: ControlLimits,
     t: usize,
@@ -115,9 +115,10 @@ impl Environment for Waypoints {
                 .iter()
                 .enumerate()
                 .filter(|(j, _)| *j != agent_idx)
-                .map(|(_, s)| crate::Neighbour {
+                .map(|(j, s)| crate::Neighbour {
                     state: *s,
                     planned_positions: Vec::new(),
+                    agent_idx: Some(j),
                 }),
         );
         scene.world = Some(WorldDisk {

@@ -403,9 +403,10 @@ impl Environment for PredatorPrey {
                 .iter()
                 .enumerate()
                 .filter(|(j, _)| *j != agent_idx)
-                .map(|(_, s)| Neighbour {
+                .map(|(j, s)| Neighbour {
                     state: *s,
                     planned_positions: Vec::new(),
+                    agent_idx: Some(j),
                 }),
         );
         scene.obstacles.clone_from(&self.obstacle_shapes);

@@ -164,6 +164,10 @@ pub struct SchemeSettings {
     pub mpc: DoubleIntegratorParams,
     /// Which MPC backend.
     pub backend: hrl_mpc::Backend,
+    /// Whether each predator's MPC sees the other predators' plans from the previous step
+    /// (shifted; [`Hierarchical::with_shared_plans`]) instead of their current positions held
+    /// still over the horizon. Off by default (every committed run was trained without).
+    pub share_plans: bool,
 }
 
 impl Default for SchemeSettings {
@@ -172,6 +176,7 @@ impl Default for SchemeSettings {
             roi: Box::new(RandomRadiusDisk::paper()),
             mpc: DoubleIntegratorParams::predator(),
             backend: hrl_mpc::Backend::Auto,
+            share_plans: false,
         }
     }
 }
@@ -223,6 +228,7 @@ impl SchemeEnv {
             r_world: c.world_radius,
             ..settings.mpc
         };
+        let share_plans = settings.share_plans;
         let (n_nb, n_obs) = (c.n_predators - 1, c.obstacle_count());
         let make_mpc =
             |kind| MpcController::with_backend(kind, &params, n_nb, n_obs, settings.backend);
@@ -234,9 +240,12 @@ impl SchemeEnv {
                     controllers.push(make_mpc(MpcKind::Tracking)?);
                 }
                 let mut it = controllers.into_iter();
-                SchemeEnv::Roi(Hierarchical::new(env, RoiTargets(settings.roi), |_| {
-                    it.next().expect("one controller per predator")
-                }))
+                SchemeEnv::Roi(
+                    Hierarchical::new(env, RoiTargets(settings.roi), |_| {
+                        it.next().expect("one controller per predator")
+                    })
+                    .with_shared_plans(share_plans),
+                )
             }
             Scheme::EndToEnd => {
                 SchemeEnv::EndToEnd(Hierarchical::new(env, AccelerationBox, |_| {
@@ -248,9 +257,12 @@ impl SchemeEnv {
                     controllers.push(make_mpc(MpcKind::Shielding)?);
                 }
                 let mut it = controllers.into_iter();
-                SchemeEnv::Shielding(Hierarchical::new(env, AccelerationBox, |_| {
-                    it.next().expect("one controller per predator")
-                }))
+                SchemeEnv::Shielding(
+                    Hierarchical::new(env, AccelerationBox, |_| {
+                        it.next().expect("one controller per predator")
+                    })
+                    .with_shared_plans(share_plans),
+                )
             }
         })
     }
