@@ -2,7 +2,7 @@
 # Regenerates every number in docs/results.md from the committed checkpoints (no training):
 #   bash results/regenerate.sh
 # Evaluation is deterministic (1,000 episodes from seed 1,000,000; arg-max index, Beta modes).
-# About 15 minutes on the project's 2-core VM. Writes JSON next to the runs and prints tables.
+# About 35 minutes on the project's 2-core VM. Writes JSON next to the runs and prints tables.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 pp() { cargo run --release --quiet --example predator_prey -- "$@"; }
@@ -11,14 +11,23 @@ pp() { cargo run --release --quiet --example predator_prey -- "$@"; }
 # every run there is trained to its budget).
 pp reproduce --steps 600000 --preset fast --episodes 1000 --seed 0 --out results/fast-600k
 
-# The paper-preset runs and the committed ROI-guided policies.
+# The paper-preset runs, every scheme x layout as far as each is trained (Tables 1 and 2, the
+# curve figures, the random-radius test; each run's metrics as eval-1000.json beside it), and
+# the committed ROI-guided policies (the same numbers as their runs).
+pp reproduce --evaluate-only --episodes 1000 --out results/paper
 for layout in 1 2 3; do
-  pp eval --policy "results/paper/roi-layout$layout/checkpoint" --episodes 1000 \
-    --json "results/paper/roi-layout$layout/eval-1000.json"
   pp eval --policy "results/checkpoints/roi-layout$layout" --episodes 1000
 done
 pp eval --policy results/checkpoints/roi-layout3 --episodes 1000 --random-roi \
   --json results/paper/roi-layout3/eval-1000-random-roi.json
+
+# Predator-predator collisions: the paper-preset MPC schemes with the neighbours' shifted plans
+# instead of their current positions (examples/configs/share_plans.toml).
+mkdir -p results/ablation-share-plans
+for run in roi-layout1 roi-layout2 roi-layout3 shield-layout1 shield-layout2 shield-layout3; do
+  pp eval --policy "results/paper/$run/checkpoint" --episodes 1000 \
+    --settings examples/configs/share_plans.toml --json "results/ablation-share-plans/$run.json"
+done
 
 # Why ROI-guided collided: the scripted pincer under three obstacle weights, and the ROI policies
 # trained with W_obs = 1000 evaluated under both weights.

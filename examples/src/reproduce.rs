@@ -2,7 +2,8 @@
 //! over the paper's 1,000 episodes, and written as the paper's Tables 1 and 2 side by side with
 //! ours, plus one training-curve figure per layout (the paper's Fig. 5). Runs that already hold
 //! a finished checkpoint are not trained again, and unfinished ones are resumed, so the job can
-//! be continued across sessions. With `evaluate_only`, runs of different budgets (as long runs
+//! be continued across sessions. Each run's metrics are also written next to it, as
+//! `eval-EPISODES.json`. With `evaluate_only`, runs of different budgets (as long runs
 //! stand between sessions) are evaluated side by side without training any.
 
 use std::fmt::Write as _;
@@ -144,6 +145,10 @@ pub fn run(options: &Options) -> Result<(), String> {
             let env_steps = curve.last().map_or(0, |r| r.env_steps);
             let policy = PolicyChoice::parse(&ckpt.to_string_lossy())?;
             let (metrics, _) = exp.evaluate(&policy, options.episodes, 1_000_000, false)?;
+            let json_path = dir.join(format!("eval-{}.json", options.episodes));
+            let json = serde_json::to_string_pretty(&metrics).map_err(|e| e.to_string())?;
+            std::fs::write(&json_path, json)
+                .map_err(|e| format!("cannot write {}: {e}", json_path.display()))?;
             println!(
                 "{}: full capture {:.1} %, avg. capture time {}, collision episodes per 1,000 {:.0}",
                 exp.label(),
