@@ -129,7 +129,8 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C>
     /// constant velocity, as [`Neighbour::planned_positions`](crate::Neighbour); neighbours the
     /// environment does not identify ([`Neighbour::agent_idx`](crate::Neighbour) `None`),
     /// neighbours whose controller does not plan, and plans that do not start where the neighbour
-    /// now is (it fell back, or the environment clipped its motion) stay current positions.
+    /// now is (its controller applied something else, or the environment clipped its motion)
+    /// stay current positions.
     /// Off by default.
     #[must_use]
     pub fn with_shared_plans(mut self, share: bool) -> Self {

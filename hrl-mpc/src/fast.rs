@@ -30,7 +30,7 @@ use crate::error::MpcError;
 use crate::plan::Model;
 use crate::problem::{
     Convergence, KeepOut, KeepOutGeometry, MpcInput, MpcSolution, MpcStatus, SolveFailure,
-    SubproblemStatus, WarmStart,
+    SubproblemStatus,
 };
 use crate::spec::{HardConstraint, MpcSpec, Objective};
 
@@ -855,28 +855,21 @@ impl FastMpc {
         // the braking plan (shrunk) comes first, then zero inputs: coasting from a moving start
         // runs deep into the keep-outs ahead, and the iteration started there ends in a worse
         // local optimum far more often (measured in docs/mpc.md).
-        let warm = match input.warm_start {
-            WarmStart::Inputs(_) => true,
-            WarmStart::ShiftPrevious => self.previous_inputs.is_some(),
-            WarmStart::Cold => false,
-        };
-        let first = self
-            .model
-            .initial_inputs(input.warm_start, self.previous_inputs.as_deref());
         let brake = self.model.fallback_inputs(input.initial_state);
         let shrunk_brake: Vec<f64> = brake.iter().map(|v| 0.98 * v).collect();
-        let candidates: [Option<Vec<f64>>; 3] = if warm {
-            [
-                Some(first.clone()),
-                Some(first.iter().map(|v| 0.98 * v).collect()),
-                Some(shrunk_brake),
-            ]
-        } else {
-            [Some(shrunk_brake), Some(first), None]
+        let candidates = match self
+            .model
+            .warm_inputs(input.warm_start, self.previous_inputs.as_deref())
+        {
+            Some(warm) => {
+                let shrunk = warm.iter().map(|v| 0.98 * v).collect();
+                vec![warm, shrunk, shrunk_brake]
+            }
+            None => vec![shrunk_brake, vec![0.0; n * self.model.nu]],
         };
         let mut work = std::mem::take(&mut self.work);
         let mut start = None;
-        for candidate in candidates.into_iter().flatten() {
+        for candidate in candidates {
             if self.strictly_feasible(&candidate, &mut work) {
                 start = Some(candidate);
                 break;

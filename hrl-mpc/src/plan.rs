@@ -74,12 +74,23 @@ impl Model {
         })
     }
 
-    /// The first inputs to linearise or iterate from.
+    /// The first inputs to linearise or iterate from: the warm start, or zero inputs.
     pub(crate) fn initial_inputs(
         &self,
         warm_start: WarmStart<'_>,
         previous: Option<&[f64]>,
     ) -> Vec<f64> {
+        self.warm_inputs(warm_start, previous)
+            .unwrap_or_else(|| vec![0.0; self.n * self.nu])
+    }
+
+    /// The warm start's inputs (projected onto the input bounds), if there is one: the given
+    /// inputs, or the previous plan shifted by one step; `None` for a cold solve.
+    pub(crate) fn warm_inputs(
+        &self,
+        warm_start: WarmStart<'_>,
+        previous: Option<&[f64]>,
+    ) -> Option<Vec<f64>> {
         let (n, nu) = (self.n, self.nu);
         let mut u = match (warm_start, previous) {
             (WarmStart::Inputs(u), _) => u.to_vec(),
@@ -88,10 +99,10 @@ impl Model {
                 u.extend_from_slice(&prev[(n - 1) * nu..]);
                 u
             }
-            _ => vec![0.0; n * nu],
+            _ => return None,
         };
         self.project_inputs(&mut u);
-        u
+        Some(u)
     }
 
     pub(crate) fn check_input(&self, input: &MpcInput<'_>) -> Result<(), MpcError> {

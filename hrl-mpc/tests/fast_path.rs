@@ -49,6 +49,16 @@ fn assert_valid(s: &MpcSolution, p: &DoubleIntegratorParams) {
     }
 }
 
+/// The fast path's objective is at most 1e-3 (relative) above clarabel-SCP's.
+fn assert_no_worse_than_clarabel(fast: &MpcSolution, clarabel: &MpcSolution) {
+    assert!(
+        fast.objective <= clarabel.objective * (1.0 + 1e-3),
+        "fast {} vs clarabel {}",
+        fast.objective,
+        clarabel.objective
+    );
+}
+
 fn relative(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1.0)
 }
@@ -273,12 +283,7 @@ fn a_start_deep_in_a_keep_out_is_still_solved_to_stationarity() {
     let c = solve(&mut |i| clarabel.solve(i).unwrap(), &x0, &u_ref, &keep_outs);
     assert!(f.status.has_plan() && c.status.has_plan());
     assert_valid(&f, &params);
-    assert!(
-        f.objective <= c.objective * (1.0 + 1e-3),
-        "fast {} vs clarabel {}",
-        f.objective,
-        c.objective
-    );
+    assert_no_worse_than_clarabel(&f, &c);
 }
 
 #[test]
@@ -343,11 +348,6 @@ fn a_cold_start_with_speed_begins_from_the_braking_plan() {
         assert!(f.status.has_plan(), "fast path: {:?}", f.status);
         assert!(c.status.has_plan());
         assert_valid(&f, &params);
-        assert!(
-            f.objective <= c.objective * (1.0 + 1e-3),
-            "fast {} vs clarabel {}",
-            f.objective,
-            c.objective
-        );
+        assert_no_worse_than_clarabel(&f, &c);
     }
 }
