@@ -4,7 +4,8 @@
 //! a finished checkpoint are not trained again, and unfinished ones are resumed, so the job can
 //! be continued across sessions. Each run's metrics are also written next to it, as
 //! `eval-EPISODES.json`. With `evaluate_only`, runs of different budgets (as long runs
-//! stand between sessions) are evaluated side by side without training any.
+//! stand between sessions) are evaluated side by side without training any. `results.json`
+//! holds what `results.md` shows, for tools.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -36,12 +37,19 @@ pub struct Options {
     pub schemes: Vec<String>,
 }
 
+/// First seed of the evaluation episodes (the paper's 1,000 episodes are seeds from here on).
+pub const EVAL_SEED: u64 = 1_000_000;
+
 /// The paper's Table 1: millions of steps to 80 % of the final reward, averaged over layouts.
 pub const PAPER_STEPS_TO_80: [(Scheme, f64); 3] = [
     (Scheme::Roi, 2.288),
     (Scheme::EndToEnd, 7.125),
     (Scheme::Shielding, 4.039),
 ];
+
+/// The paper's randomised-radius test (layout 3, ROI-guided, r_ROI from [5, 15] m): full
+/// capture %, avg. capture time, collision events in all 1,000 episodes.
+pub const PAPER_RANDOM_ROI: (f64, f64, f64) = (99.5, 78.61, 5.0);
 
 /// The paper's Table 2: (layout, scheme) → (full capture %, avg. capture time, collisions per
 /// 1,000 episodes where reported).
@@ -144,7 +152,7 @@ pub fn run(options: &Options) -> Result<(), String> {
                 .unwrap_or(0.0);
             let env_steps = curve.last().map_or(0, |r| r.env_steps);
             let policy = PolicyChoice::parse(&ckpt.to_string_lossy())?;
-            let (metrics, _) = exp.evaluate(&policy, options.episodes, 1_000_000, false)?;
+            let (metrics, _) = exp.evaluate(&policy, options.episodes, EVAL_SEED, false)?;
             let json_path = dir.join(format!("eval-{}.json", options.episodes));
             let json = serde_json::to_string_pretty(&metrics).map_err(|e| e.to_string())?;
             std::fs::write(&json_path, json)
@@ -186,7 +194,7 @@ pub fn run(options: &Options) -> Result<(), String> {
             )?;
             Some(
                 r.exp
-                    .evaluate(&policy, options.episodes, 1_000_000, true)?
+                    .evaluate(&policy, options.episodes, EVAL_SEED, true)?
                     .0,
             )
         }
@@ -297,9 +305,12 @@ fn write_report(
     if let Some(m) = random_roi {
         let _ = writeln!(
             md,
-            "\n## ROI radius drawn from [5, 15] m (layout 3, ROI-guided trained at 10 m)\n\n| | paper | ours |\n| --- | --- | --- |\n| full capture [%] | 99.5 | {:.2} |\n| avg. capture time | 78.61 | {} |\n| collision events in all episodes | 5 | {:.0} |",
+            "\n## ROI radius drawn from [5, 15] m (layout 3, ROI-guided trained at 10 m)\n\n| | paper | ours |\n| --- | --- | --- |\n| full capture [%] | {:.1} | {:.2} |\n| avg. capture time | {:.2} | {} |\n| collision events in all episodes | {:.0} | {:.0} |",
+            PAPER_RANDOM_ROI.0,
             100.0 * m.full_capture_rate,
+            PAPER_RANDOM_ROI.1,
             fmt_opt(m.avg_capture_time, 2),
+            PAPER_RANDOM_ROI.2,
             m.collision_events_per_1000 * m.episodes as f64 / 1000.0
         );
     }
@@ -325,5 +336,53 @@ fn write_report(
     let path = options.out.join("results.md");
     std::fs::write(&path, md).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     println!("results: {}", path.display());
-    Ok(())
+    write_summary(options, results, random_roi)
+}
+
+/// `out/results.json`: what `results.md` shows, machine-readable (docs/results.md is built
+/// from it by `results/results_page.py`).
+fn write_summary(
+    options: &Options,
+    results: &[RunResult],
+    random_roi: Option<&EvalMetrics>,
+) -> Result<(), String> {
+    let runs: Vec<serde_json::Value> = results
+        .iter()
+        .map(|r| {
+            let (capture, time, collisions) = paper_metrics(u8::from(r.exp.layout), r.exp.scheme);
+            serde_json::json!({
+                "label": r.exp.label(),
+                "layout": u8::from(r.exp.layout),
+                "scheme": r.exp.scheme.short_name(),
+                "env_steps": r.env_steps,
+                "wall_time_s": r.wall_time_s,
+                "steps_to_80_percent": hrl_learn::curve::steps_to_fraction_of_final(&r.curve, 0.8, 5),
+                "metrics": r.metrics,
+                "paper": {
+                    "full_capture_percent": capture,
+                    "avg_capture_time": time,
+                    "collision_episodes_per_1000": collisions,
+                },
+            })
+        })
+        .collect();
+    let summary = serde_json::json!({
+        "evaluate_only": options.evaluate_only,
+        "episodes": options.episodes,
+        "eval_seed": EVAL_SEED,
+        "runs": runs,
+        "random_roi_layout3": random_roi,
+        "paper_steps_to_80_percent_millions": PAPER_STEPS_TO_80
+            .iter()
+            .map(|(scheme, m)| (scheme.short_name().to_string(), *m))
+            .collect::<std::collections::BTreeMap<_, _>>(),
+        "paper_random_roi_layout3": {
+            "full_capture_percent": PAPER_RANDOM_ROI.0,
+            "avg_capture_time": PAPER_RANDOM_ROI.1,
+            "collision_events": PAPER_RANDOM_ROI.2,
+        },
+    });
+    let path = options.out.join("results.json");
+    let text = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?;
+    std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }

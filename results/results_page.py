@@ -1,0 +1,365 @@
+#!/usr/bin/env python3
+"""Fills the generated parts of docs/results.md from the committed result files.
+
+    python3 results/results_page.py           # rewrite docs/results.md in place
+    python3 results/results_page.py --check   # exit 1 if docs/results.md is out of date
+
+Sources (all committed, all written by `predator_prey reproduce` / `eval`; see
+results/regenerate.sh): `results/*/results.json` (Tables 1 and 2 of each reproduce folder),
+`results/*/*/curve.jsonl` (training curves), `results/*/*/eval-1000.json` and the ablation
+JSON files. The page marks what this script owns:
+
+    <!-- BEGIN GENERATED name -->  ...  <!-- END GENERATED name -->   (a block: a table)
+    <!--v key-->value<!--/v-->                                          (a number in the prose)
+
+Everything between the markers is replaced; everything else is left as written. Standard
+library only.
+"""
+
+import json
+import math
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PAGE = ROOT / "docs" / "results.md"
+SCHEMES = ["roi", "e2e", "shield"]
+SCHEME_NAMES = {"roi": "ROI-guided", "e2e": "end-to-end", "shield": "shielding"}
+MA = 5  # updates in a moving average (the curve module's window)
+
+
+def load(path):
+    with open(ROOT / path) as f:
+        return json.load(f)
+
+
+def curve(folder, run):
+    rows = []
+    with open(ROOT / "results" / folder / run / "curve.jsonl") as f:
+        for line in f:
+            if line.strip():
+                rows.append(json.loads(line))
+    return rows
+
+
+def summary(folder):
+    return load(f"results/{folder}/results.json")
+
+
+def run_of(folder, label):
+    for r in summary(folder)["runs"]:
+        if r["label"] == label:
+            return r
+    raise SystemExit(f"results/{folder}/results.json has no run {label}")
+
+
+def opt(x, digits):
+    return "–" if x is None else f"{x:.{digits}f}"
+
+
+def millions(steps):
+    m = steps / 1e6
+    return f"{m:.1f}" if abs(m * 10 - round(m * 10)) < 1e-9 else f"{m:.2f}"
+
+
+def thousands(x):
+    return f"{x:,.0f}"
+
+
+def events(m):
+    return f"{m['agent_collision_events_per_1000']:.0f} / {m['obstacle_collision_events_per_1000']:.0f}"
+
+
+# ---- blocks -------------------------------------------------------------------------------
+
+
+def table1(folder):
+    s = summary(folder)
+    out = ["| scheme | paper (mean of layouts) | ours, per layout | ours, mean |",
+           "| --- | --- | --- | --- |"]
+    for scheme in SCHEMES:
+        runs = [r for r in s["runs"] if r["scheme"] == scheme]
+        if not runs:
+            continue
+        per = [f"L{r['layout']}: {opt(None if r['steps_to_80_percent'] is None else r['steps_to_80_percent'] / 1e6, 3)}"
+               for r in runs]
+        known = [r["steps_to_80_percent"] / 1e6 for r in runs if r["steps_to_80_percent"] is not None]
+        mean = sum(known) / len(known) if known else None
+        paper = s["paper_steps_to_80_percent_millions"][scheme]
+        out.append(f"| {scheme} | {paper:.3f} | {', '.join(per)} | {opt(mean, 3)} |")
+    return out
+
+
+def table2(folder):
+    s = summary(folder)
+    out = ["| layout | scheme | full capture [%] paper / ours | avg. capture time [steps] paper / ours "
+           "| collision episodes per 1,000 paper / ours | collision events per 1,000: "
+           "predator–predator / predator–obstacle | normalised reward | env steps trained [M] "
+           "| training wall time [s] |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in s["runs"]:
+        m, p = r["metrics"], r["paper"]
+        out.append(
+            f"| {r['layout']} | {r['scheme']} | {p['full_capture_percent']:.2f} / {100 * m['full_capture_rate']:.2f} "
+            f"| {opt(p['avg_capture_time'], 2)} / {opt(m['avg_capture_time'], 2)} "
+            f"| {opt(p['collision_episodes_per_1000'], 0)} / {m['collision_episodes_per_1000']:.0f} "
+            f"| {events(m)} | {m['mean_normalized_reward']:.3f} | {millions(r['env_steps'])} "
+            f"| {thousands(r['wall_time_s'])} |")
+    return out
+
+
+def random_roi():
+    paper = summary("paper")
+    fast = summary("fast-600k")
+    p = paper["paper_random_roi_layout3"]
+    a, b = paper["random_roi_layout3"], fast["random_roi_layout3"]
+    steps = millions(run_of("paper", "roi-layout3")["env_steps"])
+    total = lambda m: m["collision_events_per_1000"] * m["episodes"] / 1000  # noqa: E731
+    return [
+        f"| | paper | ours (paper preset, {steps} M steps) | ours (fast, 600 k) |",
+        "| --- | --- | --- | --- |",
+        f"| full capture [%] | {p['full_capture_percent']:.1f} | {100 * a['full_capture_rate']:.2f} | {100 * b['full_capture_rate']:.2f} |",
+        f"| avg. capture time [steps] | {p['avg_capture_time']:.2f} | {opt(a['avg_capture_time'], 2)} | {opt(b['avg_capture_time'], 2)} |",
+        f"| collision events in all 1,000 episodes | {p['collision_events']:.0f} | {total(a):.0f} | {total(b):.0f} |",
+    ]
+
+
+def moving_average(rows, steps, key):
+    """Mean of `key` over the MA updates ending at the update with `env_steps == steps`."""
+    idx = next((i for i, r in enumerate(rows) if r["env_steps"] == steps), None)
+    if idx is None:
+        return None
+    window = rows[max(0, idx - MA + 1):idx + 1]
+    return sum(r[key] for r in window) / len(window)
+
+
+def equal_steps():
+    out = ["| layout | env steps | ROI-guided | end-to-end | shielding |",
+           "| --- | --- | --- | --- | --- |"]
+    for layout in (1, 2, 3):
+        curves = {}
+        for scheme in SCHEMES:
+            path = ROOT / "results" / "paper" / f"{scheme}-layout{layout}" / "curve.jsonl"
+            if path.exists():
+                curves[scheme] = curve("paper", f"{scheme}-layout{layout}")
+        per_update = curves[next(iter(curves))][0]["env_steps"]
+        first = MA * per_update
+        points = {first, 800_000, 1_200_000, 2_400_000}
+        points |= {c[-1]["env_steps"] for c in curves.values()}
+        for steps in sorted(points):
+            cells = []
+            for scheme in SCHEMES:
+                c = curves.get(scheme)
+                reward = moving_average(c, steps, "mean_normalized_reward") if c else None
+                capture = moving_average(c, steps, "success_rate") if c else None
+                cells.append("" if reward is None else f"{reward:.3f}, {100 * capture:.1f} %")
+            if not any(cells):
+                continue
+            label = f"first {MA} updates ({millions(steps)} M)" if steps == first else f"{millions(steps)} M"
+            out.append(f"| {layout} | {label} | " + " | ".join(cells) + " |")
+    return out
+
+
+def roi_runs():
+    curves = {layout: curve("paper", f"roi-layout{layout}") for layout in (1, 2, 3)}
+    points = {80_000, 800_000, 1_600_000, 2_000_000, 2_400_000, 2_800_000}
+    points |= {c[-1]["env_steps"] for c in curves.values()}
+    out = ["| env steps | layout 1 | layout 2 | layout 3 |", "| --- | --- | --- | --- |"]
+    for steps in sorted(points):
+        cells = []
+        for layout in (1, 2, 3):
+            row = next((r for r in curves[layout] if r["env_steps"] == steps), None)
+            cells.append("" if row is None else
+                         f"{row['mean_normalized_reward']:.3f}, {100 * row['success_rate']:.1f} %")
+        if any(cells):
+            label = "80 k" if steps == 80_000 else f"{millions(steps)} M"
+            out.append(f"| {label} | " + " | ".join(cells) + " |")
+    walls = [thousands(curves[layout][-1]["wall_time_s"]) + " s" for layout in (1, 2, 3)]
+    out.append("| wall time so far | " + " | ".join(walls) + " |")
+    return out
+
+
+def fast_first_last():
+    out = ["| layout | ROI-guided | end-to-end | shielding |", "| --- | --- | --- | --- |"]
+    for layout in (1, 2, 3):
+        cells = []
+        for scheme in SCHEMES:
+            parts = []
+            for folder in ("fast-600k", "fast-600k-wobs1000"):
+                c = curve(folder, f"{scheme}-layout{layout}")
+                first = sum(r["mean_normalized_reward"] for r in c[:5]) / 5
+                last = sum(r["mean_normalized_reward"] for r in c[-10:]) / 10
+                parts.append(f"{first:.2f} → {last:.2f}")
+            cells.append(f"{parts[0]} ({parts[1]})")
+        out.append(f"| {layout} | " + " | ".join(cells) + " |")
+    return out
+
+
+def metric_cells(m):
+    return (f"{100 * m['full_capture_rate']:.1f} | {opt(m['avg_capture_time'], 1)} "
+            f"| {m['collision_episodes_per_1000']:.0f} | {events(m)} | {m['mean_normalized_reward']:.3f}")
+
+
+def w_obs():
+    out = ["| policy | layout | W_obs | full capture [%] | avg. capture time | collision episodes per 1,000 "
+           "| events per 1,000: predator–predator / predator–obstacle | normalised reward |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    d = "results/ablation-w-obs"
+    for layout in (2, 3):
+        for w in (1000, 10000, 100000):
+            m = load(f"{d}/scripted-layout{layout}-w{w}.json")
+            out.append(f"| scripted pincer | {layout} | {w:,} | {metric_cells(m)} |")
+        for w in (1000, 100000):
+            m = load(f"{d}/roi-wobs1000-policy-layout{layout}-w{w}.json")
+            out.append(f"| ROI-guided trained with W_obs = 1000 (fast, 600 k) | {layout} | {w:,} | {metric_cells(m)} |")
+        m = load(f"results/paper/roi-layout{layout}/eval-1000.json")
+        out.append(f"| ROI-guided trained with W_obs = 100,000 (paper preset) | {layout} | 100,000 | {metric_cells(m)} |")
+    return out
+
+
+def share_plans():
+    out = ["| run (paper preset) | neighbours as | full capture [%] | avg. capture time | collision episodes per 1,000 "
+           "| events per 1,000: predator–predator / predator–obstacle | normalised reward |",
+           "| --- | --- | --- | --- | --- | --- | --- |"]
+    for scheme in ("roi", "shield"):
+        for layout in (1, 2, 3):
+            run = f"{scheme}-layout{layout}"
+            base = load(f"results/paper/{run}/eval-1000.json")
+            shared = load(f"results/ablation-share-plans/{run}.json")
+            out.append(f"| {run} | current positions (default) | {metric_cells(base)} |")
+            out.append(f"| {run} | shared plans | {metric_cells(shared)} |")
+    return out
+
+
+def share_plans_trained():
+    out = ["| run (fast preset, 600 k steps) | trained and evaluated with | full capture [%] | avg. capture time "
+           "| collision episodes per 1,000 | events per 1,000: predator–predator / predator–obstacle "
+           "| normalised reward | training wall time [s] |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for scheme in ("roi", "shield"):
+        for layout in (1, 2, 3):
+            run = f"{scheme}-layout{layout}"
+            base = run_of("fast-600k", run)
+            shared = load(f"results/fast-600k-share-plans/{run}/eval-1000.json")
+            wall = curve("fast-600k-share-plans", run)[-1]["wall_time_s"]
+            out.append(f"| {run} | current positions (`results/fast-600k`) | {metric_cells(base['metrics'])} "
+                       f"| {thousands(base['wall_time_s'])} |")
+            out.append(f"| {run} | shared plans (`results/fast-600k-share-plans`) | {metric_cells(shared)} "
+                       f"| {thousands(wall)} |")
+    return out
+
+
+BLOCKS = {
+    "table1-paper": lambda: table1("paper"),
+    "table1-fast": lambda: table1("fast-600k"),
+    "table2-paper": lambda: table2("paper"),
+    "table2-fast": lambda: table2("fast-600k"),
+    "random-roi": random_roi,
+    "equal-steps": equal_steps,
+    "roi-runs": roi_runs,
+    "fast-first-last": fast_first_last,
+    "w-obs": w_obs,
+    "share-plans": share_plans,
+    "share-plans-trained": share_plans_trained,
+}
+
+# ---- inline values ------------------------------------------------------------------------
+# key = FOLDER/RUN/FIELD (a run of results/FOLDER/results.json), or
+#       budgets/FOLDER (each scheme's env steps per layout), or
+#       curve/FOLDER/RUN/STEPS/FIELD (a 5-update moving average of the training curve), or
+#       eval/PATH/FIELD (a metrics JSON under results/, without ".json").
+
+
+def metric_field(m, field):
+    fields = {
+        "capture": lambda: f"{100 * m['full_capture_rate']:.1f}",
+        "time": lambda: opt(m["avg_capture_time"], 1),
+        "collisions": lambda: f"{m['collision_episodes_per_1000']:.0f}",
+        "pp-events": lambda: f"{m['agent_collision_events_per_1000']:.0f}",
+        "obstacle-events": lambda: f"{m['obstacle_collision_events_per_1000']:.0f}",
+        "reward": lambda: f"{m['mean_normalized_reward']:.3f}",
+    }
+    if field not in fields:
+        raise SystemExit(f"unknown field {field!r}; expected one of {sorted(fields)}")
+    return fields[field]()
+
+
+def budgets(folder):
+    """`ROI-guided 4.4 / 2.8 / 2.0 M, ...`: each scheme's env steps on layouts 1 / 2 / 3."""
+    runs = summary(folder)["runs"]
+    out = []
+    for scheme in SCHEMES:
+        steps = [millions(r["env_steps"]) for r in sorted(runs, key=lambda r: r["layout"]) if r["scheme"] == scheme]
+        if steps:
+            out.append(f"{SCHEME_NAMES[scheme]} {' / '.join(steps)} M")
+    return ", ".join(out)
+
+
+def value(key):
+    parts = key.split("/")
+    if parts[0] == "budgets":
+        return budgets(parts[1])
+    if parts[0] == "curve":
+        _, folder, run, steps, field = parts
+        rows = curve(folder, run)
+        steps = rows[-1]["env_steps"] if steps == "last" else int(steps)
+        column = {"reward": "mean_normalized_reward", "capture": "success_rate"}[field]
+        v = moving_average(rows, steps, column)
+        if v is None:
+            raise SystemExit(f"{key}: results/{folder}/{run} has no update at {steps} env steps")
+        return f"{v:.3f}" if field == "reward" else f"{100 * v:.1f}"
+    if parts[0] == "eval":
+        return metric_field(load("results/" + "/".join(parts[1:-1]) + ".json"), parts[-1])
+    folder, run, field = parts
+    r = run_of(folder, run)
+    if field == "steps":
+        return millions(r["env_steps"])
+    if field == "wall":
+        return thousands(r["wall_time_s"])
+    if field == "steps-to-80":
+        return opt(None if r["steps_to_80_percent"] is None else r["steps_to_80_percent"] / 1e6, 2)
+    return metric_field(r["metrics"], field)
+
+
+BLOCK = re.compile(r"(<!-- BEGIN GENERATED ([\w-]+) -->\n)(.*?)(<!-- END GENERATED \2 -->)", re.S)
+INLINE = re.compile(r"(<!--v ([^>]+?)-->)(.*?)(<!--/v-->)")
+
+
+def render(text):
+    seen = set()
+
+    def block(mt):
+        name = mt.group(2)
+        if name not in BLOCKS:
+            raise SystemExit(f"docs/results.md: unknown generated block {name!r}; known: {sorted(BLOCKS)}")
+        seen.add(name)
+        return mt.group(1) + "\n".join(BLOCKS[name]()) + "\n" + mt.group(4)
+
+    text = BLOCK.sub(block, text)
+    text = INLINE.sub(lambda mt: mt.group(1) + value(mt.group(2).strip()) + mt.group(4), text)
+    missing = sorted(set(BLOCKS) - seen)
+    if missing:
+        raise SystemExit(f"docs/results.md lacks the generated blocks {missing}")
+    return text
+
+
+def main():
+    check = "--check" in sys.argv[1:]
+    old = PAGE.read_text()
+    new = render(old)
+    if check:
+        if new != old:
+            import difflib
+            sys.stdout.writelines(difflib.unified_diff(
+                old.splitlines(True), new.splitlines(True), "docs/results.md", "generated"))
+            print("docs/results.md is out of date: run python3 results/results_page.py", file=sys.stderr)
+            sys.exit(1)
+        print("docs/results.md matches the committed results")
+    else:
+        PAGE.write_text(new)
+        print(f"wrote {PAGE.relative_to(ROOT)}")
+
+
+if __name__ == "__main__":
+    main()
