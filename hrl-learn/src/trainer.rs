@@ -564,14 +564,16 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             }
             // One batched forward of the actor and the critic for all envs × agents.
             let obs = &batch.obs[base * obs_len..(base + rows) * obs_len];
-            let (logits, alpha, beta) = tch::no_grad(|| -> Result<_, LearnError> {
+            // The rollout policy's distribution, kept for the sampled actions' log-probabilities.
+            let (dist, logits, alpha, beta) = tch::no_grad(|| -> Result<_, LearnError> {
                 let out = self.actor.forward(&matrix(obs, rows, obs_len, self.device));
                 let dist = ActionDist::from_output(&out, &self.spec);
                 let logits = match &dist.logits {
                     Some(l) => to_vec(l)?,
                     None => Vec::new(),
                 };
-                Ok((logits, to_vec(&dist.alpha)?, to_vec(&dist.beta)?))
+                let (alpha, beta) = (to_vec(&dist.alpha)?, to_vec(&dist.beta)?);
+                Ok((dist, logits, alpha, beta))
             })?;
             let (raw, value) =
                 self.values(&batch.critic_in[base * width..(base + rows) * width], rows)?;
@@ -595,8 +597,6 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             }
             // Log-probabilities of the sampled actions under the rollout policy.
             let lp = tch::no_grad(|| -> Result<Vec<f32>, LearnError> {
-                let out = self.actor.forward(&matrix(obs, rows, obs_len, self.device));
-                let dist = ActionDist::from_output(&out, &self.spec);
                 let index =
                     Tensor::from_slice(&batch.index[base..base + rows]).to_device(self.device);
                 let params = matrix(
