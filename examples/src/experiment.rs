@@ -485,6 +485,27 @@ mod tests {
     }
 
     #[test]
+    fn experiment_toml_records_the_budget_that_was_trained() {
+        let out = std::env::temp_dir().join(format!("hrl-exp-budget-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let mut exp = Experiment::new(Scheme::Shielding, Layout::One, Preset::Fast);
+        exp.mappo.n_envs = 2;
+        exp.mappo.steps_per_update = 64;
+        exp.mappo.minibatches = 2;
+        exp.mappo.actor_hidden = vec![8];
+        exp.mappo.critic_hidden = vec![8];
+        // The experiment says 1,000,000; this invocation trains 128 (a `--steps 128`).
+        exp.mappo.total_steps = 1_000_000;
+        let outcome = exp.train(&out, false, Some(128)).unwrap();
+        assert_eq!(outcome.curve.last().map(|r| r.env_steps), Some(128));
+        let text = std::fs::read_to_string(out.join("experiment.toml")).unwrap();
+        let written = Experiment::from_toml(&text).unwrap();
+        assert_eq!(written.mappo.total_steps, 128);
+        assert_eq!(written.mappo.seed, exp.mappo.seed);
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
     fn metadata_round_trips() {
         let exp = Experiment::new(Scheme::Roi, Layout::Two, Preset::Fast);
         let back = Experiment::from_meta(&exp.to_meta()).unwrap();
@@ -541,7 +562,11 @@ impl Experiment {
         };
         std::fs::create_dir_all(out)
             .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-        let text = toml::to_string(self).map_err(|e| e.to_string())?;
+        // The file says what this invocation trains: its budget is the learner's, which a
+        // `--steps` given here overrides.
+        let mut written = self.clone();
+        written.mappo.total_steps = learner.config().total_steps;
+        let text = toml::to_string(&written).map_err(|e| e.to_string())?;
         std::fs::write(out.join("experiment.toml"), text)
             .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
         let total = learner.config().total_steps;
