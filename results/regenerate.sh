@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Regenerates every number in docs/results.md from the committed checkpoints (no training):
 #   bash results/regenerate.sh
+# It re-evaluates every run into the JSON files under results/, then rebuilds the page's tables
+# from them (results/results_page.py; `git diff` then shows any number that changed).
 # Evaluation is deterministic (1,000 episodes from seed 1,000,000; arg-max index, Beta modes).
-# About 35 minutes on the project's 2-core VM. Writes JSON next to the runs and prints tables.
+# About 40 minutes on the project's 2-core VM. Writes JSON next to the runs and prints tables.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 pp() { cargo run --release --quiet --example predator_prey -- "$@"; }
@@ -43,3 +45,12 @@ for layout in 2 3; do
       --json "results/ablation-w-obs/roi-wobs1000-policy-layout$layout-w$w.json"
   done
 done
+
+# The policies trained with shared plans (fast preset): each evaluated as trained.
+for run in roi-layout1 roi-layout2 roi-layout3 shield-layout1 shield-layout2 shield-layout3; do
+  pp eval --policy "results/fast-600k-share-plans/$run/checkpoint" --episodes 1000 \
+    --json "results/fast-600k-share-plans/$run/eval-1000.json"
+done
+
+# docs/results.md's tables and the numbers quoted in its text, from the files written above.
+python3 results/results_page.py

@@ -145,7 +145,7 @@ def equal_steps():
                 curves[scheme] = curve("paper", f"{scheme}-layout{layout}")
         per_update = curves[next(iter(curves))][0]["env_steps"]
         first = MA * per_update
-        points = {first, 800_000, 1_200_000, 2_400_000}
+        points = {first, 800_000, 1_200_000, 1_600_000, 2_000_000, 2_400_000}
         points |= {c[-1]["env_steps"] for c in curves.values()}
         for steps in sorted(points):
             cells = []
@@ -250,6 +250,24 @@ def share_plans_trained():
     return out
 
 
+def seeds():
+    """Layout 3, fast preset: the first-5 / last-10-update means of three seeds per scheme."""
+    out = ["| scheme (layout 3, fast preset, 600 k steps) | seed 0 | seed 1 | seed 2 |",
+           "| --- | --- | --- | --- |"]
+    for scheme in ("roi", "shield"):
+        cells = []
+        for seed in (0, 1, 2):
+            c = (curve("fast-600k", f"{scheme}-layout3") if seed == 0
+                 else curve("fast-600k-seeds", f"{scheme}-layout3-seed{seed}"))
+            first = sum(r["mean_normalized_reward"] for r in c[:5]) / 5
+            last = c[-10:]
+            reward = sum(r["mean_normalized_reward"] for r in last) / len(last)
+            capture = sum(r["success_rate"] for r in last) / len(last)
+            cells.append(f"{first:.2f} → {reward:.2f} ({100 * capture:.1f} %)")
+        out.append(f"| {SCHEME_NAMES[scheme]} | " + " | ".join(cells) + " |")
+    return out
+
+
 BLOCKS = {
     "table1-paper": lambda: table1("paper"),
     "table1-fast": lambda: table1("fast-600k"),
@@ -262,6 +280,7 @@ BLOCKS = {
     "w-obs": w_obs,
     "share-plans": share_plans,
     "share-plans-trained": share_plans_trained,
+    "seeds": seeds,
 }
 
 # ---- inline values ------------------------------------------------------------------------
@@ -304,11 +323,13 @@ def value(key):
         _, folder, run, steps, field = parts
         rows = curve(folder, run)
         steps = rows[-1]["env_steps"] if steps == "last" else int(steps)
-        column = {"reward": "mean_normalized_reward", "capture": "success_rate"}[field]
-        v = moving_average(rows, steps, column)
+        columns = {"reward": "mean_normalized_reward", "capture": "success_rate", "entropy": "entropy"}
+        if field not in columns:
+            raise SystemExit(f"{key}: unknown curve field {field!r}; expected one of {sorted(columns)}")
+        v = moving_average(rows, steps, columns[field])
         if v is None:
             raise SystemExit(f"{key}: results/{folder}/{run} has no update at {steps} env steps")
-        return f"{v:.3f}" if field == "reward" else f"{100 * v:.1f}"
+        return f"{100 * v:.1f}" if field == "capture" else f"{v:.3f}" if field == "reward" else f"{v:.2f}"
     if parts[0] == "eval":
         return metric_field(load("results/" + "/".join(parts[1:-1]) + ".json"), parts[-1])
     folder, run, field = parts
