@@ -17,9 +17,9 @@ library only.
 """
 
 import json
-import math
 import re
 import sys
+from functools import lru_cache
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -29,11 +29,15 @@ SCHEME_NAMES = {"roi": "ROI-guided", "e2e": "end-to-end", "shield": "shielding"}
 MA = 5  # updates in a moving average (the curve module's window)
 
 
+# Each file is read once (the page quotes some of them dozens of times); callers only read the
+# returned data.
+@lru_cache(maxsize=None)
 def load(path):
     with open(ROOT / path) as f:
         return json.load(f)
 
 
+@lru_cache(maxsize=None)
 def curve(folder, run):
     rows = []
     with open(ROOT / "results" / folder / run / "curve.jsonl") as f:

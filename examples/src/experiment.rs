@@ -564,12 +564,12 @@ impl Experiment {
             .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
         // The file says what this invocation trains: its budget is the learner's, which a
         // `--steps` given here overrides.
+        let total = learner.config().total_steps;
         let mut written = self.clone();
-        written.mappo.total_steps = learner.config().total_steps;
+        written.mappo.total_steps = total;
         let text = toml::to_string(&written).map_err(|e| e.to_string())?;
         std::fs::write(out.join("experiment.toml"), text)
             .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
-        let total = learner.config().total_steps;
         let mut progress = hrl_learn::ProgressObserver::new(total, learner.counters().env_steps, 1);
         learner
             .train(Some(&run), &mut progress)

@@ -70,6 +70,8 @@ pub fn paper_metrics(layout: u8, scheme: Scheme) -> (f64, Option<f64>, Option<f6
 struct RunResult {
     exp: Experiment,
     curve: Vec<CurveRow>,
+    /// Env steps to 80 % of the final reward (Table 1).
+    steps_to_80: Option<u64>,
     metrics: EvalMetrics,
     wall_time_s: f64,
     env_steps: u64,
@@ -166,6 +168,7 @@ pub fn run(options: &Options) -> Result<(), String> {
             );
             results.push(RunResult {
                 exp,
+                steps_to_80: hrl_learn::curve::steps_to_fraction_of_final(&curve, 0.8, 5),
                 curve,
                 metrics,
                 wall_time_s,
@@ -252,12 +255,7 @@ fn write_report(
         let ours: Vec<(u8, Option<u64>)> = results
             .iter()
             .filter(|r| r.exp.scheme == scheme)
-            .map(|r| {
-                (
-                    u8::from(r.exp.layout),
-                    hrl_learn::curve::steps_to_fraction_of_final(&r.curve, 0.8, 5),
-                )
-            })
+            .map(|r| (u8::from(r.exp.layout), r.steps_to_80))
             .collect();
         if ours.is_empty() {
             continue;
@@ -356,7 +354,7 @@ fn write_summary(
                 "scheme": r.exp.scheme.short_name(),
                 "env_steps": r.env_steps,
                 "wall_time_s": r.wall_time_s,
-                "steps_to_80_percent": hrl_learn::curve::steps_to_fraction_of_final(&r.curve, 0.8, 5),
+                "steps_to_80_percent": r.steps_to_80,
                 "metrics": r.metrics,
                 "paper": {
                     "full_capture_percent": capture,
