@@ -166,7 +166,8 @@ pub struct SchemeSettings {
     pub backend: hrl_mpc::Backend,
     /// Whether each predator's MPC sees the other predators' plans from the previous step
     /// (shifted; [`Hierarchical::with_shared_plans`]) instead of their current positions held
-    /// still over the horizon. Off by default (every committed run was trained without).
+    /// still over the horizon. Off by default (the committed paper-preset runs were trained
+    /// without it).
     pub share_plans: bool,
 }
 
