@@ -9,7 +9,8 @@
 //! layout = 2            # 1 | 2 | 3
 //! preset = "fast"       # fast | paper: the learner defaults the [mappo] table overrides
 //! [env]                 # PredatorPreyConfig fields overriding the layout's values
-//! [scheme_settings]     # SchemeSettings: roi (a typetag ROI design), mpc, backend
+//! [scheme_settings]     # SchemeSettings: roi (a typetag ROI design), mpc, backend,
+//!                       # share_plans, action_repeat, roi_index
 //! [mappo]               # MappoConfig fields overriding the preset
 //! ```
 //!
@@ -442,11 +443,41 @@ mod tests {
             ("layout = 4\n", "layout 4"),
             ("colour = 1\n", "colour"),
             ("[scheme_settings.roi]\ntype = \"hexagon\"\n", "hexagon"),
+            ("[scheme_settings]\naction_repeat = 0\n", "nonzero"),
+            (
+                "[scheme_settings]\nroi_index = \"farthest\"\n",
+                "nearest_uncaught",
+            ),
             ("scheme = [\n", ""),
         ] {
             let err = Experiment::from_toml(text).unwrap_err();
             assert!(err.contains(needle), "{text:?}: {err}");
         }
+    }
+
+    #[test]
+    fn every_committed_config_reads_as_an_experiment_or_as_settings() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let mut n = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                let text = std::fs::read_to_string(&path).unwrap();
+                if let Err(e) = Experiment::from_toml(&text) {
+                    // `eval --settings` files are a [scheme_settings] table on their own.
+                    toml::from_str::<SchemeSettings>(&text).unwrap_or_else(|e2| {
+                        panic!(
+                            "{}: as an experiment: {e}; as settings: {e2}",
+                            path.display()
+                        )
+                    });
+                }
+                n += 1;
+            }
+        }
+        assert!(n >= 4, "found {n} configs in {}", dir.display());
+        let held = Experiment::from_file(&dir.join("ablation_roi_repeat4.toml")).unwrap();
+        assert_eq!(held.scheme_settings.action_repeat.get(), 4);
     }
 
     #[test]

@@ -2,6 +2,8 @@
 //! acceleration box) and one [`LowLevelController`] per agent into the [`MultiAgentEnv`] a
 //! learner steps.
 
+use std::num::NonZeroUsize;
+
 use serde::{Deserialize, Serialize};
 
 use crate::{
@@ -85,7 +87,8 @@ impl CommandMap for AccelerationBox {
 
 /// An environment driven through a command map and per-agent low-level controllers: each
 /// [`step`](MultiAgentEnv::step) maps every agent's action to a command, runs its controller
-/// once on its scene, and steps the environment with the resulting accelerations.
+/// once on its scene, and steps the environment with the resulting accelerations (once, or
+/// [`action_repeat`](Self::with_action_repeat) times with the same actions).
 #[derive(Debug)]
 pub struct Hierarchical<E, M, C> {
     env: E,
@@ -98,6 +101,8 @@ pub struct Hierarchical<E, M, C> {
     share_plans: bool,
     /// Each controller's last plan shifted to start at the current step (when sharing).
     shared_plans: Vec<Vec<Vec2>>,
+    /// Environment steps per [`step`](MultiAgentEnv::step) with the same actions.
+    action_repeat: NonZeroUsize,
 }
 
 impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C> {
@@ -118,6 +123,7 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C>
             commands: vec![Command::Acceleration(Vec2::zeros()); n],
             share_plans: false,
             shared_plans: vec![Vec::new(); n],
+            action_repeat: NonZeroUsize::MIN,
             env,
             command_map,
         }
@@ -136,6 +142,24 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C>
     pub fn with_shared_plans(mut self, share: bool) -> Self {
         self.share_plans = share;
         self
+    }
+
+    /// With `repeat = k`, every [`step`](MultiAgentEnv::step) holds the agents' actions for `k`
+    /// environment steps (or until the episode ends): each of them maps the same actions to
+    /// commands afresh (a target in an ROI follows its moving reference) and re-runs the
+    /// controllers. The step's rewards are the sums over those environment steps, its events
+    /// all of theirs, its end flags the last one's. One decision of the policy then spans `k`
+    /// environment steps (temporal abstraction; the policy's discount applies per decision).
+    /// The default is 1.
+    #[must_use]
+    pub fn with_action_repeat(mut self, repeat: NonZeroUsize) -> Self {
+        self.action_repeat = repeat;
+        self
+    }
+
+    /// Environment steps per step ([`with_action_repeat`](Self::with_action_repeat)).
+    pub fn action_repeat(&self) -> NonZeroUsize {
+        self.action_repeat
     }
 
     /// Whether neighbours see each other's plans ([`with_shared_plans`](Self::with_shared_plans)).
@@ -258,6 +282,26 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> MultiAgentEnv for Hie
         for (agent_idx, action) in actions.iter().enumerate() {
             spec.check(agent_idx, action)?;
         }
+        let mut total = self.step_once(actions);
+        for _ in 1..self.action_repeat.get() {
+            if total.done() {
+                break;
+            }
+            let next = self.step_once(actions);
+            for (sum, r) in total.rewards.iter_mut().zip(&next.rewards) {
+                *sum += r;
+            }
+            total.events.extend(next.events);
+            total.terminated = next.terminated;
+            total.truncated = next.truncated;
+        }
+        Ok(total)
+    }
+}
+
+impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C> {
+    /// One environment step with already checked actions.
+    fn step_once(&mut self, actions: &[HybridAction]) -> StepOutcome {
         let mut fallbacks = Vec::new();
         if self.share_plans {
             self.snapshot_plans();
@@ -281,7 +325,7 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> MultiAgentEnv for Hie
         }
         let mut outcome = self.env.step(&self.controls, &self.commands);
         outcome.events.extend(fallbacks);
-        Ok(outcome)
+        outcome
     }
 }
 
@@ -346,6 +390,57 @@ mod tests {
         let mut refs = Vec::new();
         env.env().references(0, &mut refs);
         assert_eq!(env.last_commands()[1], Command::Target(refs[2]));
+    }
+
+    #[test]
+    fn action_repeat_holds_the_actions_sums_rewards_and_stops_at_the_end() {
+        let make = |repeat: usize| {
+            let mut env = Hierarchical::new(
+                Waypoints::new(2),
+                RoiTargets(DiskRoi::new(1.0).unwrap()),
+                |_| PassThrough::default(),
+            )
+            .with_action_repeat(NonZeroUsize::new(repeat).unwrap());
+            env.reset(11);
+            env
+        };
+        let actions = [
+            // 0.9 m from their waypoints: tracked, never within the 0.5 m that terminates.
+            HybridAction::new(1, [0.9, 0.7]),
+            HybridAction::new(2, [0.9, 0.1]),
+        ];
+        let (mut once, mut held) = (make(1), make(3));
+        assert_eq!(held.action_repeat().get(), 3);
+        let mut expected = vec![0.0; 2];
+        let mut events = Vec::new();
+        for _ in 0..3 {
+            let out = once.step(&actions).unwrap();
+            assert!(!out.done());
+            expected
+                .iter_mut()
+                .zip(&out.rewards)
+                .for_each(|(e, r)| *e += r);
+            events.extend(out.events);
+        }
+        let out = held.step(&actions).unwrap();
+        assert_eq!(out.events, events);
+        for (a, b) in out.rewards.iter().zip(&expected) {
+            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        }
+        assert_eq!(held.env().agents(), once.env().agents());
+        // Waypoints truncates after 100 steps: 100 = 33 · 3 + 1, so the 34th held step ends
+        // after one environment step, and says so.
+        let mut last = None;
+        for k in 1..=40 {
+            let out = held.step(&actions).unwrap();
+            if out.done() {
+                last = Some((k, out));
+                break;
+            }
+        }
+        let (k, out) = last.expect("the episode ends");
+        assert!(out.truncated && !out.terminated, "{out:?}");
+        assert_eq!(k, 33);
     }
 
     #[test]

@@ -126,7 +126,7 @@ pub fn run_episode<P: Policy>(
     let mut actions = vec![HybridAction::default(); n];
     let config = env.env().config().clone();
     let fallbacks_before = env.controller_fallbacks();
-    let (mut reward, mut steps) = (0.0, 0);
+    let mut reward = 0.0;
     let (mut agent_collisions, mut obstacle_collisions) = (0, 0);
     loop {
         let len = env.observation_len();
@@ -135,7 +135,6 @@ pub fn run_episode<P: Policy>(
         }
         policy.act_batch(&obs, &spec, &mut rng, &mut actions);
         let outcome = env.step(&actions)?;
-        steps += 1;
         reward += outcome.rewards.first().copied().unwrap_or(0.0);
         for event in &outcome.events {
             match event {
@@ -158,7 +157,8 @@ pub fn run_episode<P: Policy>(
     let full_capture = env.env().caught().iter().all(|c| *c);
     let scale = config.step_reward.abs() * config.max_steps as f64;
     Ok(EpisodeSummary {
-        steps,
+        // Environment steps (more than the policy's decisions under an action repeat).
+        steps: env.env().steps(),
         full_capture,
         collisions: agent_collisions + obstacle_collisions,
         agent_collisions,

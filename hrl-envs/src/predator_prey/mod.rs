@@ -14,6 +14,7 @@ pub use env::PredatorPrey;
 pub use eval::{EpisodeSummary, EvalMetrics, evaluate, run_episode};
 pub use prey::{PreyDecision, path_is_safe, prey_action};
 pub use schemes::{
-    EndToEndEnv, RandomRadiusDisk, RoiEnv, Scheme, SchemeEnv, SchemeSettings, ShieldingEnv,
+    EndToEndEnv, RandomRadiusDisk, RoiEnv, RoiIndex, Scheme, SchemeEnv, SchemeSettings,
+    ShieldingEnv,
 };
 pub use scripted::ScriptedPincer;

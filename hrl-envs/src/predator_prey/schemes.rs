@@ -7,6 +7,7 @@ use hrl_core::{
 use hrl_mpc::{DoubleIntegratorParams, MpcController, MpcKind};
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
+use std::num::NonZeroUsize;
 
 use super::config::PredatorPreyConfig;
 use super::env::PredatorPrey;
@@ -134,6 +135,29 @@ impl RoiSpace for RandomRadiusDisk {
     }
 }
 
+impl RoiIndex {
+    /// The reference prey of predator `agent_idx` when the policy chose `chosen` (`chosen`
+    /// itself when every prey is caught, or for an agent or a choice out of range).
+    pub fn reference(self, env: &PredatorPrey, agent_idx: usize, chosen: usize) -> usize {
+        match self {
+            RoiIndex::Policy => chosen,
+            RoiIndex::NearestUncaught => {
+                let Some(me) = env.predators().get(agent_idx) else {
+                    return chosen;
+                };
+                env.prey()
+                    .iter()
+                    .zip(env.caught())
+                    .enumerate()
+                    .filter(|(_, (_, caught))| !**caught)
+                    .map(|(k, (p, _))| (k, (p.position - me.position).norm_squared()))
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .map_or(chosen, |(k, _)| k)
+            }
+        }
+    }
+}
+
 /// Settings of the schemes' low-level layer.
 ///
 /// The ROI is any [`RoiSpace`], named by its `type` in a settings file (TOML shown; JSON alike):
@@ -169,6 +193,27 @@ pub struct SchemeSettings {
     /// still over the horizon. Off by default (the committed paper-preset runs were trained
     /// without it).
     pub share_plans: bool,
+    /// Environment steps per policy decision: the policy's actions are held for this many steps
+    /// ([`Hierarchical::with_action_repeat`]; an ROI target follows its moving prey), with the
+    /// rewards summed. MAPPO's step counts (budget, curves) then count decisions, each this many
+    /// environment steps; evaluation's capture times stay in environment steps. 1 (the paper)
+    /// by default; 0 is rejected when read.
+    pub action_repeat: NonZeroUsize,
+    /// Who picks the ROI-guided scheme's reference prey (ignored by the other schemes).
+    pub roi_index: RoiIndex,
+}
+
+/// Who picks the prey whose ROI an ROI-guided predator aims into.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RoiIndex {
+    /// The policy's discrete action (the paper).
+    #[default]
+    Policy,
+    /// The prey nearest to the predator among those not yet caught, whatever the policy chose
+    /// (an ablation: the policy then learns only the point in the ROI). Chosen once per
+    /// decision, so under an action repeat it is the nearest at the decision.
+    NearestUncaught,
 }
 
 impl Default for SchemeSettings {
@@ -178,6 +223,8 @@ impl Default for SchemeSettings {
             mpc: DoubleIntegratorParams::predator(),
             backend: hrl_mpc::Backend::Auto,
             share_plans: false,
+            action_repeat: NonZeroUsize::MIN,
+            roi_index: RoiIndex::Policy,
         }
     }
 }
@@ -192,8 +239,8 @@ pub type ShieldingEnv = Hierarchical<PredatorPrey, AccelerationBox, MpcControlle
 /// The predator–prey benchmark under one of the three schemes (a closed set: an enum).
 #[derive(Debug)]
 pub enum SchemeEnv {
-    /// ROI-guided.
-    Roi(RoiEnv),
+    /// ROI-guided, and who picks the reference prey.
+    Roi(RoiEnv, RoiIndex),
     /// End-to-end.
     EndToEnd(EndToEndEnv),
     /// Shielding MPC.
@@ -203,7 +250,7 @@ pub enum SchemeEnv {
 macro_rules! dispatch {
     ($self:expr, $env:ident => $body:expr) => {
         match $self {
-            SchemeEnv::Roi($env) => $body,
+            SchemeEnv::Roi($env, _) => $body,
             SchemeEnv::EndToEnd($env) => $body,
             SchemeEnv::Shielding($env) => $body,
         }
@@ -229,7 +276,8 @@ impl SchemeEnv {
             r_world: c.world_radius,
             ..settings.mpc
         };
-        let share_plans = settings.share_plans;
+        let (share_plans, repeat) = (settings.share_plans, settings.action_repeat);
+        let roi_index = settings.roi_index;
         let (n_nb, n_obs) = (c.n_predators - 1, c.obstacle_count());
         let make_mpc =
             |kind| MpcController::with_backend(kind, &params, n_nb, n_obs, settings.backend);
@@ -245,14 +293,15 @@ impl SchemeEnv {
                     Hierarchical::new(env, RoiTargets(settings.roi), |_| {
                         it.next().expect("one controller per predator")
                     })
-                    .with_shared_plans(share_plans),
+                    .with_shared_plans(share_plans)
+                    .with_action_repeat(repeat),
+                    roi_index,
                 )
             }
-            Scheme::EndToEnd => {
-                SchemeEnv::EndToEnd(Hierarchical::new(env, AccelerationBox, |_| {
-                    PassThrough::default()
-                }))
-            }
+            Scheme::EndToEnd => SchemeEnv::EndToEnd(
+                Hierarchical::new(env, AccelerationBox, |_| PassThrough::default())
+                    .with_action_repeat(repeat),
+            ),
             Scheme::Shielding => {
                 for _ in 0..c.n_predators {
                     controllers.push(make_mpc(MpcKind::Shielding)?);
@@ -262,7 +311,8 @@ impl SchemeEnv {
                     Hierarchical::new(env, AccelerationBox, |_| {
                         it.next().expect("one controller per predator")
                     })
-                    .with_shared_plans(share_plans),
+                    .with_shared_plans(share_plans)
+                    .with_action_repeat(repeat),
                 )
             }
         })
@@ -271,7 +321,7 @@ impl SchemeEnv {
     /// The scheme.
     pub fn scheme(&self) -> Scheme {
         match self {
-            SchemeEnv::Roi(_) => Scheme::Roi,
+            SchemeEnv::Roi(..) => Scheme::Roi,
             SchemeEnv::EndToEnd(_) => Scheme::EndToEnd,
             SchemeEnv::Shielding(_) => Scheme::Shielding,
         }
@@ -287,13 +337,15 @@ impl SchemeEnv {
     /// without one).
     pub fn frame(&self, actions: &[HybridAction]) -> Frame {
         match self {
-            SchemeEnv::Roi(e) => {
+            SchemeEnv::Roi(e, rule) => {
                 let radius = e.command_map().0.bounding_radius();
                 let env = e.env();
                 let rois: Vec<Option<([f64; 2], f64)>> = actions
                     .iter()
-                    .map(|a| {
-                        let p = env.prey().get(a.index)?;
+                    .enumerate()
+                    .map(|(agent_idx, a)| {
+                        let index = rule.reference(env, agent_idx, a.index);
+                        let p = env.prey().get(index)?;
                         Some(([p.position.x, p.position.y], radius?))
                     })
                     .collect();
@@ -339,7 +391,21 @@ impl MultiAgentEnv for SchemeEnv {
         dispatch!(self, e => e.task_completed())
     }
     fn step(&mut self, actions: &[HybridAction]) -> Result<StepOutcome, CoreError> {
-        dispatch!(self, e => e.step(actions))
+        match self {
+            SchemeEnv::Roi(e, RoiIndex::NearestUncaught) => {
+                let env = e.env();
+                let chosen: Vec<HybridAction> = actions
+                    .iter()
+                    .enumerate()
+                    .map(|(agent_idx, a)| HybridAction {
+                        index: RoiIndex::NearestUncaught.reference(env, agent_idx, a.index),
+                        params: a.params.clone(),
+                    })
+                    .collect();
+                e.step(&chosen)
+            }
+            other => dispatch!(other, e => e.step(actions)),
+        }
     }
 }
 
@@ -475,7 +541,7 @@ mod tests {
                 .map(|i| env.env().predators()[i].position)
                 .collect();
             env.step(&actions).unwrap();
-            let SchemeEnv::Roi(e) = &env else {
+            let SchemeEnv::Roi(e, _) = &env else {
                 panic!("built as the ROI scheme");
             };
             for (i, (command, action)) in e.last_commands().iter().zip(&actions).enumerate() {
@@ -499,5 +565,55 @@ mod tests {
                     .all(|p| p.roi.is_some_and(|(_, r)| r == 6.0))
             );
         }
+    }
+
+    #[test]
+    fn nearest_uncaught_index_overrides_the_policy_and_skips_caught_prey() {
+        use hrl_core::Environment;
+        let config = PredatorPreyConfig::layout(super::super::Layout::One);
+        let settings: SchemeSettings = toml::from_str("roi_index = \"nearest_uncaught\"").unwrap();
+        assert_eq!(settings.roi_index, RoiIndex::NearestUncaught);
+        let mut env = SchemeEnv::new(Scheme::Roi, config, settings).unwrap();
+        let mut refs = Vec::new();
+        let mut saw_a_catch = false;
+        for seed in 0..20 {
+            env.reset(seed);
+            for _ in 0..400 {
+                let before = env.env().clone();
+                let nearest: Vec<usize> = (0..env.n_agents())
+                    .map(|i| RoiIndex::NearestUncaught.reference(&before, i, usize::MAX))
+                    .collect();
+                // Always ask for prey 0 at the ROI's centre: the rule decides instead.
+                let actions = vec![HybridAction::new(0, [0.0, 0.0]); env.n_agents()];
+                before.references(0, &mut refs);
+                let out = env.step(&actions).unwrap();
+                let SchemeEnv::Roi(e, _) = &env else {
+                    panic!("built as the ROI scheme");
+                };
+                for (i, command) in e.last_commands().iter().enumerate() {
+                    let k = nearest[i];
+                    assert!(k < refs.len(), "an uncaught prey exists while running");
+                    assert!(!before.caught()[k], "aimed at caught prey {k}");
+                    let d = |j: usize| {
+                        (before.prey()[j].position - before.predators()[i].position).norm()
+                    };
+                    assert!(
+                        (0..refs.len())
+                            .filter(|&j| !before.caught()[j])
+                            .all(|j| d(k) <= d(j))
+                    );
+                    assert_eq!(*command, hrl_core::Command::Target(refs[k]));
+                }
+                saw_a_catch |=
+                    before.caught().iter().any(|c| *c) && !before.caught().iter().all(|c| *c);
+                if out.done() {
+                    break;
+                }
+            }
+        }
+        assert!(
+            saw_a_catch,
+            "no episode had caught and uncaught prey at once"
+        );
     }
 }
