@@ -4,7 +4,7 @@
 # It re-evaluates every run into the JSON files under results/, then rebuilds the page's tables
 # from them (results/results_page.py; `git diff` then shows any number that changed).
 # Evaluation is deterministic (1,000 episodes from seed 1,000,000; arg-max index, Beta modes).
-# About 40 minutes on the project's 2-core VM. Writes JSON next to the runs and prints tables.
+# About 50 minutes on the project's 2-core VM. Writes JSON next to the runs and prints tables.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 pp() { cargo run --release --quiet --example predator_prey -- "$@"; }
@@ -50,6 +50,26 @@ done
 for run in roi-layout1 roi-layout2 roi-layout3 shield-layout1 shield-layout2 shield-layout3; do
   pp eval --policy "results/fast-600k-share-plans/$run/checkpoint" --episodes 1000 \
     --json "results/fast-600k-share-plans/$run/eval-1000.json"
+done
+
+# Layout 3 seeds 1 and 2 of the fast-preset ROI-guided and shielding runs, and the ROI-guided
+# ablations (examples/configs/ablation_roi_*.toml), each evaluated as trained (the action repeat
+# and the index rule are in its checkpoint's settings).
+for run in roi-layout3-seed1 roi-layout3-seed2 shield-layout3-seed1 shield-layout3-seed2; do
+  pp eval --policy "results/fast-600k-seeds/$run/checkpoint" --episodes 1000 \
+    --json "results/fast-600k-seeds/$run/eval-1000.json"
+done
+for run in nearest-layout3 nearest-layout3-seed1 nearest-layout3-seed2 nearest-layout2 \
+  repeat4-layout3 repeat4-layout3-seed1 repeat4-layout3-seed2 repeat4-layout2 \
+  repeat2-layout3 radius3-layout3 entropy0-layout3; do
+  pp eval --policy "results/ablation-roi/$run/checkpoint" --episodes 1000 \
+    --json "results/ablation-roi/$run/eval-1000.json"
+done
+
+# The two ablations at the paper's settings (layout 3, 1.2 M steps), from their exported policies.
+for run in paper-nearest-layout3 paper-repeat4-layout3; do
+  pp eval --policy "results/ablation-roi/$run/policy" --episodes 1000 \
+    --json "results/ablation-roi/$run/eval-1000.json"
 done
 
 # docs/results.md's tables and the numbers quoted in its text, from the files written above.

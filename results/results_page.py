@@ -19,6 +19,7 @@ library only.
 import json
 import re
 import sys
+import tomllib
 from functools import lru_cache
 from pathlib import Path
 
@@ -45,6 +46,16 @@ def curve(folder, run):
             if line.strip():
                 rows.append(json.loads(line))
     return rows
+
+
+@lru_cache(maxsize=None)
+def env_curve(folder, run):
+    """The curve with `env_steps` in environment steps: a run trained with an action repeat of
+    k (`scheme_settings.action_repeat` in its experiment.toml) counts decisions, each k
+    environment steps."""
+    with open(ROOT / "results" / folder / run / "experiment.toml", "rb") as f:
+        k = tomllib.load(f).get("scheme_settings", {}).get("action_repeat", 1)
+    return [dict(r, env_steps=r["env_steps"] * k) for r in curve(folder, run)]
 
 
 def summary(folder):
@@ -254,25 +265,115 @@ def share_plans_trained():
     return out
 
 
+def seed_runs():
+    """Layout 3, fast preset, seeds 0-2: name -> (title, seed -> (env-step curve, eval metrics))."""
+    def baseline(s):
+        def at(seed):
+            if seed == 0:
+                return curve("fast-600k", f"{s}-layout3"), run_of("fast-600k", f"{s}-layout3")["metrics"]
+            run = f"{s}-layout3-seed{seed}"
+            return curve("fast-600k-seeds", run), load(f"results/fast-600k-seeds/{run}/eval-1000.json")
+        return at
+
+    def ablation(a):
+        def at(seed):
+            run = f"{a}-layout3" + ("" if seed == 0 else f"-seed{seed}")
+            return env_curve("ablation-roi", run), load(f"results/ablation-roi/{run}/eval-1000.json")
+        return at
+
+    runs = {s: (SCHEME_NAMES[s], baseline(s)) for s in ("roi", "shield")}
+    runs |= {a: (f"ROI-guided, {ABLATIONS[a]}", ablation(a)) for a in ("nearest", "repeat4")}
+    return runs
+
+
+def seeds_mean(name):
+    """Mean evaluated full capture [%] of seeds 0-2."""
+    _, run_at = seed_runs()[name]
+    return 100 * sum(run_at(seed)[1]["full_capture_rate"] for seed in (0, 1, 2)) / 3
+
+
 def seeds():
-    """Layout 3, fast preset: the first-5 / last-10-update means of three seeds per scheme."""
-    out = ["| scheme (layout 3, fast preset, 600 k steps) | seed 0 | seed 1 | seed 2 |",
-           "| --- | --- | --- | --- |"]
-    for scheme in ("roi", "shield"):
+    """Layout 3, fast preset: per seed the first-5 / last-10-update means of the training curve
+    and the deterministic evaluation (1,000 episodes)."""
+    out = ["| scheme (layout 3, fast preset, 600 k steps) | seed 0 | seed 1 | seed 2 | evaluated, mean of seeds |",
+           "| --- | --- | --- | --- | --- |"]
+    for key, (name, run_at) in seed_runs().items():
         cells = []
         for seed in (0, 1, 2):
-            c = (curve("fast-600k", f"{scheme}-layout3") if seed == 0
-                 else curve("fast-600k-seeds", f"{scheme}-layout3-seed{seed}"))
+            c, m = run_at(seed)
             first = sum(r["mean_normalized_reward"] for r in c[:5]) / 5
             last = c[-10:]
             reward = sum(r["mean_normalized_reward"] for r in last) / len(last)
             capture = sum(r["success_rate"] for r in last) / len(last)
-            cells.append(f"{first:.2f} → {reward:.2f} ({100 * capture:.1f} %)")
-        out.append(f"| {SCHEME_NAMES[scheme]} | " + " | ".join(cells) + " |")
+            cells.append(f"{first:.2f} → {reward:.2f} ({100 * capture:.1f} %); evaluated {100 * m['full_capture_rate']:.1f} %")
+        out.append(f"| {name} | " + " | ".join(cells) + f" | {seeds_mean(key):.1f} % |")
+    return out
+
+
+ABLATIONS = {
+    "nearest": "index: nearest uncaught prey",
+    "repeat4": "action held 4 steps",
+    "repeat2": "action held 2 steps",
+    "radius3": "ROI radius 3 m",
+    "entropy0": "no entropy bonus",
+}
+
+
+def rollout_cells(rows, points):
+    cells = []
+    for steps in points:
+        reward = moving_average(rows, steps, "mean_normalized_reward")
+        capture = moving_average(rows, steps, "success_rate")
+        cells.append("–" if reward is None else f"{reward:.2f}, {100 * capture:.1f} %")
+    return cells
+
+
+def roi_ablations():
+    """Fast preset, seed 0: the ROI-guided ablations against the fast-preset runs."""
+    points = (100_000, 300_000, 600_000)
+    out = ["| layout | run (fast preset, seed 0) | " + " | ".join(f"training at {p // 1000} k" for p in points)
+           + " | full capture [%] | avg. capture time | collision episodes per 1,000 | normalised reward |",
+           "| --- | --- | " + " | ".join("---" for _ in points) + " | --- | --- | --- | --- |"]
+    for layout in (2, 3):
+        rows = [(f"{SCHEME_NAMES[s]} (`results/fast-600k`)", "fast-600k", f"{s}-layout{layout}",
+                 run_of("fast-600k", f"{s}-layout{layout}")["metrics"]) for s in SCHEMES]
+        for name, label in ABLATIONS.items():
+            run = f"{name}-layout{layout}"
+            if (ROOT / "results" / "ablation-roi" / run / "eval-1000.json").exists():
+                rows.append((f"ROI-guided, {label}", "ablation-roi", run,
+                             load(f"results/ablation-roi/{run}/eval-1000.json")))
+        for title, folder, run, m in rows:
+            cells = rollout_cells(env_curve(folder, run), points)
+            out.append(f"| {layout} | {title} | " + " | ".join(cells) + f" | {100 * m['full_capture_rate']:.1f} "
+                       f"| {opt(m['avg_capture_time'], 1)} | {m['collision_episodes_per_1000']:.0f} "
+                       f"| {m['mean_normalized_reward']:.3f} |")
+    return out
+
+
+def roi_ablations_paper():
+    """Paper preset, layout 3: the two ablations that helped, against the paper-preset runs."""
+    points = (400_000, 800_000, 1_200_000)
+    out = ["| run (paper preset, layout 3) | " + " | ".join(f"training at {millions(p)} M" for p in points)
+           + " | evaluated at 1.2 M: full capture [%], avg. capture time, collision episodes per 1,000 |",
+           "| --- | " + " | ".join("---" for _ in points) + " | --- |"]
+    for s in SCHEMES:
+        out.append(f"| {SCHEME_NAMES[s]} (`results/paper`) | "
+                   + " | ".join(rollout_cells(env_curve("paper", f"{s}-layout3"), points))
+                   + " | not evaluated at 1.2 M |")
+    for name in ("nearest", "repeat4"):
+        run = f"paper-{name}-layout3"
+        if (ROOT / "results" / "ablation-roi" / run / "curve.jsonl").exists():
+            m = load(f"results/ablation-roi/{run}/eval-1000.json")
+            out.append(f"| ROI-guided, {ABLATIONS[name]} | "
+                       + " | ".join(rollout_cells(env_curve("ablation-roi", run), points))
+                       + f" | {100 * m['full_capture_rate']:.1f}, {opt(m['avg_capture_time'], 1)}, "
+                       f"{m['collision_episodes_per_1000']:.0f} |")
     return out
 
 
 BLOCKS = {
+    "roi-ablations": roi_ablations,
+    "roi-ablations-paper": roi_ablations_paper,
     "table1-paper": lambda: table1("paper"),
     "table1-fast": lambda: table1("fast-600k"),
     "table2-paper": lambda: table2("paper"),
@@ -290,7 +391,9 @@ BLOCKS = {
 # ---- inline values ------------------------------------------------------------------------
 # key = FOLDER/RUN/FIELD (a run of results/FOLDER/results.json), or
 #       budgets/FOLDER (each scheme's env steps per layout), or
-#       curve/FOLDER/RUN/STEPS/FIELD (a 5-update moving average of the training curve), or
+#       seeds-mean/NAME (layout 3, fast preset: evaluated full capture, mean of seeds 0-2), or
+#       curve/FOLDER/RUN/STEPS/FIELD (a 5-update moving average of the training curve, STEPS in
+#       environment steps, or `last`), or
 #       eval/PATH/FIELD (a metrics JSON under results/, without ".json").
 
 
@@ -323,9 +426,11 @@ def value(key):
     parts = key.split("/")
     if parts[0] == "budgets":
         return budgets(parts[1])
+    if parts[0] == "seeds-mean":
+        return f"{seeds_mean(parts[1]):.1f}"
     if parts[0] == "curve":
         _, folder, run, steps, field = parts
-        rows = curve(folder, run)
+        rows = env_curve(folder, run)
         steps = rows[-1]["env_steps"] if steps == "last" else int(steps)
         columns = {"reward": "mean_normalized_reward", "capture": "success_rate", "entropy": "entropy"}
         if field not in columns:
