@@ -61,13 +61,13 @@ for run in roi-layout3-seed1 roi-layout3-seed2 shield-layout3-seed1 shield-layou
 done
 for run in nearest-layout3 nearest-layout3-seed1 nearest-layout3-seed2 nearest-layout2 \
   repeat4-layout3 repeat4-layout3-seed1 repeat4-layout3-seed2 repeat4-layout2 \
-  repeat2-layout3 radius3-layout3 entropy0-layout3; do
+  repeat2-layout3 radius3-layout3 entropy0-layout3 relative-layout3; do
   pp eval --policy "results/ablation-roi/$run/checkpoint" --episodes 1000 \
     --json "results/ablation-roi/$run/eval-1000.json"
 done
 
-# The two ablations at the paper's settings (layout 3, 1.2 M steps), from their exported policies.
-for run in paper-nearest-layout3 paper-repeat4-layout3; do
+# Three ablations at the paper's settings (layout 3, 1.2 M steps), from their exported policies.
+for run in paper-nearest-layout3 paper-repeat4-layout3 paper-relative-layout3; do
   pp eval --policy "results/ablation-roi/$run/policy" --episodes 1000 \
     --json "results/ablation-roi/$run/eval-1000.json"
 done

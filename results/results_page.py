@@ -316,6 +316,7 @@ ABLATIONS = {
     "repeat2": "action held 2 steps",
     "radius3": "ROI radius 3 m",
     "entropy0": "no entropy bonus",
+    "relative": "ROI angle from the predator–prey line",
 }
 
 
@@ -351,7 +352,7 @@ def roi_ablations():
 
 
 def roi_ablations_paper():
-    """Paper preset, layout 3: the two ablations that helped, against the paper-preset runs."""
+    """Paper preset, layout 3: three of the ablations, against the paper-preset runs."""
     points = (400_000, 800_000, 1_200_000)
     out = ["| run (paper preset, layout 3) | " + " | ".join(f"training at {millions(p)} M" for p in points)
            + " | evaluated at 1.2 M: full capture [%], avg. capture time, collision episodes per 1,000 |",
@@ -360,7 +361,7 @@ def roi_ablations_paper():
         out.append(f"| {SCHEME_NAMES[s]} (`results/paper`) | "
                    + " | ".join(rollout_cells(env_curve("paper", f"{s}-layout3"), points))
                    + " | not evaluated at 1.2 M |")
-    for name in ("nearest", "repeat4"):
+    for name in ("nearest", "repeat4", "relative"):
         run = f"paper-{name}-layout3"
         if (ROOT / "results" / "ablation-roi" / run / "curve.jsonl").exists():
             m = load(f"results/ablation-roi/{run}/eval-1000.json")
