@@ -353,22 +353,19 @@ def roi_ablations():
 
 def roi_ablations_paper():
     """Paper preset, layout 3: three of the ablations, against the paper-preset runs."""
-    points = (400_000, 800_000, 1_200_000)
+    points = (400_000, 800_000, 1_200_000, 1_600_000, 2_000_000, 2_400_000)
     out = ["| run (paper preset, layout 3) | " + " | ".join(f"training at {millions(p)} M" for p in points)
-           + " | evaluated at 1.2 M: full capture [%], avg. capture time, collision episodes per 1,000 |",
+           + " | evaluated at the end: env steps, full capture [%], avg. capture time, collision episodes per 1,000 |",
            "| --- | " + " | ".join("---" for _ in points) + " | --- |"]
-    for s in SCHEMES:
-        out.append(f"| {SCHEME_NAMES[s]} (`results/paper`) | "
-                   + " | ".join(rollout_cells(env_curve("paper", f"{s}-layout3"), points))
-                   + " | not evaluated at 1.2 M |")
-    for name in ("nearest", "repeat4", "relative"):
-        run = f"paper-{name}-layout3"
-        if (ROOT / "results" / "ablation-roi" / run / "curve.jsonl").exists():
-            m = load(f"results/ablation-roi/{run}/eval-1000.json")
-            out.append(f"| ROI-guided, {ABLATIONS[name]} | "
-                       + " | ".join(rollout_cells(env_curve("ablation-roi", run), points))
-                       + f" | {100 * m['full_capture_rate']:.1f}, {opt(m['avg_capture_time'], 1)}, "
-                       f"{m['collision_episodes_per_1000']:.0f} |")
+    rows = [(f"{SCHEME_NAMES[s]} (`results/paper`)", "paper", f"{s}-layout3") for s in SCHEMES]
+    rows += [(f"ROI-guided, {ABLATIONS[a]}", "ablation-roi", f"paper-{a}-layout3")
+             for a in ("nearest", "repeat4", "relative")]
+    for title, folder, run in rows:
+        c = env_curve(folder, run)
+        m = load(f"results/{folder}/{run}/eval-1000.json")
+        out.append(f"| {title} | " + " | ".join(rollout_cells(c, points))
+                   + f" | {millions(c[-1]['env_steps'])} M, {100 * m['full_capture_rate']:.1f}, "
+                   f"{opt(m['avg_capture_time'], 1)}, {m['collision_episodes_per_1000']:.0f} |")
     return out
 
 
