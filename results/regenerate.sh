@@ -66,8 +66,8 @@ for run in nearest-layout3 nearest-layout3-seed1 nearest-layout3-seed2 nearest-l
     --json "results/ablation-roi/$run/eval-1000.json"
 done
 
-# Three ablations at the paper's settings (layout 3, 1.2 M steps), from their exported policies.
-for run in paper-nearest-layout3 paper-repeat4-layout3 paper-relative-layout3; do
+# Four ablations at the paper's settings (layout 3, 1.2 or 2.4 M steps), from their exported policies.
+for run in paper-nearest-layout3 paper-repeat4-layout3 paper-relative-layout3 paper-entropy0-layout3; do
   pp eval --policy "results/ablation-roi/$run/policy" --episodes 1000 \
     --json "results/ablation-roi/$run/eval-1000.json"
 done

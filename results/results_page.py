@@ -352,14 +352,14 @@ def roi_ablations():
 
 
 def roi_ablations_paper():
-    """Paper preset, layout 3: three of the ablations, against the paper-preset runs."""
+    """Paper preset, layout 3: four of the ablations, against the paper-preset runs."""
     points = (400_000, 800_000, 1_200_000, 1_600_000, 2_000_000, 2_400_000)
     out = ["| run (paper preset, layout 3) | " + " | ".join(f"training at {millions(p)} M" for p in points)
            + " | evaluated at the end: env steps, full capture [%], avg. capture time, collision episodes per 1,000 |",
            "| --- | " + " | ".join("---" for _ in points) + " | --- |"]
     rows = [(f"{SCHEME_NAMES[s]} (`results/paper`)", "paper", f"{s}-layout3") for s in SCHEMES]
     rows += [(f"ROI-guided, {ABLATIONS[a]}", "ablation-roi", f"paper-{a}-layout3")
-             for a in ("nearest", "repeat4", "relative")]
+             for a in ("nearest", "repeat4", "relative", "entropy0")]
     for title, folder, run in rows:
         c = env_curve(folder, run)
         m = load(f"results/{folder}/{run}/eval-1000.json")
