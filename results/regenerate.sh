@@ -8,6 +8,14 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 pp() { cargo run --release --quiet --example predator_prey -- "$@"; }
+# eval_runs FOLDER POLICY RUN...: evaluates FOLDER/RUN/POLICY as trained into FOLDER/RUN/eval-1000.json.
+eval_runs() {
+  local folder=$1 policy=$2 run
+  shift 2
+  for run in "$@"; do
+    pp eval --policy "$folder/$run/$policy" --episodes 1000 --json "$folder/$run/eval-1000.json"
+  done
+}
 
 # Tables 1 and 2, the curves and the random-radius test of the fast-preset runs (evaluates only:
 # every run there is trained to its budget).
@@ -47,30 +55,22 @@ for layout in 2 3; do
 done
 
 # The policies trained with shared plans (fast preset): each evaluated as trained.
-for run in roi-layout1 roi-layout2 roi-layout3 shield-layout1 shield-layout2 shield-layout3; do
-  pp eval --policy "results/fast-600k-share-plans/$run/checkpoint" --episodes 1000 \
-    --json "results/fast-600k-share-plans/$run/eval-1000.json"
-done
+eval_runs results/fast-600k-share-plans checkpoint \
+  roi-layout1 roi-layout2 roi-layout3 shield-layout1 shield-layout2 shield-layout3
 
 # Layout 3 seeds 1 and 2 of the fast-preset ROI-guided and shielding runs, and the ROI-guided
 # ablations (examples/configs/ablation_roi_*.toml), each evaluated as trained (the action repeat
 # and the index rule are in its checkpoint's settings).
-for run in roi-layout3-seed1 roi-layout3-seed2 shield-layout3-seed1 shield-layout3-seed2; do
-  pp eval --policy "results/fast-600k-seeds/$run/checkpoint" --episodes 1000 \
-    --json "results/fast-600k-seeds/$run/eval-1000.json"
-done
-for run in nearest-layout3 nearest-layout3-seed1 nearest-layout3-seed2 nearest-layout2 \
+eval_runs results/fast-600k-seeds checkpoint \
+  roi-layout3-seed1 roi-layout3-seed2 shield-layout3-seed1 shield-layout3-seed2
+eval_runs results/ablation-roi checkpoint \
+  nearest-layout3 nearest-layout3-seed1 nearest-layout3-seed2 nearest-layout2 \
   repeat4-layout3 repeat4-layout3-seed1 repeat4-layout3-seed2 repeat4-layout2 \
-  repeat2-layout3 radius3-layout3 entropy0-layout3 relative-layout3; do
-  pp eval --policy "results/ablation-roi/$run/checkpoint" --episodes 1000 \
-    --json "results/ablation-roi/$run/eval-1000.json"
-done
+  repeat2-layout3 radius3-layout3 entropy0-layout3 relative-layout3
 
 # Four ablations at the paper's settings (layout 3, 1.2 or 2.4 M steps), from their exported policies.
-for run in paper-nearest-layout3 paper-repeat4-layout3 paper-relative-layout3 paper-entropy0-layout3; do
-  pp eval --policy "results/ablation-roi/$run/policy" --episodes 1000 \
-    --json "results/ablation-roi/$run/eval-1000.json"
-done
+eval_runs results/ablation-roi policy \
+  paper-nearest-layout3 paper-repeat4-layout3 paper-relative-layout3 paper-entropy0-layout3
 
 # docs/results.md's tables and the numbers quoted in its text, from the files written above.
 python3 results/results_page.py

@@ -329,25 +329,26 @@ def rollout_cells(rows, points):
     return cells
 
 
+# The fast-preset ablation runs (seed 0) per layout, as results/ablation-roi/NAME-layoutL.
+ABLATION_RUNS = {2: ("nearest", "repeat4"),
+                 3: ("nearest", "repeat4", "repeat2", "radius3", "entropy0", "relative")}
+
+
 def roi_ablations():
     """Fast preset, seed 0: the ROI-guided ablations against the fast-preset runs."""
     points = (100_000, 300_000, 600_000)
     out = ["| layout | run (fast preset, seed 0) | " + " | ".join(f"training at {p // 1000} k" for p in points)
-           + " | full capture [%] | avg. capture time | collision episodes per 1,000 | normalised reward |",
-           "| --- | --- | " + " | ".join("---" for _ in points) + " | --- | --- | --- | --- |"]
-    for layout in (2, 3):
+           + " | full capture [%] | avg. capture time | collision episodes per 1,000 "
+           "| events per 1,000: predator–predator / predator–obstacle | normalised reward |",
+           "| --- | --- | " + " | ".join("---" for _ in points) + " | --- | --- | --- | --- | --- |"]
+    for layout, ablations in ABLATION_RUNS.items():
         rows = [(f"{SCHEME_NAMES[s]} (`results/fast-600k`)", "fast-600k", f"{s}-layout{layout}",
                  run_of("fast-600k", f"{s}-layout{layout}")["metrics"]) for s in SCHEMES]
-        for name, label in ABLATIONS.items():
-            run = f"{name}-layout{layout}"
-            if (ROOT / "results" / "ablation-roi" / run / "eval-1000.json").exists():
-                rows.append((f"ROI-guided, {label}", "ablation-roi", run,
-                             load(f"results/ablation-roi/{run}/eval-1000.json")))
+        rows += [(f"ROI-guided, {ABLATIONS[a]}", "ablation-roi", f"{a}-layout{layout}",
+                  load(f"results/ablation-roi/{a}-layout{layout}/eval-1000.json")) for a in ablations]
         for title, folder, run, m in rows:
             cells = rollout_cells(env_curve(folder, run), points)
-            out.append(f"| {layout} | {title} | " + " | ".join(cells) + f" | {100 * m['full_capture_rate']:.1f} "
-                       f"| {opt(m['avg_capture_time'], 1)} | {m['collision_episodes_per_1000']:.0f} "
-                       f"| {m['mean_normalized_reward']:.3f} |")
+            out.append(f"| {layout} | {title} | " + " | ".join(cells) + f" | {metric_cells(m)} |")
     return out
 
 

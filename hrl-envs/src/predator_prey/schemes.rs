@@ -135,29 +135,6 @@ impl RoiSpace for RandomRadiusDisk {
     }
 }
 
-impl RoiIndex {
-    /// The reference prey of predator `agent_idx` when the policy chose `chosen` (`chosen`
-    /// itself when every prey is caught, or for an agent or a choice out of range).
-    pub fn reference(self, env: &PredatorPrey, agent_idx: usize, chosen: usize) -> usize {
-        match self {
-            RoiIndex::Policy => chosen,
-            RoiIndex::NearestUncaught => {
-                let Some(me) = env.predators().get(agent_idx) else {
-                    return chosen;
-                };
-                env.prey()
-                    .iter()
-                    .zip(env.caught())
-                    .enumerate()
-                    .filter(|(_, (_, caught))| !**caught)
-                    .map(|(k, (p, _))| (k, (p.position - me.position).norm_squared()))
-                    .min_by(|a, b| a.1.total_cmp(&b.1))
-                    .map_or(chosen, |(k, _)| k)
-            }
-        }
-    }
-}
-
 /// Settings of the schemes' low-level layer.
 ///
 /// The ROI is any [`RoiSpace`], named by its `type` in a settings file (TOML shown; JSON alike):
@@ -214,6 +191,29 @@ pub enum RoiIndex {
     /// (an ablation: the policy then learns only the point in the ROI). Chosen once per
     /// decision, so under an action repeat it is the nearest at the decision.
     NearestUncaught,
+}
+
+impl RoiIndex {
+    /// The reference prey of predator `agent_idx` when the policy chose `chosen` (`chosen`
+    /// itself when every prey is caught, or for an agent or a choice out of range).
+    pub fn reference(self, env: &PredatorPrey, agent_idx: usize, chosen: usize) -> usize {
+        match self {
+            RoiIndex::Policy => chosen,
+            RoiIndex::NearestUncaught => {
+                let Some(me) = env.predators().get(agent_idx) else {
+                    return chosen;
+                };
+                env.prey()
+                    .iter()
+                    .zip(env.caught())
+                    .enumerate()
+                    .filter(|(_, (_, caught))| !**caught)
+                    .map(|(k, (p, _))| (k, (p.position - me.position).norm_squared()))
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .map_or(chosen, |(k, _)| k)
+            }
+        }
+    }
 }
 
 impl Default for SchemeSettings {
