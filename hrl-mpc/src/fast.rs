@@ -44,6 +44,16 @@ const KAPPA: f64 = 1e10;
 /// often).
 const MU0: f64 = 3.0;
 
+/// Below this barrier parameter the line search starts from the fraction-to-boundary step
+/// (`FINAL_FRACTION_TO_BOUNDARY`) instead of α = 1. From the start (every μ) it made iterates
+/// hug the boundary in the early, non-convex phase (docs/mpc.md); in the final phase it saves
+/// the halvings that the superlinear μ update otherwise costs (tracking: 26.3 → 25.5 mean Newton
+/// iterations, quality unchanged; 1e-2 and 1e-6 measured the same).
+const FINAL_PHASE_MU: f64 = 1e-4;
+/// The fraction of each slack's distance to its bound that the final phase's first trial may
+/// take (the line search still checks the true slacks).
+const FINAL_FRACTION_TO_BOUNDARY: f64 = 0.99;
+
 /// Iterations allowed past the scaled dual tolerance towards the stricter one (see
 /// `interior_point_in`).
 const EXTRA_ITERATIONS: u32 = 10;
@@ -134,10 +144,17 @@ struct Work {
     dlambda: Vec<f64>,
     backoff: Vec<f64>,
     tmp: Vec<f64>,
-    /// `x̄_k = A^k x_0`, flat `(N + 1) × n_x`.
-    free: Vec<f64>,
     /// Gradient of the quadratic cost at `U = 0`.
     grad0: Vec<f64>,
+    /// Gradient of the quadratic cost at the iterate, and its Hessian times the direction (the
+    /// quadratic cost along the line is then closed-form: no product per trial).
+    quad_grad: Vec<f64>,
+    hdu: Vec<f64>,
+    /// The constraint Jacobian `m × nv`, its Gram matrix `m × m` and the least-squares
+    /// multipliers, for the initial duals.
+    jac: Vec<f64>,
+    gram: Vec<f64>,
+    multipliers: Vec<f64>,
 }
 
 /// The fast backend for one spec. Build once, solve many times.
@@ -145,10 +162,10 @@ struct Work {
 pub struct FastMpc {
     model: Model,
     nv: usize,
-    /// `A^k`, k = 0..=N, column-major `n_x × n_x`.
-    powers: Vec<DMatrix<f64>>,
-    /// `S_k`, k = 0..=N, `n_x × nv`.
-    sens: Vec<DMatrix<f64>>,
+    /// The quadratic cost's gradient at `U = 0` is linear in the data:
+    /// `grad0_state · x_0 + grad0_reference · reference` (row-major `nv × n_x`, `nv × n_ref`).
+    grad0_state: Vec<f64>,
+    grad0_reference: Vec<f64>,
     /// `S_k` row-major, flat `(N + 1) × n_x × nv` (columns `k·n_u..` are zero).
     sens_flat: Vec<f64>,
     /// `A` and `B` row-major.
@@ -306,6 +323,11 @@ impl FastMpc {
             sens.push(s);
         }
         let mut hess_quad = DMatrix::zeros(nv, nv);
+        // grad0 = Σ_k 2 S_kᵀ Cᵀ W_k (C A^k x_0 − τ) (tracking), −2 W_0 u_ref in the first input
+        // (shielding).
+        let n_ref = model.spec.objective.reference_len(nu);
+        let mut grad0_state = DMatrix::zeros(nv, nx);
+        let mut grad0_reference = DMatrix::zeros(nv, n_ref);
         let add_input_block = |h: &mut DMatrix<f64>, k: usize, w: &DMatrix<f64>| {
             let mut blk = h.view_mut((k * nu, k * nu), (nu, nu));
             blk += 2.0 * w;
@@ -320,13 +342,17 @@ impl FastMpc {
                 for k in 0..n {
                     add_input_block(&mut hess_quad, k, input_weight);
                 }
-                let stage = output.transpose() * output_weight * output;
+                let mut add_stage = |k: usize, weight: &DMatrix<f64>| {
+                    let weighted = 2.0 * sens[k].transpose() * output.transpose() * weight;
+                    hess_quad += &weighted * output * &sens[k];
+                    grad0_state += &weighted * output * &powers[k];
+                    grad0_reference -= weighted;
+                };
                 for k in 1..n {
-                    hess_quad += 2.0 * sens[k].transpose() * &stage * &sens[k];
+                    add_stage(k, output_weight);
                 }
                 if let Some(t) = terminal_weight {
-                    let terminal = output.transpose() * t * output;
-                    hess_quad += 2.0 * sens[n].transpose() * terminal * &sens[n];
+                    add_stage(n, t);
                 }
             }
             Objective::Shielding {
@@ -334,6 +360,9 @@ impl FastMpc {
                 input_weight,
             } => {
                 add_input_block(&mut hess_quad, 0, first_input_weight);
+                grad0_reference
+                    .view_mut((0, 0), (nu, nu))
+                    .copy_from(&(-2.0 * first_input_weight));
                 for k in 1..n {
                     add_input_block(&mut hess_quad, k, input_weight);
                 }
@@ -434,16 +463,20 @@ impl FastMpc {
                 .map(|c| if c.on_state { hard_backoff } else { 0.0 })
                 .collect(),
             tmp: vec![0.0; nv.max(nx).max(4)],
-            free: vec![0.0; stage_len],
             grad0: vec![0.0; nv],
+            quad_grad: vec![0.0; nv],
+            hdu: vec![0.0; nv],
+            jac: vec![0.0; m * nv],
+            gram: vec![0.0; m * m],
+            multipliers: vec![0.0; m],
         };
         let max_iterations = model.spec.settings.solver_max_iterations.max(50);
         Ok(Self {
             nv,
             a: to_flat(&a),
             b: to_flat(&b),
-            powers,
-            sens,
+            grad0_state: to_flat(&grad0_state),
+            grad0_reference: to_flat(&grad0_reference),
             sens_flat,
             hess_quad: to_flat(&hess_quad),
             constraints,
@@ -486,52 +519,16 @@ impl FastMpc {
         self.previous_inputs = None;
     }
 
-    /// Free response and cost gradient at zero for this solve.
+    /// The initial state and the cost gradient at zero for this solve.
     fn prepare(&mut self, input: &MpcInput<'_>) {
-        let (nx, n, nv) = (self.model.nx, self.model.n, self.nv);
+        let nv = self.nv;
         let w = &mut self.work;
         w.x0.copy_from_slice(input.initial_state);
-        for k in 0..=n {
-            let out = &mut w.free[k * nx..(k + 1) * nx];
-            out.fill(0.0);
-            crate::plan::mul_add(&self.powers[k], input.initial_state, out);
+        mat_vec(&self.grad0_state, nv, input.initial_state, &mut w.grad0);
+        mat_vec(&self.grad0_reference, nv, input.reference, &mut w.tmp[..nv]);
+        for (g, r) in w.grad0.iter_mut().zip(&w.tmp) {
+            *g += r;
         }
-        w.grad0.fill(0.0);
-        match &self.model.spec.objective {
-            Objective::Tracking {
-                output,
-                output_weight,
-                terminal_weight,
-                ..
-            } => {
-                let target = nalgebra::DVector::from_column_slice(input.reference);
-                let mut add = |k: usize, weight: &DMatrix<f64>| {
-                    let x = nalgebra::DVector::from_column_slice(&w.free[k * nx..(k + 1) * nx]);
-                    let g = 2.0
-                        * self.sens[k].transpose()
-                        * output.transpose()
-                        * weight
-                        * (output * x - &target);
-                    for (a, b) in w.grad0.iter_mut().zip(g.iter()) {
-                        *a += b;
-                    }
-                };
-                for k in 1..n {
-                    add(k, output_weight);
-                }
-                if let Some(t) = terminal_weight {
-                    add(n, t);
-                }
-            }
-            Objective::Shielding {
-                first_input_weight, ..
-            } => {
-                let u_ref = nalgebra::DVector::from_column_slice(input.reference);
-                let g = -2.0 * first_input_weight * u_ref;
-                w.grad0[..g.len()].copy_from_slice(g.as_slice());
-            }
-        }
-        debug_assert_eq!(w.grad0.len(), nv);
     }
 
     /// `x` from `w.x0` and `u`.
@@ -616,26 +613,35 @@ impl FastMpc {
         w.s.iter().all(|s| *s > 1e-12)
     }
 
-    /// The cost at `(u, x)` (quadratic part without constants, plus penalties on `k = 1..N`);
-    /// with `derivatives`, also its gradient `w.grad` and the per-stage Hessians.
+    /// The quadratic part of the cost at `u` (without constants), and its gradient into
+    /// `w.quad_grad`.
+    #[inline(always)]
+    fn quadratic(&self, nv: usize, u: &[f64], w: &mut Work) -> f64 {
+        mat_vec(&self.hess_quad, nv, u, &mut w.tmp[..nv]);
+        for i in 0..nv {
+            w.quad_grad[i] = w.tmp[i] + w.grad0[i];
+        }
+        0.5 * dot(u, &w.tmp[..nv]) + dot(&w.grad0, u)
+    }
+
+    /// The cost at the states `x` whose quadratic part (see [`Self::quadratic`]) is `quad`: that
+    /// plus the penalties on `k = 1..N`; with `derivatives`, also its gradient `w.grad` (from
+    /// `w.quad_grad`) and the per-stage Hessians.
     #[inline(always)]
     fn cost(
         &self,
         d: Dims,
         keep_outs: &[KeepOut],
-        u: &[f64],
         x: &[f64],
         w: &mut Work,
         derivatives: bool,
+        quad: f64,
     ) -> f64 {
-        let (nx, nv) = (d.nx, d.nv);
+        let nx = d.nx;
         let [px, py] = self.model.spec.position;
-        mat_vec(&self.hess_quad, nv, u, &mut w.tmp[..nv]);
-        let mut cost = 0.5 * dot(u, &w.tmp[..nv]) + dot(&w.grad0, u);
+        let mut cost = quad;
         if derivatives {
-            for i in 0..nv {
-                w.grad[i] = w.tmp[i] + w.grad0[i];
-            }
+            w.grad.copy_from_slice(&w.quad_grad);
             w.stage_grad.fill(0.0);
             w.stage_hess.fill(0.0);
             w.stage_hess_neg.fill(0.0);
@@ -773,6 +779,23 @@ impl FastMpc {
                 }
             }
         }
+        self.stage_products(d, gamma, w);
+        let k_mat = &mut w.factor;
+        for k in 0..n {
+            let block = &w.input_m[k * nu * nu..(k + 1) * nu * nu];
+            for a in 0..nu {
+                for b in 0..=a {
+                    k_mat[(k * nu + a) * nv + k * nu + b] += block[a * nu + b];
+                }
+            }
+        }
+    }
+
+    /// `w.factor = γ ∇²J_quad + Σ_k S_kᵀ M_k S_k` (lower triangle), skipping zero entries.
+    #[inline(always)]
+    fn stage_products(&self, d: Dims, gamma: f64, w: &mut Work) {
+        let (nx, nu, n, nv) = (d.nx, d.nu, d.n, d.nv);
+        let nn = nx * nx;
         let k_mat = &mut w.factor;
         for (f, h) in k_mat.iter_mut().zip(&self.hess_quad) {
             *f = gamma * h;
@@ -810,22 +833,14 @@ impl FastMpc {
                 }
             }
         }
-        for k in 0..n {
-            let block = &w.input_m[k * nu * nu..(k + 1) * nu * nu];
-            for a in 0..nu {
-                for b in 0..=a {
-                    k_mat[(k * nu + a) * nv + k * nu + b] += block[a * nu + b];
-                }
-            }
-        }
     }
 
-    /// The full constraint Jacobian (`m × nv`, row-major) at the current point.
-    fn jacobian(&self, w: &Work) -> Vec<f64> {
+    /// The full constraint Jacobian at the current point into `w.jac` (`m × nv`, row-major).
+    fn jacobian(&self, w: &mut Work) {
         let (nx, nu, nv) = (self.model.nx, self.model.nu, self.nv);
-        let mut jac = vec![0.0; self.constraints.len() * nv];
+        w.jac.fill(0.0);
         for (i, con) in self.constraints.iter().enumerate() {
-            let row = &mut jac[i * nv..(i + 1) * nv];
+            let row = &mut w.jac[i * nv..(i + 1) * nv];
             for j in con.span.0..con.span.1 {
                 let (idx, g) = (self.con_idx[j], w.con_grad[j]);
                 if con.on_state {
@@ -838,7 +853,6 @@ impl FastMpc {
                 }
             }
         }
-        jac
     }
 
     /// Solves one MPC problem.
@@ -966,9 +980,9 @@ impl FastMpc {
         let (mut u_try, mut x_try) = (std::mem::take(&mut w.u_try), std::mem::take(&mut w.x_try));
         self.simulate(d, &u, &mut x, &w.x0);
         // The quadratic cost's gradient at the start, for the dual tolerance below.
-        mat_vec(&self.hess_quad, nv, &u, &mut w.tmp[..nv]);
-        let quad_grad = (0..nv).fold(0.0_f64, |a, i| a.max((w.tmp[i] + w.grad0[i]).abs()));
-        let mut cost = self.cost(d, keep_outs, &u, &x, w, true);
+        let mut quad = self.quadratic(nv, &u, w);
+        let quad_grad = max_abs(&w.quad_grad);
+        let mut cost = self.cost(d, keep_outs, &x, w, true, quad);
         let gamma = 100.0 / max_abs(&w.grad).max(100.0);
         // The dual tolerance in the scale of the quadratic cost: when the keep-out penalties'
         // gradient at the start is orders larger (a start deep in a keep-out), γ is as much
@@ -987,16 +1001,24 @@ impl FastMpc {
         // Initial duals: the least-squares multipliers of the scaled cost gradient
         // (argmin ‖γ∇J + Jᵀλ‖), kept at least μ/s, so that the first Newton matrices already
         // carry the curvature of the constraints the cost pushes against.
-        let jm = DMatrix::from_row_slice(m, nv, &self.jacobian(w));
-        let g = nalgebra::DVector::from_iterator(nv, w.grad.iter().map(|v| -gamma * v));
-        let least_squares = (&jm * jm.transpose() + DMatrix::identity(m, m) * 1e-8)
-            .cholesky()
-            .map(|c| c.solve(&(&jm * g)));
+        // λ = (J Jᵀ + 1e-8 I)⁻¹ J (−γ∇J), in the preallocated buffers.
+        self.jacobian(w);
+        for i in 0..m {
+            let row_i = &w.jac[i * nv..(i + 1) * nv];
+            w.multipliers[i] = -gamma * dot(row_i, &w.grad);
+            for j in 0..=i {
+                let v = dot(row_i, &w.jac[j * nv..(j + 1) * nv]);
+                w.gram[i * m + j] = if i == j { v + 1e-8 } else { v };
+            }
+        }
+        let least_squares = cholesky_solve(&mut w.gram, m, &mut w.multipliers);
         for i in 0..m {
             let floor = mu / w.s[i];
-            w.lambda[i] = match &least_squares {
-                Some(l) if l[i].is_finite() => l[i].max(floor),
-                _ => floor,
+            let l = w.multipliers[i];
+            w.lambda[i] = if least_squares && l.is_finite() {
+                l.max(floor)
+            } else {
+                floor
             };
         }
         let mut iterations = 0;
@@ -1074,9 +1096,18 @@ impl FastMpc {
                 *v = -*v;
             }
             let slope = dot(&w.grad_b, &w.du);
+            // The quadratic cost along the line: q(α) = q + α gᵀΔu + α² ΔuᵀHΔu / 2.
+            mat_vec(&self.hess_quad, nv, &w.du, &mut w.hdu);
+            let (quad_slope, quad_curv) = (dot(&w.quad_grad, &w.du), dot(&w.du, &w.hdu));
+            let quad_at = |alpha: f64| quad + alpha * quad_slope + 0.5 * alpha * alpha * quad_curv;
             // The direction's states, and the dual direction Δλ = diag(λ/s) J Δu + μ/s − λ.
             w.dx[..nx].fill(0.0);
             simulate_into(&self.a, &self.b, nx, nu, &w.du, &mut w.dx);
+            // Near the solution (small μ) the first trial is the largest step that keeps every
+            // linearised slack at least `1 − FINAL_FRACTION_TO_BOUNDARY` of its value: the μ
+            // update there asks active slacks to shrink by up to ~1000×, which halving from
+            // α = 1 reaches one halving per iteration.
+            let mut alpha_max = 1.0_f64;
             for (i, con) in self.constraints.iter().enumerate() {
                 let dv = self.local(d, con, &w.dx, &w.du);
                 let (lo, hi) = con.span;
@@ -1085,9 +1116,16 @@ impl FastMpc {
                     jd += w.con_grad[j] * dv[self.con_idx[j]];
                 }
                 w.dlambda[i] = w.lambda[i] / w.s[i] * jd + mu / w.s[i] - w.lambda[i];
+                if jd > 0.0 {
+                    alpha_max = alpha_max.min(FINAL_FRACTION_TO_BOUNDARY * w.s[i] / jd);
+                }
             }
             let b0 = gamma * cost - mu * log_sum(&w.s);
-            let mut alpha = 1.0_f64;
+            let mut alpha = if mu <= FINAL_PHASE_MU {
+                alpha_max
+            } else {
+                1.0_f64
+            };
             let mut accepted = None;
             for _ in 0..40 {
                 for j in 0..nv {
@@ -1100,7 +1138,7 @@ impl FastMpc {
                 self.slacks(d, &u_try, &x_try, &w.backoff, &mut s_try, None);
                 let interior = s_try.iter().zip(&w.s).all(|(t, s)| *t >= 0.005 * s);
                 if interior {
-                    let c_try = self.cost(d, keep_outs, &u_try, &x_try, w, false);
+                    let c_try = self.cost(d, keep_outs, &x_try, w, false, quad_at(alpha));
                     if gamma * c_try - mu * log_sum(&s_try) <= b0 + 1e-4 * alpha * slope.min(0.0) {
                         accepted = Some(c_try);
                     }
@@ -1132,7 +1170,11 @@ impl FastMpc {
             for i in 0..m {
                 w.lambda[i] += alpha_d * w.dlambda[i];
             }
-            cost = self.cost(d, keep_outs, &u, &x, w, true);
+            quad = quad_at(alpha);
+            for (g, h) in w.quad_grad.iter_mut().zip(&w.hdu) {
+                *g += alpha * h;
+            }
+            cost = self.cost(d, keep_outs, &x, w, true, quad);
             let mut grads = std::mem::take(&mut w.con_grad);
             self.slacks(d, &u, &x, &w.backoff, &mut w.s, Some(&mut grads));
             w.con_grad = grads;

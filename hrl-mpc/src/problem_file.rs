@@ -118,7 +118,11 @@ impl Problem {
         }
     }
 
-    fn reference(&self) -> Result<[f64; 2], String> {
+    /// The tracking target or the proposed input `u_ref`, whichever `kind` needs.
+    ///
+    /// # Errors
+    /// The field `kind` needs is missing.
+    pub fn reference(&self) -> Result<[f64; 2], String> {
         match self.kind {
             ProblemKind::Tracking => self
                 .target
@@ -129,7 +133,8 @@ impl Problem {
         }
     }
 
-    fn keep_outs(&self) -> Vec<KeepOut> {
+    /// The keep-outs of this problem: the other agents, then the obstacles.
+    pub fn keep_outs(&self) -> Vec<KeepOut> {
         let point = |class: usize| {
             move |p: &[f64; 2]| KeepOut {
                 class,
