@@ -72,9 +72,22 @@ pub struct Unsupported(pub String);
 enum Kind {
     /// `(‖v[idx] − centre‖² − r²) / (2r)`; `idx` and `centre` are `span` in the flat index and
     /// centre arrays.
-    Ball { radius: f64 },
+    Ball {
+        radius: f64,
+        /// `1 / r` (divisions are slow, and this is the hot loop).
+        inv_radius: f64,
+    },
     /// `sign · (v[idx] − bound)`, one index.
     Linear { sign: f64, bound: f64 },
+}
+
+impl Kind {
+    fn ball(radius: f64) -> Self {
+        Kind::Ball {
+            radius,
+            inv_radius: 1.0 / radius,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -139,6 +152,8 @@ struct Work {
     /// Constraint gradients in the local variable (`x_k` or `u_k`), flat by `span`.
     con_grad: Vec<f64>,
     s: Vec<f64>,
+    /// `1 / s` at the iterate.
+    inv_s: Vec<f64>,
     s_try: Vec<f64>,
     lambda: Vec<f64>,
     dlambda: Vec<f64>,
@@ -237,8 +252,9 @@ fn pow_small(t: f64, p: f64) -> f64 {
     }
 }
 
-/// Solves `K x = b` in place (`b` becomes `x`) by a Cholesky factorisation of `K` (overwritten);
-/// `false` if `K` is not numerically positive definite.
+/// Solves `K x = b` in place (`b` becomes `x`) by a Cholesky factorisation of `K` (overwritten:
+/// the factor's lower triangle, with the inverses of its diagonal on the diagonal); `false` if
+/// `K` is not numerically positive definite.
 #[inline(always)]
 fn cholesky_solve(k: &mut [f64], n: usize, b: &mut [f64]) -> bool {
     for j in 0..n {
@@ -248,9 +264,8 @@ fn cholesky_solve(k: &mut [f64], n: usize, b: &mut [f64]) -> bool {
         if d.is_nan() || d <= 1e-14 * d0.abs().max(1e-300) || !d.is_finite() {
             return false;
         }
-        let d = d.sqrt();
-        row_j[j] = d;
-        let inv = 1.0 / d;
+        let inv = 1.0 / d.sqrt();
+        row_j[j] = inv;
         for row_i in rest.chunks_exact_mut(n) {
             let v = row_i[j] - dot(&row_i[..j], &row_j[..j]);
             row_i[j] = v * inv;
@@ -258,14 +273,14 @@ fn cholesky_solve(k: &mut [f64], n: usize, b: &mut [f64]) -> bool {
     }
     for i in 0..n {
         let row = &k[i * n..i * n + i + 1];
-        b[i] = (b[i] - dot(&row[..i], &b[..i])) / row[i];
+        b[i] = (b[i] - dot(&row[..i], &b[..i])) * row[i];
     }
     for i in (0..n).rev() {
         let mut v = b[i];
         for p in i + 1..n {
             v -= k[p * n + i] * b[p];
         }
-        b[i] = v / k[i * n + i];
+        b[i] = v * k[i * n + i];
     }
     true
 }
@@ -386,7 +401,7 @@ impl FastMpc {
                 HardConstraint::InputNorm { max } => {
                     let idx: Vec<usize> = (0..nu).collect();
                     for k in 0..n {
-                        push(k, false, Kind::Ball { radius: *max }, &idx, &vec![0.0; nu]);
+                        push(k, false, Kind::ball(*max), &idx, &vec![0.0; nu]);
                     }
                 }
                 HardConstraint::StateNorm {
@@ -395,7 +410,7 @@ impl FastMpc {
                     radius,
                 } => {
                     for k in 1..=n {
-                        push(k, true, Kind::Ball { radius: *radius }, indices, center);
+                        push(k, true, Kind::ball(*radius), indices, center);
                     }
                 }
                 HardConstraint::InputBox { lower, upper } => {
@@ -453,6 +468,7 @@ impl FastMpc {
             grad_b: vec![0.0; nv],
             con_grad: vec![0.0; con_idx.len()],
             s: vec![0.0; m],
+            inv_s: vec![0.0; m],
             s_try: vec![0.0; m],
             lambda: vec![0.0; m],
             dlambda: vec![0.0; m],
@@ -582,16 +598,16 @@ impl FastMpc {
             let v = self.local(d, con, x, u);
             let (lo, hi) = con.span;
             let c = match con.kind {
-                Kind::Ball { radius } => {
+                Kind::Ball { radius, inv_radius } => {
                     let mut sq = 0.0;
                     for j in lo..hi {
                         let d = v[self.con_idx[j]] - self.con_centre[j];
                         sq += d * d;
                         if let Some(g) = grad.as_deref_mut() {
-                            g[j] = d / radius;
+                            g[j] = d * inv_radius;
                         }
                     }
-                    (sq - radius * radius) / (2.0 * radius)
+                    (sq - radius * radius) * (0.5 * inv_radius)
                 }
                 Kind::Linear { sign, bound } => {
                     if let Some(g) = grad.as_deref_mut() {
@@ -768,14 +784,14 @@ impl FastMpc {
                     &mut w.input_m[con.stage * nu * nu..(con.stage + 1) * nu * nu],
                 )
             };
-            let ratio = w.lambda[i] / w.s[i];
+            let ratio = w.lambda[i] * w.inv_s[i];
             for a in lo..hi {
                 let ia = self.con_idx[a];
                 for b in lo..hi {
                     block[ia * dim + self.con_idx[b]] += ratio * w.con_grad[a] * w.con_grad[b];
                 }
-                if let Kind::Ball { radius } = con.kind {
-                    block[ia * dim + ia] += w.lambda[i] / radius;
+                if let Kind::Ball { inv_radius, .. } = con.kind {
+                    block[ia * dim + ia] += w.lambda[i] * inv_radius;
                 }
             }
         }
@@ -1013,7 +1029,8 @@ impl FastMpc {
         }
         let least_squares = cholesky_solve(&mut w.gram, m, &mut w.multipliers);
         for i in 0..m {
-            let floor = mu / w.s[i];
+            w.inv_s[i] = 1.0 / w.s[i];
+            let floor = mu * w.inv_s[i];
             let l = w.multipliers[i];
             w.lambda[i] = if least_squares && l.is_finite() {
                 l.max(floor)
@@ -1057,7 +1074,7 @@ impl FastMpc {
                 }
             }
             // ∇B = γ∇J + Jᵀ(μ/s); K = γ∇²J + Σ λ_i ∇²c_i + Jᵀ diag(λ/s) J.
-            self.dual_combination(d, gamma, w, |w, i| mu / w.s[i]);
+            self.dual_combination(d, gamma, w, |w, i| mu * w.inv_s[i]);
             w.grad_b.copy_from_slice(&w.rhs);
             // Inertia correction: the exact Newton matrix if it is positive definite, else the
             // matrix without the penalties' negative curvature (Gauss–Newton in the keep-outs,
@@ -1115,7 +1132,7 @@ impl FastMpc {
                 for j in lo..hi {
                     jd += w.con_grad[j] * dv[self.con_idx[j]];
                 }
-                w.dlambda[i] = w.lambda[i] / w.s[i] * jd + mu / w.s[i] - w.lambda[i];
+                w.dlambda[i] = (w.lambda[i] * jd + mu) * w.inv_s[i] - w.lambda[i];
                 if jd > 0.0 {
                     alpha_max = alpha_max.min(FINAL_FRACTION_TO_BOUNDARY * w.s[i] / jd);
                 }
@@ -1179,8 +1196,10 @@ impl FastMpc {
             self.slacks(d, &u, &x, &w.backoff, &mut w.s, Some(&mut grads));
             w.con_grad = grads;
             for i in 0..m {
+                w.inv_s[i] = 1.0 / w.s[i];
                 // Keep each λ_i s_i within a factor of μ (IPOPT's safeguard).
-                w.lambda[i] = w.lambda[i].clamp(mu / (KAPPA * w.s[i]), KAPPA * mu / w.s[i]);
+                let mu_s = mu * w.inv_s[i];
+                w.lambda[i] = w.lambda[i].clamp(mu_s * (1.0 / KAPPA), KAPPA * mu_s);
             }
         };
         (w.u, w.x, w.u_try, w.x_try) = (u, x, u_try, x_try);
