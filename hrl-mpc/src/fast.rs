@@ -140,8 +140,10 @@ struct Work {
     /// Per-stage matrices `M_k` of the Newton matrix, and the input-stage ones `N × n_u × n_u`.
     stage_m: Vec<f64>,
     input_m: Vec<f64>,
-    /// Per-stage multiplier-weighted constraint gradients (state space) and their input part.
+    /// Per-stage constraint gradients (state space) weighted by the multipliers, and by `1 / s`
+    /// (the barrier's); the multipliers' input part.
     stage_y: Vec<f64>,
+    stage_y_barrier: Vec<f64>,
     input_y: Vec<f64>,
     /// `n_x × nv` scratch for `M_k S_k`.
     ms: Vec<f64>,
@@ -151,6 +153,8 @@ struct Work {
     grad_b: Vec<f64>,
     /// Constraint gradients in the local variable (`x_k` or `u_k`), flat by `span`.
     con_grad: Vec<f64>,
+    /// The same at the line search's trial point.
+    con_grad_try: Vec<f64>,
     s: Vec<f64>,
     /// `1 / s` at the iterate.
     inv_s: Vec<f64>,
@@ -460,6 +464,7 @@ impl FastMpc {
             stage_m: vec![0.0; stage_len * nx],
             input_m: vec![0.0; n * nu * nu],
             stage_y: vec![0.0; stage_len],
+            stage_y_barrier: vec![0.0; stage_len],
             input_y: vec![0.0; nv],
             ms: vec![0.0; nx * nv],
             kkt: vec![0.0; nv * nv],
@@ -467,6 +472,7 @@ impl FastMpc {
             rhs: vec![0.0; nv],
             grad_b: vec![0.0; nv],
             con_grad: vec![0.0; con_idx.len()],
+            con_grad_try: vec![0.0; con_idx.len()],
             s: vec![0.0; m],
             inv_s: vec![0.0; m],
             s_try: vec![0.0; m],
@@ -727,36 +733,39 @@ impl FastMpc {
         cost
     }
 
-    /// `out = γ ∇J + Σ_i y_i ∇c_i` with `y_i = weight(i)`.
+    /// In one pass over the constraints: the dual residual `w.rhs = γ ∇J + Σ_i λ_i ∇c_i`, and
+    /// `w.grad_b = Σ_i ∇c_i / s_i` (the barrier's gradient is `γ ∇J + μ w.grad_b`).
     #[inline(always)]
-    fn dual_combination(
-        &self,
-        d: Dims,
-        gamma: f64,
-        w: &mut Work,
-        weight: impl Fn(&Work, usize) -> f64,
-    ) {
+    fn dual_combinations(&self, d: Dims, gamma: f64, w: &mut Work) {
         let (nx, nu) = (d.nx, d.nu);
         w.stage_y.fill(0.0);
+        w.stage_y_barrier.fill(0.0);
         w.input_y.fill(0.0);
+        w.grad_b.fill(0.0);
         for (i, con) in self.constraints.iter().enumerate() {
-            let y = weight(w, i);
+            let (y, y_barrier) = (w.lambda[i], w.inv_s[i]);
             let (lo, hi) = con.span;
-            let (base, target) = if con.on_state {
-                (con.stage * nx, &mut w.stage_y)
+            let (base, target, target_barrier) = if con.on_state {
+                (con.stage * nx, &mut w.stage_y, &mut w.stage_y_barrier)
             } else {
-                (con.stage * nu, &mut w.input_y)
+                (con.stage * nu, &mut w.input_y, &mut w.grad_b)
             };
             for j in lo..hi {
-                target[base + self.con_idx[j]] += y * w.con_grad[j];
+                let at = base + self.con_idx[j];
+                target[at] += y * w.con_grad[j];
+                target_barrier[at] += y_barrier * w.con_grad[j];
             }
         }
         for j in 0..d.nv {
             w.rhs[j] = gamma * w.grad[j] + w.input_y[j];
         }
-        let y = std::mem::take(&mut w.stage_y);
+        let (y, y_barrier) = (
+            std::mem::take(&mut w.stage_y),
+            std::mem::take(&mut w.stage_y_barrier),
+        );
         self.map_stages(d, &y, &mut w.rhs);
-        w.stage_y = y;
+        self.map_stages(d, &y_barrier, &mut w.grad_b);
+        (w.stage_y, w.stage_y_barrier) = (y, y_barrier);
     }
 
     /// The Newton matrix into `w.factor` (lower triangle):
@@ -1051,7 +1060,7 @@ impl FastMpc {
             }
             iterations += 1;
             // Dual residual γ∇J + Jᵀλ and complementarity.
-            self.dual_combination(d, gamma, w, |w, i| w.lambda[i]);
+            self.dual_combinations(d, gamma, w);
             let dual_err = max_abs(&w.rhs);
             let comp = (0..m).fold(0.0_f64, |a, i| a.max(w.s[i] * w.lambda[i]));
             if comp <= tol && dual_err <= tol_dual {
@@ -1074,8 +1083,9 @@ impl FastMpc {
                 }
             }
             // ∇B = γ∇J + Jᵀ(μ/s); K = γ∇²J + Σ λ_i ∇²c_i + Jᵀ diag(λ/s) J.
-            self.dual_combination(d, gamma, w, |w, i| mu * w.inv_s[i]);
-            w.grad_b.copy_from_slice(&w.rhs);
+            for j in 0..nv {
+                w.grad_b[j] = gamma * w.grad[j] + mu * w.grad_b[j];
+            }
             // Inertia correction: the exact Newton matrix if it is positive definite, else the
             // matrix without the penalties' negative curvature (Gauss–Newton in the keep-outs,
             // positive semidefinite), regularised only if that still fails.
@@ -1151,8 +1161,19 @@ impl FastMpc {
                 for j in 0..(d.n + 1) * nx {
                     x_try[j] = x[j] + alpha * w.dx[j];
                 }
-                let mut s_try = std::mem::take(&mut w.s_try);
-                self.slacks(d, &u_try, &x_try, &w.backoff, &mut s_try, None);
+                // With the gradients: the accepted trial's are the next iterate's.
+                let (mut s_try, mut grad_try) = (
+                    std::mem::take(&mut w.s_try),
+                    std::mem::take(&mut w.con_grad_try),
+                );
+                self.slacks(
+                    d,
+                    &u_try,
+                    &x_try,
+                    &w.backoff,
+                    &mut s_try,
+                    Some(&mut grad_try),
+                );
                 let interior = s_try.iter().zip(&w.s).all(|(t, s)| *t >= 0.005 * s);
                 if interior {
                     let c_try = self.cost(d, keep_outs, &x_try, w, false, quad_at(alpha));
@@ -1160,7 +1181,7 @@ impl FastMpc {
                         accepted = Some(c_try);
                     }
                 }
-                w.s_try = s_try;
+                (w.s_try, w.con_grad_try) = (s_try, grad_try);
                 if accepted.is_some() {
                     break;
                 }
@@ -1192,9 +1213,8 @@ impl FastMpc {
                 *g += alpha * h;
             }
             cost = self.cost(d, keep_outs, &x, w, true, quad);
-            let mut grads = std::mem::take(&mut w.con_grad);
-            self.slacks(d, &u, &x, &w.backoff, &mut w.s, Some(&mut grads));
-            w.con_grad = grads;
+            std::mem::swap(&mut w.s, &mut w.s_try);
+            std::mem::swap(&mut w.con_grad, &mut w.con_grad_try);
             for i in 0..m {
                 w.inv_s[i] = 1.0 / w.s[i];
                 // Keep each λ_i s_i within a factor of μ (IPOPT's safeguard).
