@@ -189,6 +189,8 @@ pub struct FastMpc {
     sens_flat: Vec<f64>,
     /// `A` and `B` row-major.
     a: Vec<f64>,
+    /// `A^d B`, d = 0..N−1, row-major `n_x × n_u` each.
+    powers_b: Vec<f64>,
     b: Vec<f64>,
     /// Hessian of the quadratic cost (constant), `nv × nv`.
     hess_quad: Vec<f64>,
@@ -496,6 +498,10 @@ impl FastMpc {
         Ok(Self {
             nv,
             a: to_flat(&a),
+            powers_b: powers[..n]
+                .iter()
+                .flat_map(|p| to_flat(&(p * &b)))
+                .collect(),
             b: to_flat(&b),
             grad0_state: to_flat(&grad0_state),
             grad0_reference: to_flat(&grad0_reference),
@@ -564,6 +570,9 @@ impl FastMpc {
     /// `out[..k·n_u] += S_kᵀ g` for every stage `k` (`g` flat `(N + 1) × n_x`).
     #[inline(always)]
     fn map_stages(&self, d: Dims, g: &[f64], out: &mut [f64]) {
+        if d == PAPER_DIMS {
+            return self.map_stages_fixed::<4, 2>(d.n, g, out);
+        }
         let (nx, nu, nv) = (d.nx, d.nu, d.nv);
         for k in 1..=d.n {
             let cols = k * nu;
@@ -574,6 +583,31 @@ impl FastMpc {
                         *o += s * gr;
                     }
                 }
+            }
+        }
+    }
+
+    /// [`Self::map_stages`] for compile-time sizes, by the adjoint recursion
+    /// `λ_N = g_N`, `λ_k = g_k + Aᵀ λ_{k+1}`, `out_j += Bᵀ λ_{j+1}` (fixed-size loops).
+    #[inline(always)]
+    fn map_stages_fixed<const NX: usize, const NU: usize>(
+        &self,
+        n: usize,
+        g: &[f64],
+        out: &mut [f64],
+    ) {
+        let a = &self.a[..NX * NX];
+        let b = &self.powers_b[..NX * NU];
+        let mut adjoint = [0.0_f64; NX];
+        for k in (1..=n).rev() {
+            let gk = &g[k * NX..(k + 1) * NX];
+            let mut next = [0.0_f64; NX];
+            for (c, v) in next.iter_mut().enumerate() {
+                *v = gk[c] + (0..NX).map(|r| a[r * NX + c] * adjoint[r]).sum::<f64>();
+            }
+            adjoint = next;
+            for (c, o) in out[(k - 1) * NU..k * NU].iter_mut().enumerate() {
+                *o += (0..NX).map(|r| b[r * NU + c] * adjoint[r]).sum::<f64>();
             }
         }
     }
@@ -804,13 +838,81 @@ impl FastMpc {
                 }
             }
         }
-        self.stage_products(d, gamma, w);
+        if d == PAPER_DIMS {
+            self.stage_products_fixed::<4, 2>(d.n, gamma, w);
+        } else {
+            self.stage_products(d, gamma, w);
+        }
         let k_mat = &mut w.factor;
         for k in 0..n {
             let block = &w.input_m[k * nu * nu..(k + 1) * nu * nu];
             for a in 0..nu {
                 for b in 0..=a {
                     k_mat[(k * nu + a) * nv + k * nu + b] += block[a * nu + b];
+                }
+            }
+        }
+    }
+
+    /// [`Self::stage_products`] for compile-time state and input sizes, by the backward
+    /// recursion `V_{N−1} = M_N`, `V_j = M_{j+1} + Aᵀ V_{j+1} A`: the block of inputs `(j, i)`,
+    /// `i ≤ j`, is `Bᵀ V_j A^{j−i} B`. About as many multiplications as the products with
+    /// `S_k`, but in fixed-size loops that unroll (the short, zero-skipping loops of the generic
+    /// form were mostly loop overhead).
+    #[inline(always)]
+    fn stage_products_fixed<const NX: usize, const NU: usize>(
+        &self,
+        n: usize,
+        gamma: f64,
+        w: &mut Work,
+    ) {
+        let nv = n * NU;
+        for (f, h) in w.factor.iter_mut().zip(&self.hess_quad) {
+            *f = gamma * h;
+        }
+        let mut a = [[0.0_f64; NX]; NX];
+        for (row, src) in a.iter_mut().zip(self.a.chunks_exact(NX)) {
+            row.copy_from_slice(src);
+        }
+        let mut v = [[0.0_f64; NX]; NX];
+        for j in (0..n).rev() {
+            let mut next = [[0.0_f64; NX]; NX];
+            if j + 1 < n {
+                let mut va = [[0.0_f64; NX]; NX];
+                for r in 0..NX {
+                    for c in 0..NX {
+                        va[r][c] = (0..NX).map(|q| v[r][q] * a[q][c]).sum();
+                    }
+                }
+                for r in 0..NX {
+                    for c in 0..NX {
+                        next[r][c] = (0..NX).map(|q| a[q][r] * va[q][c]).sum();
+                    }
+                }
+            }
+            let m = &w.stage_m[(j + 1) * NX * NX..(j + 2) * NX * NX];
+            for (r, row) in next.iter_mut().enumerate() {
+                for (c, out) in row.iter_mut().enumerate() {
+                    *out += m[r * NX + c];
+                }
+            }
+            v = next;
+            // y = V_jᵀ B, then the blocks (j, i) = yᵀ A^{j−i} B = Bᵀ V_j A^{j−i} B.
+            let b = &self.powers_b[..NX * NU];
+            let mut y = [[0.0_f64; NU]; NX];
+            for r in 0..NX {
+                for c in 0..NU {
+                    y[r][c] = (0..NX).map(|q| v[q][r] * b[q * NU + c]).sum();
+                }
+            }
+            for i in 0..=j {
+                let p = &self.powers_b[(j - i) * NX * NU..(j - i + 1) * NX * NU];
+                for r in 0..NU {
+                    let row =
+                        &mut w.factor[(j * NU + r) * nv + i * NU..(j * NU + r) * nv + (i + 1) * NU];
+                    for (c, out) in row.iter_mut().enumerate() {
+                        *out += (0..NX).map(|q| y[q][r] * p[q * NU + c]).sum::<f64>();
+                    }
                 }
             }
         }
@@ -1240,6 +1342,54 @@ mod tests {
         assert!((b[0] - 0.5).abs() < 1e-12 && b[1].abs() < 1e-12, "{b:?}");
         let mut indefinite = vec![1.0, 2.0, 2.0, 1.0];
         assert!(!cholesky_solve(&mut indefinite, 2, &mut [1.0, 1.0]));
+    }
+
+    /// The fixed-size recursions of the paper's sizes against the generic products with `S_k`.
+    #[test]
+    fn fixed_size_recursions_match_the_generic_products() {
+        use rand::{Rng, SeedableRng};
+        let spec = DoubleIntegratorParams::predator()
+            .tracking_spec(1, 3)
+            .unwrap();
+        let mut fast = FastMpc::new(spec).unwrap();
+        let d = fast.dims();
+        assert_eq!(d, PAPER_DIMS);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut w = std::mem::take(&mut fast.work);
+        for v in w.stage_m.iter_mut() {
+            *v = rng.random_range(-2.0..2.0);
+        }
+        let g: Vec<f64> = (0..(d.n + 1) * d.nx)
+            .map(|_| rng.random_range(-2.0..2.0))
+            .collect();
+        fast.stage_products(d, 0.7, &mut w);
+        let generic = w.factor.clone();
+        fast.stage_products_fixed::<4, 2>(d.n, 0.7, &mut w);
+        let mut generic_map = vec![0.5; d.nv];
+        let mut fixed_map = generic_map.clone();
+        fast.map_stages_fixed::<4, 2>(d.n, &g, &mut fixed_map);
+        // The generic form, without the dispatch to the fixed one.
+        for k in 1..=d.n {
+            for r in 0..d.nx {
+                for c in 0..d.nv {
+                    generic_map[c] += fast.sens_flat[(k * d.nx + r) * d.nv + c] * g[k * d.nx + r];
+                }
+            }
+        }
+        for a in 0..d.nv {
+            for b in 0..=a {
+                let (x, y) = (generic[a * d.nv + b], w.factor[a * d.nv + b]);
+                assert!(
+                    (x - y).abs() < 1e-12 * x.abs().max(1.0),
+                    "K[{a}][{b}]: {x} vs {y}"
+                );
+            }
+            let (x, y) = (generic_map[a], fixed_map[a]);
+            assert!(
+                (x - y).abs() < 1e-12 * x.abs().max(1.0),
+                "map[{a}]: {x} vs {y}"
+            );
+        }
     }
 
     #[test]
