@@ -1,5 +1,6 @@
-//! Solves MPC problems from a JSON file with hrl-mpc's clarabel backend, so that any solver
-//! can be compared on the same problems. The format is documented in `docs/mpc.md` and in
+//! Solves MPC problems from a JSON file with hrl-mpc (by default the fast path, clarabel-SCP for
+//! its failures; `--backend fast|clarabel` for one alone), so that any solver can be compared on
+//! the same problems. The format is documented in `docs/mpc.md` and in
 //! `hrl_mpc::problem_file`.
 //!
 //! ```text
@@ -47,7 +48,7 @@ struct Args {
     #[arg(long, value_enum, default_value_t = Encoding::Auto)]
     penalty_encoding: Encoding,
     /// Which solver: the fast path where it fits (else or on failure clarabel), one of them only.
-    #[arg(long, value_enum, default_value_t = BackendArg::Clarabel)]
+    #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     backend: BackendArg,
     /// Interior-point tolerance of each subproblem (tuned profile).
     #[arg(long, default_value_t = 1e-6)]
