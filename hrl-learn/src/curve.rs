@@ -36,6 +36,11 @@ pub struct CurveRow {
     pub value_loss: f64,
     /// Policy entropy (mean over minibatches).
     pub entropy: f64,
+    /// The reference index's part of `entropy` (mean over minibatches; `entropy` minus this is
+    /// the continuous parameters'), for actions with a discrete part. Absent in curves written
+    /// before it was logged.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub index_entropy: Option<f64>,
     /// Approximate KL divergence from the rollout policy, `E[(r − 1) − ln r]`.
     pub approx_kl: f64,
     /// Fraction of samples whose ratio left `[1 − ε, 1 + ε]`.
@@ -239,6 +244,7 @@ mod tests {
             policy_loss: 0.0,
             value_loss: 0.0,
             entropy: 0.0,
+            index_entropy: None,
             approx_kl: 0.0,
             clip_fraction: 0.0,
             first_minibatch_ratio_dev: 0.0,

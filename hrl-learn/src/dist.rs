@@ -64,17 +64,31 @@ impl ActionDist {
 
     /// Entropy of each row's distribution (the sum of the parts' entropies).
     pub fn entropy(&self) -> Tensor {
+        let params = self.params_entropy();
+        match self.index_entropy() {
+            Some(index) => params + index,
+            None => params,
+        }
+    }
+
+    /// Entropy of each row's continuous parameters alone (the sum of the Betas' entropies, each
+    /// ≤ 0 on `[0, 1]`: 0 is uniform).
+    pub fn params_entropy(&self) -> Tensor {
         let (a, b) = (&self.alpha, &self.beta);
         let ab = a + b;
         let log_beta_fn = a.lgamma() + b.lgamma() - ab.lgamma();
         let h = log_beta_fn - (a - 1.0) * a.digamma() - (b - 1.0) * b.digamma()
             + (&ab - 2.0) * ab.digamma();
-        let mut entropy = h.sum_dim_intlist(1, false, Kind::Float);
-        if let Some(logits) = &self.logits {
+        h.sum_dim_intlist(1, false, Kind::Float)
+    }
+
+    /// Entropy of each row's reference index alone (`ln n_choices` when uniform), when the
+    /// action has a discrete part.
+    pub fn index_entropy(&self) -> Option<Tensor> {
+        self.logits.as_ref().map(|logits| {
             let log_p = logits.log_softmax(1, Kind::Float);
-            entropy -= (log_p.exp() * log_p).sum_dim_intlist(1, false, Kind::Float);
-        }
-        entropy
+            -(log_p.exp() * log_p).sum_dim_intlist(1, false, Kind::Float)
+        })
     }
 }
 
@@ -247,6 +261,23 @@ mod tests {
             + beta_entropy(1.0 + softplus(raw[3]), 1.0 + softplus(raw[5]))
             + beta_entropy(1.0 + softplus(raw[4]), 1.0 + softplus(raw[6]));
         assert!((h - expected).abs() < 1e-4, "{h} vs {expected}");
+        let h_index = dist.index_entropy().map(|t| t.double_value(&[0]));
+        assert!(
+            h_index.is_some_and(|v| (v - h_cat).abs() < 1e-5),
+            "{h_index:?} vs {h_cat}"
+        );
+        let h_params = dist.params_entropy().double_value(&[0]);
+        assert!(
+            (h_params + h_cat - h).abs() < 1e-5,
+            "{h_params} + {h_cat} vs {h}"
+        );
+        // Without a discrete part there is no index entropy.
+        let continuous = ActionSpec {
+            n_choices: None,
+            ..spec()
+        };
+        let no_index = ActionDist::from_output(&output.narrow(1, 3, 4), &continuous);
+        assert!(no_index.index_entropy().is_none());
     }
 
     #[test]

@@ -38,8 +38,11 @@ fn fmt(x: Option<f64>, digits: usize) -> String {
 
 impl TrainObserver for ProgressObserver {
     fn on_update(&mut self, row: &CurveRow, _config: &MappoConfig) {
+        let index = row
+            .index_entropy
+            .map_or_else(String::new, |h| format!(" (index {h:.2})"));
         let msg = format!(
-            "reward {} (norm. {})  success {}  entropy {:.2}",
+            "reward {} (norm. {})  success {}  entropy {:.2}{index}",
             fmt(row.mean_reward, 2),
             fmt(row.mean_normalized_reward, 3),
             fmt(row.success_rate.map(|s| 100.0 * s), 1) + "%",

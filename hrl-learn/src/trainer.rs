@@ -447,6 +447,11 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             policy_loss: losses.policy_loss,
             value_loss: losses.value_loss,
             entropy: losses.entropy,
+            index_entropy: self
+                .spec
+                .n_choices
+                .is_some()
+                .then_some(losses.index_entropy),
             approx_kl: losses.approx_kl,
             clip_fraction: losses.clip_fraction,
             first_minibatch_ratio_dev: losses.first_ratio_dev,
@@ -855,6 +860,9 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                     totals.policy_loss += policy_loss.double_value(&[]);
                     totals.value_loss += value_loss.double_value(&[]);
                     totals.entropy += entropy.double_value(&[]);
+                    if let Some(h) = dist.index_entropy() {
+                        totals.index_entropy += masked_mean(&h).double_value(&[]);
+                    }
                     totals.approx_kl +=
                         masked_mean(&((&ratio - 1.0) - &log_ratio)).double_value(&[]);
                     totals.clip_fraction +=
@@ -869,6 +877,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             &mut totals.policy_loss,
             &mut totals.value_loss,
             &mut totals.entropy,
+            &mut totals.index_entropy,
             &mut totals.approx_kl,
             &mut totals.clip_fraction,
             &mut totals.actor_grad_norm,
@@ -885,6 +894,7 @@ struct Losses {
     policy_loss: f64,
     value_loss: f64,
     entropy: f64,
+    index_entropy: f64,
     approx_kl: f64,
     clip_fraction: f64,
     first_ratio_dev: f64,

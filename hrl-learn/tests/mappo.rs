@@ -70,6 +70,8 @@ fn the_first_minibatch_sees_ratio_one_and_losses_are_finite() {
         }
         assert!(row.episodes > 0 && row.mean_reward.is_some(), "{row:?}");
         assert!((0.0..=1.0).contains(&row.clip_fraction));
+        // Accelerations only: no reference index, so no index entropy.
+        assert_eq!(row.index_entropy, None);
     }
     assert_eq!(learner.counters().updates, 2);
     assert_eq!(learner.counters().env_steps, 800);

@@ -18,7 +18,7 @@ use hrl_core::{MultiAgentEnv, RandomPolicy};
 use hrl_envs::predator_prey::{
     Layout, PredatorPreyConfig, Scheme, SchemeEnv, SchemeSettings, evaluate,
 };
-use hrl_learn::{LearnError, Mappo, MappoConfig, Preset, Quiet, TrainedPolicy};
+use hrl_learn::{CurveRow, LearnError, Mappo, MappoConfig, Preset, TrainObserver, TrainedPolicy};
 
 const EPISODES: usize = 300;
 const MARGIN: f64 = 0.10;
@@ -29,6 +29,16 @@ fn make_env() -> Result<SchemeEnv, hrl_envs::EnvError> {
         PredatorPreyConfig::layout(Layout::One),
         SchemeSettings::default(),
     )
+}
+
+/// Keeps the entropies of every update.
+#[derive(Default)]
+struct Entropies(Vec<(f64, Option<f64>)>);
+
+impl TrainObserver for Entropies {
+    fn on_update(&mut self, row: &CurveRow, _config: &MappoConfig) {
+        self.0.push((row.entropy, row.index_entropy));
+    }
 }
 
 #[test]
@@ -46,9 +56,20 @@ fn a_short_fast_run_beats_the_random_policy() {
         serde_json::Value::Null,
     )
     .unwrap();
-    learner.train(None, &mut Quiet).unwrap();
+    let mut entropies = Entropies::default();
+    learner.train(None, &mut entropies).unwrap();
     let snapshot = learner.snapshot().unwrap();
     let env = make_env().unwrap();
+    // The reference index's entropy is logged apart: within [0, ln n_choices], and at least the
+    // whole entropy (the Beta parts' entropies are ≤ 0 on [0, 1]).
+    let max_index_entropy = (env.action_spec().n_choices.unwrap() as f64).ln();
+    for &(total, index) in &entropies.0 {
+        let index = index.expect("the ROI scheme's action has a reference index");
+        assert!(
+            (0.0..=max_index_entropy + 1e-6).contains(&index) && index >= total - 1e-6,
+            "index entropy {index} against the whole {total} (at most {max_index_entropy})"
+        );
+    }
     snapshot
         .check_compatible(env.observation_len(), &env.action_spec())
         .unwrap();
