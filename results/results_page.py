@@ -146,6 +146,8 @@ def moving_average(rows, steps, key):
     if idx is None:
         return None
     window = rows[max(0, idx - MA + 1):idx + 1]
+    if any(key not in r for r in window):
+        raise SystemExit(f"{key}: not logged in every update of the window ending at {steps} env steps")
     return sum(r[key] for r in window) / len(window)
 
 
@@ -392,7 +394,7 @@ BLOCKS = {
 #       budgets/FOLDER (each scheme's env steps per layout), or
 #       seeds-mean/NAME (layout 3, fast preset: evaluated full capture, mean of seeds 0-2), or
 #       curve/FOLDER/RUN/STEPS/FIELD (a 5-update moving average of the training curve, STEPS in
-#       environment steps, or `last`), or
+#       environment steps, or `last`; FIELD reward, capture, entropy or index-entropy), or
 #       eval/PATH/FIELD (a metrics JSON under results/, without ".json").
 
 
@@ -431,7 +433,8 @@ def value(key):
         _, folder, run, steps, field = parts
         rows = env_curve(folder, run)
         steps = rows[-1]["env_steps"] if steps == "last" else int(steps)
-        columns = {"reward": "mean_normalized_reward", "capture": "success_rate", "entropy": "entropy"}
+        columns = {"reward": "mean_normalized_reward", "capture": "success_rate", "entropy": "entropy",
+                   "index-entropy": "index_entropy"}
         if field not in columns:
             raise SystemExit(f"{key}: unknown curve field {field!r}; expected one of {sorted(columns)}")
         v = moving_average(rows, steps, columns[field])

@@ -328,7 +328,13 @@ impl Environment for PredatorPrey {
         let (r, two_r) = (c.world_radius, 2.0 * c.world_radius);
         let me = self.predators[agent_idx];
         let command = |cmd: &Option<Command>, from: Vec2, out: &mut [f32]| match cmd {
-            Some(Command::Target(t)) => polar(t - from, two_r, out),
+            Some(Command::Target(t)) => {
+                polar(t - from, two_r, out);
+                // A target outside the world (an ROI point past the edge) can lie farther than
+                // 2R away: it reads as 2R away, its direction exact, so observations stay in
+                // [−1, 1].
+                out[0] = out[0].min(1.0);
+            }
             Some(Command::Acceleration(u)) => polar(*u, c.predator_max_acceleration, out),
             None => out.fill(0.0),
         };
@@ -579,5 +585,28 @@ impl Environment for PredatorPrey {
             truncated,
             events,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::predator_prey::Layout;
+
+    #[test]
+    fn a_target_beyond_two_world_radii_reads_as_two_radii_in_its_direction() {
+        let mut env = PredatorPrey::new(PredatorPreyConfig::layout(Layout::One)).unwrap();
+        env.reset(0);
+        let r = env.config.world_radius;
+        env.predators[0].position = Vec2::new(-r, 0.0);
+        // An ROI point past the opposite edge: 2.5 R away.
+        env.last_commands[0] = Some(Command::Target(Vec2::new(1.5 * r, 0.0)));
+        let mut obs = vec![0.0; env.observation_len()];
+        env.observe(0, &mut obs);
+        assert_eq!(&obs[6..9], &[1.0, 1.0, 0.0]);
+        // Within 2R the distance is exact.
+        env.last_commands[0] = Some(Command::Target(Vec2::new(0.0, 0.0)));
+        env.observe(0, &mut obs);
+        assert!((obs[6] - 0.5).abs() < 1e-6, "{}", obs[6]);
     }
 }
