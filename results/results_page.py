@@ -394,7 +394,7 @@ BLOCKS = {
 #       budgets/FOLDER (each scheme's env steps per layout), or
 #       seeds-mean/NAME (layout 3, fast preset: evaluated full capture, mean of seeds 0-2), or
 #       curve/FOLDER/RUN/STEPS/FIELD (a 5-update moving average of the training curve, STEPS in
-#       environment steps, or `last`; FIELD reward, capture, entropy or index-entropy), or
+#       environment steps, or `last`; FIELD reward, capture, entropy, index-entropy or point-entropy), or
 #       eval/PATH/FIELD (a metrics JSON under results/, without ".json").
 
 
@@ -431,10 +431,12 @@ def value(key):
         return f"{seeds_mean(parts[1]):.1f}"
     if parts[0] == "curve":
         _, folder, run, steps, field = parts
-        rows = env_curve(folder, run)
+        # The ROI point's entropy: the whole minus the reference index's, where that is logged.
+        rows = [dict(r, point_entropy=r["entropy"] - r["index_entropy"]) if "index_entropy" in r else r
+                for r in env_curve(folder, run)]
         steps = rows[-1]["env_steps"] if steps == "last" else int(steps)
         columns = {"reward": "mean_normalized_reward", "capture": "success_rate", "entropy": "entropy",
-                   "index-entropy": "index_entropy"}
+                   "index-entropy": "index_entropy", "point-entropy": "point_entropy"}
         if field not in columns:
             raise SystemExit(f"{key}: unknown curve field {field!r}; expected one of {sorted(columns)}")
         v = moving_average(rows, steps, columns[field])
