@@ -319,6 +319,7 @@ ABLATIONS = {
     "radius3": "ROI radius 3 m",
     "entropy0": "no entropy bonus",
     "relative": "ROI angle from the predator–prey line",
+    "minibatches16": "16 minibatches per epoch (80 Adam steps per update)",
 }
 
 
@@ -355,14 +356,14 @@ def roi_ablations():
 
 
 def roi_ablations_paper():
-    """Paper preset, layout 3: four of the ablations, against the paper-preset runs."""
+    """Paper preset, layout 3: five of the ablations, against the paper-preset runs."""
     points = (400_000, 800_000, 1_200_000, 1_600_000, 2_000_000, 2_400_000)
     out = ["| run (paper preset, layout 3) | " + " | ".join(f"training at {millions(p)} M" for p in points)
            + " | evaluated at the end: env steps, full capture [%], avg. capture time, collision episodes per 1,000 |",
            "| --- | " + " | ".join("---" for _ in points) + " | --- |"]
     rows = [(f"{SCHEME_NAMES[s]} (`results/paper`)", "paper", f"{s}-layout3") for s in SCHEMES]
     rows += [(f"ROI-guided, {ABLATIONS[a]}", "ablation-roi", f"paper-{a}-layout3")
-             for a in ("nearest", "repeat4", "relative", "entropy0")]
+             for a in ("nearest", "repeat4", "relative", "entropy0", "minibatches16")]
     for title, folder, run in rows:
         c = env_curve(folder, run)
         m = load(f"results/{folder}/{run}/eval-1000.json")
@@ -394,7 +395,7 @@ BLOCKS = {
 #       budgets/FOLDER (each scheme's env steps per layout), or
 #       seeds-mean/NAME (layout 3, fast preset: evaluated full capture, mean of seeds 0-2), or
 #       curve/FOLDER/RUN/STEPS/FIELD (a 5-update moving average of the training curve, STEPS in
-#       environment steps, or `last`; FIELD reward, capture, entropy, index-entropy or point-entropy), or
+#       environment steps, or `last`; FIELD reward, capture, entropy, index-entropy, point-entropy, kl or clip [%]), or
 #       eval/PATH/FIELD (a metrics JSON under results/, without ".json").
 
 
@@ -436,13 +437,16 @@ def value(key):
                 for r in env_curve(folder, run)]
         steps = rows[-1]["env_steps"] if steps == "last" else int(steps)
         columns = {"reward": "mean_normalized_reward", "capture": "success_rate", "entropy": "entropy",
-                   "index-entropy": "index_entropy", "point-entropy": "point_entropy"}
+                   "index-entropy": "index_entropy", "point-entropy": "point_entropy",
+                   "kl": "approx_kl", "clip": "clip_fraction"}
         if field not in columns:
             raise SystemExit(f"{key}: unknown curve field {field!r}; expected one of {sorted(columns)}")
         v = moving_average(rows, steps, columns[field])
         if v is None:
             raise SystemExit(f"{key}: results/{folder}/{run} has no update at {steps} env steps")
-        return f"{100 * v:.1f}" if field == "capture" else f"{v:.3f}" if field == "reward" else f"{v:.2f}"
+        if field == "kl":
+            return f"{v:.4f}"
+        return f"{100 * v:.1f}" if field in ("capture", "clip") else f"{v:.3f}" if field == "reward" else f"{v:.2f}"
     if parts[0] == "eval":
         return metric_field(load("results/" + "/".join(parts[1:-1]) + ".json"), parts[-1])
     folder, run, field = parts
