@@ -64,10 +64,15 @@ impl ActionDist {
 
     /// Entropy of each row's distribution (the sum of the parts' entropies).
     pub fn entropy(&self) -> Tensor {
+        self.entropy_and_index_entropy().0
+    }
+
+    /// [`Self::entropy`] and [`Self::index_entropy`], the index's computed once.
+    pub fn entropy_and_index_entropy(&self) -> (Tensor, Option<Tensor>) {
         let params = self.params_entropy();
         match self.index_entropy() {
-            Some(index) => params + index,
-            None => params,
+            Some(index) => (params + &index, Some(index)),
+            None => (params, None),
         }
     }
 

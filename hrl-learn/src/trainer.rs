@@ -820,7 +820,8 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                 let a = adv_t.index_select(0, &idx);
                 let surr = (&ratio * &a).minimum(&(ratio.clamp(1.0 - eps, 1.0 + eps) * &a));
                 let policy_loss = -masked_mean(&surr);
-                let entropy = masked_mean(&dist.entropy());
+                let (entropy, index_entropy) = dist.entropy_and_index_entropy();
+                let entropy = masked_mean(&entropy);
                 let actor_loss = &policy_loss - &entropy * self.config.entropy_coef;
                 self.actor_opt.zero_grad();
                 actor_loss.backward();
@@ -860,8 +861,8 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                     totals.policy_loss += policy_loss.double_value(&[]);
                     totals.value_loss += value_loss.double_value(&[]);
                     totals.entropy += entropy.double_value(&[]);
-                    if let Some(h) = dist.index_entropy() {
-                        totals.index_entropy += masked_mean(&h).double_value(&[]);
+                    if let Some(h) = &index_entropy {
+                        totals.index_entropy += masked_mean(h).double_value(&[]);
                     }
                     totals.approx_kl +=
                         masked_mean(&((&ratio - 1.0) - &log_ratio)).double_value(&[]);

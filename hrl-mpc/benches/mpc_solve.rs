@@ -5,10 +5,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use hrl_mpc::problem_file::{ProblemFile, ProblemKind, random_problems};
-use hrl_mpc::{
-    Backend, DoubleIntegratorParams, KeepOut, KeepOutGeometry, Mpc, MpcInput, OBSTACLE_CLASS,
-    SEPARATION_CLASS, WarmStart,
-};
+use hrl_mpc::{Backend, DoubleIntegratorParams, KeepOut, Mpc, MpcInput, WarmStart};
 
 fn bench_kind(c: &mut Criterion, name: &str, kind: ProblemKind, seed: u64, backend: Backend) {
     let file: ProblemFile = random_problems(kind, 64, seed);
@@ -23,21 +20,8 @@ fn bench_kind(c: &mut Criterion, name: &str, kind: ProblemKind, seed: u64, backe
         .problems
         .iter()
         .map(|p| {
-            let reference = p
-                .target
-                .or(p.u_ref)
-                .expect("generated problems have a reference");
-            let keep_outs = p
-                .others
-                .iter()
-                .map(|o| (SEPARATION_CLASS, o))
-                .chain(p.obstacles.iter().map(|o| (OBSTACLE_CLASS, o)))
-                .map(|(class, o)| KeepOut {
-                    class,
-                    geometry: KeepOutGeometry::Point(*o),
-                })
-                .collect();
-            (p.x0, reference, keep_outs)
+            let reference = p.reference().expect("generated problems have a reference");
+            (p.x0, reference, p.keep_outs())
         })
         .collect();
     let mut i = 0;

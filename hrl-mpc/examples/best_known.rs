@@ -28,6 +28,7 @@ fn run(input: &str, output: &str, starts: usize) -> Result<(), String> {
             ProblemKind::Shield => params.shielding_spec(p.others.len(), p.obstacles.len()),
         }
         .map_err(|e: MpcError| at(e.to_string()))?;
+        // Problem files are planar: two inputs (an acceleration) per step.
         let n_inputs = spec.horizon * 2;
         let mut fast = FastMpc::new(spec.clone()).map_err(|e| at(e.to_string()))?;
         let mut clarabel = ClarabelMpc::new(spec).map_err(|e| at(e.to_string()))?;

@@ -597,7 +597,7 @@ impl FastMpc {
         out: &mut [f64],
     ) {
         let a = &self.a[..NX * NX];
-        let b = &self.powers_b[..NX * NU];
+        let b = &self.b[..NX * NU];
         let mut adjoint = [0.0_f64; NX];
         for k in (1..=n).rev() {
             let gk = &g[k * NX..(k + 1) * NX];
@@ -898,7 +898,7 @@ impl FastMpc {
             }
             v = next;
             // y = V_jᵀ B, then the blocks (j, i) = yᵀ A^{j−i} B = Bᵀ V_j A^{j−i} B.
-            let b = &self.powers_b[..NX * NU];
+            let b = &self.b[..NX * NU];
             let mut y = [[0.0_f64; NU]; NX];
             for r in 0..NX {
                 for c in 0..NU {
