@@ -14,7 +14,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use hrl_mpc::problem_file::{self, ProblemKind};
-use hrl_mpc::{Backend, PenaltyEncoding, ScpSettings, SolverProfile};
+use hrl_mpc::{Backend, PenaltyEncoding, ScpSettings, SolverProfile, Starts};
 
 /// Solve MPC problems given as JSON (or generate random ones of the paper's size).
 #[derive(Debug, Parser)]
@@ -50,6 +50,10 @@ struct Args {
     /// Which solver: the fast path where it fits (else or on failure clarabel), one of them only.
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     backend: BackendArg,
+    /// The fast path's starts: one (the warm start or braking), or also the two sidesteps
+    /// (about 3x the time, the best known objective more often; docs/mpc.md).
+    #[arg(long, value_enum, default_value_t = StartsArg::One)]
+    starts: StartsArg,
     /// Interior-point tolerance of each subproblem (tuned profile).
     #[arg(long, default_value_t = 1e-6)]
     solver_tolerance: f64,
@@ -63,6 +67,14 @@ enum BackendArg {
     Fast,
     /// Clarabel with sequential convex programming only.
     Clarabel,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum StartsArg {
+    /// The warm start, else the braking plan.
+    One,
+    /// That start and two sidesteps; the best plan is kept.
+    Sidesteps,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -157,6 +169,10 @@ fn run(args: Args) -> Result<(), String> {
             Encoding::PowerCone => PenaltyEncoding::PowerCone,
         },
         solver_tolerance: args.solver_tolerance,
+        starts: match args.starts {
+            StartsArg::One => Starts::One,
+            StartsArg::Sidesteps => Starts::Sidesteps,
+        },
         ..ScpSettings::default()
     };
     let backend = match args.backend {

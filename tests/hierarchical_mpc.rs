@@ -257,6 +257,7 @@ fn controllers_build_from_typetag_configs() {
         max_neighbours: 1,
         max_obstacles: 0,
         backend: hrl_mpc::Backend::Auto,
+        starts: hrl_mpc::Starts::One,
     };
     let cfg = config(r#"{"type":"mpc","kind":"tracking"}"#).unwrap();
     // Every backend can be named.
@@ -269,6 +270,14 @@ fn controllers_build_from_typetag_configs() {
         .map(|e| e.to_string())
         .unwrap_or_default();
     assert!(err.contains("gpu") && err.contains("clarabel"), "{err}");
+    // The fast path's starts can be named, and a config with the sidesteps builds.
+    let sidesteps = config(r#"{"type":"mpc","kind":"shielding","starts":"sidesteps"}"#).unwrap();
+    assert!(sidesteps.build(0, LIMITS).is_ok());
+    let err = config(r#"{"type":"mpc","kind":"tracking","starts":"many"}"#)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(err.contains("many") && err.contains("sidesteps"), "{err}");
     // The config-built controllers run the same episodes.
     let mut built: Vec<_> = (0..2)
         .map(|i| Some(cfg.build(i, LIMITS).unwrap()))

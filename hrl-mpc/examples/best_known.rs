@@ -1,7 +1,7 @@
 //! The "best known" objective of each problem in an `mpc_solve` problem file: the least
 //! objective of any valid plan from clarabel-SCP and from the fast path started at the braking
-//! plan, at zero inputs, at clarabel's plan and at `--starts` random inputs in the input disk
-//! (0.95 `u_max`, seeded). Writes a solutions file that `results/mpc_quality.py` compares other
+//! plan, with its sidestep starts (`Starts::Sidesteps`), at zero inputs, at clarabel's plan and
+//! at `STARTS` random inputs in the input disk (0.95 `u_max`, seeded). Writes a solutions file that `results/mpc_quality.py` compares other
 //! runs against (docs/mpc.md, "Leaner iterations").
 //!
 //! ```text
@@ -12,7 +12,7 @@
 use std::process::ExitCode;
 
 use hrl_mpc::problem_file::{self, ProblemKind};
-use hrl_mpc::{ClarabelMpc, FastMpc, MpcError, MpcInput, WarmStart};
+use hrl_mpc::{ClarabelMpc, FastMpc, MpcError, MpcInput, MpcSpec, ScpSettings, Starts, WarmStart};
 use rand::{Rng, SeedableRng};
 
 fn run(input: &str, output: &str, starts: usize) -> Result<(), String> {
@@ -31,6 +31,14 @@ fn run(input: &str, output: &str, starts: usize) -> Result<(), String> {
         // Problem files are planar: two inputs (an acceleration) per step.
         let n_inputs = spec.horizon * 2;
         let mut fast = FastMpc::new(spec.clone()).map_err(|e| at(e.to_string()))?;
+        let mut sidesteps = FastMpc::new(MpcSpec {
+            settings: ScpSettings {
+                starts: Starts::Sidesteps,
+                ..spec.settings
+            },
+            ..spec.clone()
+        })
+        .map_err(|e| at(e.to_string()))?;
         let mut clarabel = ClarabelMpc::new(spec).map_err(|e| at(e.to_string()))?;
         let reference = p.reference().map_err(at)?;
         let keep_outs = p.keep_outs();
@@ -66,6 +74,10 @@ fn run(input: &str, output: &str, starts: usize) -> Result<(), String> {
             .solve(&input(WarmStart::Cold))
             .map_err(|e| at(e.to_string()))?;
         keep(cold.objective, cold.status.has_plan());
+        let wide = sidesteps
+            .solve(&input(WarmStart::Cold))
+            .map_err(|e| at(e.to_string()))?;
+        keep(wide.objective, wide.status.has_plan());
         for start in &candidates {
             fast.reset();
             let s = fast

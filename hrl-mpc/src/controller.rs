@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::{
     Backend, DoubleIntegratorParams, KeepOut, KeepOutGeometry, Mpc, MpcError, MpcInput,
-    OBSTACLE_CLASS, SEPARATION_CLASS, WarmStart,
+    OBSTACLE_CLASS, SEPARATION_CLASS, Starts, WarmStart,
 };
 
 /// Which of the paper's MPCs.
@@ -38,6 +38,7 @@ pub struct MpcController {
     keep_outs: Vec<KeepOut>,
     planned: Vec<Vec2>,
     stats: ControllerStats,
+    starts: Starts,
 }
 
 impl MpcController {
@@ -66,11 +67,47 @@ impl MpcController {
         max_obstacles: usize,
         backend: Backend,
     ) -> Result<Self, MpcError> {
-        let spec = match kind {
+        Self::build(
+            kind,
+            params,
+            [max_neighbours, max_obstacles],
+            backend,
+            Starts::One,
+        )
+    }
+
+    /// The same controller with the fast path's [`Starts`] (for example
+    /// [`Starts::Sidesteps`]: about three times the time, the best plan more often).
+    ///
+    /// # Errors
+    /// As [`FastMpc::new`](crate::FastMpc::new) for a spec the starts do not fit.
+    pub fn with_starts(self, starts: Starts) -> Result<Self, MpcError> {
+        let stats = self.stats;
+        let mut c = Self::build(
+            self.kind,
+            &self.params,
+            self.capacity,
+            self.mpc.backend(),
+            starts,
+        )?;
+        c.stats = stats;
+        Ok(c)
+    }
+
+    fn build(
+        kind: MpcKind,
+        params: &DoubleIntegratorParams,
+        [max_neighbours, max_obstacles]: [usize; 2],
+        backend: Backend,
+        starts: Starts,
+    ) -> Result<Self, MpcError> {
+        let mut spec = match kind {
             MpcKind::Tracking => params.tracking_spec(max_neighbours, max_obstacles)?,
             MpcKind::Shielding => params.shielding_spec(max_neighbours, max_obstacles)?,
         };
+        spec.settings.starts = starts;
         Ok(Self {
+            starts,
             kind,
             params: *params,
             mpc: Mpc::new(spec, backend)?,
@@ -103,17 +140,11 @@ impl MpcController {
             ..self.params
         };
         let backend = self.mpc.backend();
-        *self = Self::with_backend(
-            self.kind,
-            &params,
-            self.capacity[0],
-            self.capacity[1],
-            backend,
-        )
-        .map(|mut c| {
-            c.stats = self.stats;
-            c
-        })?;
+        *self =
+            Self::build(self.kind, &params, self.capacity, backend, self.starts).map(|mut c| {
+                c.stats = self.stats;
+                c
+            })?;
         Ok(())
     }
 
@@ -252,6 +283,9 @@ pub struct MpcControllerConfig {
     /// Which solver (`auto`, `fast` or `clarabel`).
     #[serde(default)]
     pub backend: Backend,
+    /// The fast path's starts (`one` or `sidesteps`).
+    #[serde(default)]
+    pub starts: Starts,
 }
 
 fn one() -> usize {
@@ -273,12 +307,12 @@ impl ControllerConfig for MpcControllerConfig {
             v_max: limits.max_speed,
             ..self.params
         };
-        MpcController::with_backend(
+        MpcController::build(
             self.kind,
             &params,
-            self.max_neighbours,
-            self.max_obstacles,
+            [self.max_neighbours, self.max_obstacles],
             self.backend,
+            self.starts,
         )
         .map(|c| Box::new(c) as Box<dyn LowLevelController + Send>)
         .map_err(|e| CoreError::Config {

@@ -32,7 +32,8 @@ use crate::problem::{
     Convergence, KeepOut, KeepOutGeometry, MpcInput, MpcSolution, MpcStatus, SolveFailure,
     SubproblemStatus,
 };
-use crate::spec::{HardConstraint, MpcSpec, Objective};
+use crate::spec::{HardConstraint, MpcSpec, Objective, Starts};
+use crate::starts::Sidesteps;
 
 /// How far each `λ_i s_i` may stray from `μ` (IPOPT's value; a tight band of 10 was measured to
 /// fail twice as often on the paper's problems).
@@ -199,6 +200,8 @@ pub struct FastMpc {
     con_centre: Vec<f64>,
     work: Work,
     previous_inputs: Option<Vec<f64>>,
+    /// The extra starts of [`Starts::Sidesteps`], `None` for [`Starts::One`].
+    sidesteps: Option<Sidesteps>,
     stats: MpcStats,
     max_iterations: u32,
 }
@@ -310,6 +313,17 @@ fn simulate_into(a: &[f64], b: &[f64], nx: usize, nu: usize, u: &[f64], x: &mut 
     }
 }
 
+/// One interior-point solve's outcome ([`FastMpc::attempt`]).
+struct Attempt {
+    status: MpcStatus,
+    inputs: Vec<f64>,
+    states: Vec<f64>,
+    /// Infinite without a plan.
+    objective: f64,
+    max_slack: f64,
+    iterations: u32,
+}
+
 impl FastMpc {
     /// Builds the fast backend, or says why `spec` does not fit it (then use
     /// [`ClarabelMpc`](crate::ClarabelMpc)): every keep-out power must be ≥ 2 (smooth penalties).
@@ -322,6 +336,14 @@ impl FastMpc {
                 "the fast path does not support this spec: {why}"
             )));
         }
+        let sidesteps = match spec.settings.starts {
+            Starts::One => None,
+            Starts::Sidesteps => Some(Sidesteps::new(&spec).map_err(|why| {
+                MpcError::InvalidSpec(format!(
+                    "starts = sidesteps does not fit this spec: {why} (use starts = one)"
+                ))
+            })?),
+        };
         let model = Model::new(spec)?;
         let (nx, nu, n) = (model.nx, model.nu, model.n);
         let nv = n * nu;
@@ -512,6 +534,7 @@ impl FastMpc {
             con_centre,
             work,
             previous_inputs: None,
+            sidesteps,
             stats: MpcStats::default(),
             max_iterations,
             model,
@@ -988,7 +1011,7 @@ impl FastMpc {
     /// Bad input only, as [`ClarabelMpc::solve`](crate::ClarabelMpc::solve).
     pub fn solve(&mut self, input: &MpcInput<'_>) -> Result<MpcSolution, MpcError> {
         self.model.check_input(input)?;
-        let (nx, n) = (self.model.nx, self.model.n);
+        let n = self.model.n;
         self.stats.solves += 1;
         self.prepare(input);
         // The first strictly feasible start among: the warm start, the same shrunk into the
@@ -1009,46 +1032,46 @@ impl FastMpc {
             None => vec![shrunk_brake, vec![0.0; n * self.model.nu]],
         };
         let mut work = std::mem::take(&mut self.work);
-        let mut start = None;
-        for candidate in candidates {
-            if self.strictly_feasible(&candidate, &mut work) {
-                start = Some(candidate);
-                break;
+        let mut best = self.attempt(input, candidates, None, &mut work);
+        let mut iterations = best.iterations;
+        if let Some(sidesteps) = &self.sidesteps {
+            for side in [1.0, -1.0] {
+                let start =
+                    sidesteps.inputs(&self.model, input.initial_state, input.reference, side);
+                let shrunk = start.iter().map(|v| 0.98 * v).collect();
+                let incumbent = best
+                    .status
+                    .has_plan()
+                    .then_some((best.inputs.as_slice(), sidesteps.merge_distance));
+                let other = self.attempt(input, vec![start, shrunk], incumbent, &mut work);
+                iterations += other.iterations;
+                if other.status.has_plan()
+                    && (!best.status.has_plan() || other.objective < best.objective)
+                {
+                    best = other;
+                }
             }
         }
-        let outcome = match start {
-            Some(u) => {
-                work.u.copy_from_slice(&u);
-                self.interior_point(input.keep_outs, &mut work)
-            }
-            None => Err((SubproblemStatus::PrimalInfeasible, 0)),
-        };
-        let (mut status, iterations) = match outcome {
-            Ok(its) => (MpcStatus::Solved, its),
-            Err((sub, its)) => (MpcStatus::Fallback(SolveFailure::Subproblem(sub)), its),
-        };
-        let mut inputs = work.u.clone();
         self.work = work;
-        let mut states = Vec::with_capacity((n + 1) * nx);
-        if status.has_plan() {
-            self.model.project_inputs(&mut inputs);
-            self.model
-                .simulate(input.initial_state, &inputs, &mut states);
-            let violation = self.model.hard_violation(&inputs, &states);
-            if violation > self.model.spec.settings.feasibility_check_tolerance {
-                status = MpcStatus::Fallback(SolveFailure::HardConstraintViolation { violation });
-            }
-        }
-        if status.has_plan() {
+        let Attempt {
+            status,
+            mut inputs,
+            mut states,
+            objective,
+            max_slack,
+            ..
+        } = best;
+        let (objective, max_slack) = if status.has_plan() {
             self.stats.solved += 1;
+            (objective, max_slack)
         } else {
             inputs = brake;
             self.model
                 .simulate(input.initial_state, &inputs, &mut states);
             self.stats.fallbacks += 1;
-        }
+            self.model.true_objective(input, &inputs, &states)
+        };
         self.stats.solver_iterations += u64::from(iterations);
-        let (objective, max_slack) = self.model.true_objective(input, &inputs, &states);
         self.previous_inputs = status.has_plan().then(|| inputs.clone());
         Ok(MpcSolution {
             status,
@@ -1065,6 +1088,55 @@ impl FastMpc {
         })
     }
 
+    /// One interior-point solve from the first strictly feasible of `candidates`, its plan
+    /// checked against the hard constraints (a status without a plan when none is feasible,
+    /// the iteration fails or the check does).
+    fn attempt(
+        &self,
+        input: &MpcInput<'_>,
+        candidates: Vec<Vec<f64>>,
+        incumbent: Option<(&[f64], f64)>,
+        work: &mut Work,
+    ) -> Attempt {
+        let nx = self.model.nx;
+        let start = candidates
+            .into_iter()
+            .find(|candidate| self.strictly_feasible(candidate, work));
+        let outcome = match start {
+            Some(u) => {
+                work.u.copy_from_slice(&u);
+                self.interior_point(input.keep_outs, incumbent, work)
+            }
+            None => Err((SubproblemStatus::PrimalInfeasible, 0)),
+        };
+        let (mut status, iterations) = match outcome {
+            Ok(its) => (MpcStatus::Solved, its),
+            Err((sub, its)) => (MpcStatus::Fallback(SolveFailure::Subproblem(sub)), its),
+        };
+        let mut inputs = work.u.clone();
+        let mut states = Vec::with_capacity((self.model.n + 1) * nx);
+        let (mut objective, mut max_slack) = (f64::INFINITY, 0.0);
+        if status.has_plan() {
+            self.model.project_inputs(&mut inputs);
+            self.model
+                .simulate(input.initial_state, &inputs, &mut states);
+            let violation = self.model.hard_violation(&inputs, &states);
+            if violation > self.model.spec.settings.feasibility_check_tolerance {
+                status = MpcStatus::Fallback(SolveFailure::HardConstraintViolation { violation });
+            } else {
+                (objective, max_slack) = self.model.true_objective(input, &inputs, &states);
+            }
+        }
+        Attempt {
+            status,
+            inputs,
+            states,
+            objective,
+            max_slack,
+            iterations,
+        }
+    }
+
     /// The feasible primal–dual iteration from the strictly feasible `work.u`: every iterate keeps
     /// `c(U) + backoff < 0`, the line search is on the barrier function
     /// `B(U) = γ J(U) − μ Σ ln(−c(U) − backoff)` (γ scales the cost's gradient to at most 100, as
@@ -1072,13 +1144,14 @@ impl FastMpc {
     fn interior_point(
         &self,
         keep_outs: &[KeepOut],
+        incumbent: Option<(&[f64], f64)>,
         w: &mut Work,
     ) -> Result<u32, (SubproblemStatus, u32)> {
         let d = self.dims();
         if d == PAPER_DIMS {
-            self.interior_point_in(PAPER_DIMS, keep_outs, w)
+            self.interior_point_in(PAPER_DIMS, keep_outs, incumbent, w)
         } else {
-            self.interior_point_in(d, keep_outs, w)
+            self.interior_point_in(d, keep_outs, incumbent, w)
         }
     }
 
@@ -1096,6 +1169,7 @@ impl FastMpc {
         &self,
         d: Dims,
         keep_outs: &[KeepOut],
+        incumbent: Option<(&[f64], f64)>,
         w: &mut Work,
     ) -> Result<u32, (SubproblemStatus, u32)> {
         let (nx, nu, nv) = (d.nx, d.nu, d.nv);
@@ -1295,6 +1369,14 @@ impl FastMpc {
             let step = alpha * max_abs(&w.du);
             std::mem::swap(&mut u, &mut u_try);
             std::mem::swap(&mut x, &mut x_try);
+            // An extra start whose iterate has come within the merge distance of the best plan
+            // so far, input by input, is taken to end there: stop it, returning that plan.
+            if let Some((inc, distance)) = incumbent {
+                if u.iter().zip(inc).all(|(a, b)| (a - b).abs() <= distance) {
+                    u.copy_from_slice(inc);
+                    break Ok(iterations);
+                }
+            }
             // Stagnation at the smallest barrier parameter: converged to what double precision
             // resolves.
             if step <= 1e-13 * max_abs(&u).max(1.0)

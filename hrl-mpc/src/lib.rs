@@ -9,8 +9,12 @@
 //! plan, never a panic or a NaN.
 //!
 //! A second backend, [`FastMpc`], solves small specs (keep-out powers ≥ 2) directly with a
-//! condensed interior-point method, 15–25× faster; [`Mpc`] with [`Backend::Auto`] uses it and
-//! hands whatever it cannot finish to clarabel, so every plan stays as valid as clarabel's.
+//! condensed interior-point method, 40–55× faster on the paper's problems; [`Mpc`] with
+//! [`Backend::Auto`] uses it and hands whatever it cannot finish to clarabel, so every plan stays
+//! as valid as clarabel's.
+//! The problem is non-convex (a plan may pass each keep-out on either side): with
+//! [`Starts::Sidesteps`] in the spec's settings the fast path also starts from two plans that
+//! steer to either side and keeps the best, for about twice the time.
 //!
 //! [`DoubleIntegratorParams`] holds the paper's parameters (N = 5, Q = 100 I, R = 0.1 I,
 //! R0 = 100 I, R_S = I, d_safe = 3.5 m, r_obs = 2.5 m, r_world = 20 m, predator and prey bounds,
@@ -47,6 +51,7 @@ pub mod presets;
 mod problem;
 pub mod problem_file;
 mod spec;
+mod starts;
 
 pub use backend::{Backend, Mpc};
 pub use clarabel_scp::{ClarabelMpc, MpcStats};
@@ -60,5 +65,5 @@ pub use problem::{
 };
 pub use spec::{
     Fallback, HardConstraint, KeepOutClass, LinearDynamics, MpcSpec, Objective, PenaltyEncoding,
-    ScpSettings, SlackPenalty, SolverProfile,
+    ScpSettings, SlackPenalty, SolverProfile, Starts,
 };

@@ -265,6 +265,26 @@ pub enum PenaltyEncoding {
     PowerCone,
 }
 
+/// Where the fast path ([`FastMpc`](crate::FastMpc)) starts its interior-point iteration from.
+///
+/// The problem is non-convex (a plan may pass each keep-out on either side), and a local
+/// method finds the best side only from a start on that side. Clarabel-SCP ignores this
+/// setting: it starts from its own linearisation as before.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Starts {
+    /// One start: the warm start if there is one, else the braking plan (else zero inputs).
+    /// Measured: the best known objective (to 1e-3) on 95–97 % of random cold problems.
+    #[default]
+    One,
+    /// That start and two more, steering the velocity to either side of the direction the
+    /// objective pulls in; the best plan is kept. About three times the time of `One`, the best
+    /// known on 99–99.6 % of random cold problems (docs/mpc.md, "Sidestep starts"). Needs a
+    /// planar velocity with a braking fallback and a speed bound, and a tracking objective on
+    /// the position or a shielding one (the double-integrator presets have all of it).
+    Sidesteps,
+}
+
 /// Settings of the clarabel + sequential convex programming backend.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -287,6 +307,8 @@ pub struct ScpSettings {
     pub solver_profile: SolverProfile,
     /// Cone encoding of the slack penalties.
     pub penalty_encoding: PenaltyEncoding,
+    /// The fast path's starts (clarabel-SCP ignores it).
+    pub starts: Starts,
 }
 
 impl Default for ScpSettings {
@@ -300,6 +322,7 @@ impl Default for ScpSettings {
             feasibility_check_tolerance: 1e-6,
             solver_profile: SolverProfile::Tuned,
             penalty_encoding: PenaltyEncoding::Auto,
+            starts: Starts::One,
         }
     }
 }

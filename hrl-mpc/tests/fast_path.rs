@@ -351,3 +351,86 @@ fn a_cold_start_with_speed_begins_from_the_braking_plan() {
         assert_no_worse_than_clarabel(&f, &c);
     }
 }
+
+/// `Starts::Sidesteps` keeps the best of its starts: never worse than one start, better on some
+/// of the random problems where one start ends in another homotopy class, valid and
+/// deterministic.
+#[test]
+fn sidestep_starts_keep_the_best_plan() {
+    use hrl_mpc::problem_file::{ProblemKind, random_problems};
+    use hrl_mpc::{MpcSpec, ScpSettings, Starts};
+    for (kind, seed) in [(ProblemKind::Tracking, 1), (ProblemKind::Shield, 2)] {
+        let file = random_problems(kind, 80, seed);
+        let mut better = 0;
+        for p in &file.problems {
+            let params = p.params();
+            let spec = match kind {
+                ProblemKind::Tracking => params.tracking_spec(p.others.len(), p.obstacles.len()),
+                ProblemKind::Shield => params.shielding_spec(p.others.len(), p.obstacles.len()),
+            }
+            .unwrap();
+            let wide_spec = MpcSpec {
+                settings: ScpSettings {
+                    starts: Starts::Sidesteps,
+                    ..spec.settings
+                },
+                ..spec.clone()
+            };
+            let (mut one, mut wide) = (
+                FastMpc::new(spec).unwrap(),
+                FastMpc::new(wide_spec).unwrap(),
+            );
+            let reference = p.reference().unwrap();
+            let keep_outs = p.keep_outs();
+            let input = MpcInput {
+                initial_state: &p.x0,
+                reference: &reference,
+                keep_outs: &keep_outs,
+                warm_start: WarmStart::Cold,
+            };
+            let a = one.solve(&input).unwrap();
+            let b = wide.solve(&input).unwrap();
+            assert!(b.status.has_plan(), "{kind:?} seed {seed}: {:?}", b.status);
+            assert_valid(&b, &params);
+            assert!(
+                b.objective <= a.objective * (1.0 + 1e-12),
+                "sidesteps {} worse than one start {}",
+                b.objective,
+                a.objective
+            );
+            if b.objective < a.objective * (1.0 - 1e-3) {
+                better += 1;
+            }
+            wide.reset();
+            let again = wide.solve(&input).unwrap();
+            assert_eq!(again.inputs, b.inputs, "not deterministic");
+            assert!(b.solver_iterations >= a.solver_iterations);
+        }
+        assert!(
+            better >= 1,
+            "{kind:?}: the sidesteps never found a better plan"
+        );
+    }
+}
+
+/// A spec the sidesteps do not fit is refused with the reason, not silently run with one start.
+#[test]
+fn sidestep_starts_need_a_braking_velocity() {
+    use hrl_mpc::{Fallback, MpcSpec, ScpSettings, Starts};
+    let spec = DoubleIntegratorParams::predator()
+        .tracking_spec(1, 3)
+        .unwrap();
+    let spec = MpcSpec {
+        fallback: Fallback::ZeroInput,
+        settings: ScpSettings {
+            starts: Starts::Sidesteps,
+            ..spec.settings
+        },
+        ..spec
+    };
+    let err = FastMpc::new(spec).unwrap_err().to_string();
+    assert!(
+        err.contains("sidesteps") && err.contains("Brake"),
+        "unexpected message: {err}"
+    );
+}
