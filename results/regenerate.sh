@@ -68,10 +68,10 @@ eval_runs results/ablation-roi checkpoint \
   repeat4-layout3 repeat4-layout3-seed1 repeat4-layout3-seed2 repeat4-layout2 \
   repeat2-layout3 radius3-layout3 entropy0-layout3 relative-layout3
 
-# Five ablations at the paper's settings (layout 3, 1.2 or 2.4 M steps), from their exported policies.
+# The ablations at the paper's settings (layout 3, 1.2 or 2.4 M steps), from their exported policies.
 eval_runs results/ablation-roi policy \
   paper-nearest-layout3 paper-repeat4-layout3 paper-relative-layout3 paper-entropy0-layout3 \
-  paper-minibatches16-layout3
+  paper-minibatches16-layout3 paper-updates20k-roi-layout3 paper-updates20k-shield-layout3
 
 # docs/results.md's tables and the numbers quoted in its text, from the files written above.
 python3 results/results_page.py

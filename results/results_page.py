@@ -364,6 +364,8 @@ def roi_ablations_paper():
     rows = [(f"{SCHEME_NAMES[s]} (`results/paper`)", "paper", f"{s}-layout3") for s in SCHEMES]
     rows += [(f"ROI-guided, {ABLATIONS[a]}", "ablation-roi", f"paper-{a}-layout3")
              for a in ("nearest", "repeat4", "relative", "entropy0", "minibatches16")]
+    rows += [(f"{SCHEME_NAMES[s]}, an update every 20,000 env steps (4x the updates)", "ablation-roi",
+              f"paper-updates20k-{s}-layout3") for s in ("roi", "shield")]
     for title, folder, run in rows:
         c = env_curve(folder, run)
         m = load(f"results/{folder}/{run}/eval-1000.json")
