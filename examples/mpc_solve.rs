@@ -51,7 +51,7 @@ struct Args {
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     backend: BackendArg,
     /// The fast path's starts: one (the warm start or braking), or also the two sidesteps
-    /// (about 3x the time, the best known objective more often; docs/mpc.md).
+    /// (about 2x the time, the best known objective more often; docs/mpc.md).
     #[arg(long, value_enum, default_value_t = StartsArg::One)]
     starts: StartsArg,
     /// Interior-point tolerance of each subproblem (tuned profile).

@@ -77,7 +77,7 @@ impl MpcController {
     }
 
     /// The same controller with the fast path's [`Starts`] (for example
-    /// [`Starts::Sidesteps`]: about three times the time, the best plan more often).
+    /// [`Starts::Sidesteps`]: about twice the time, the best plan more often).
     ///
     /// # Errors
     /// As [`FastMpc::new`](crate::FastMpc::new) for a spec the starts do not fit.

@@ -274,12 +274,12 @@ pub enum PenaltyEncoding {
 #[serde(rename_all = "snake_case")]
 pub enum Starts {
     /// One start: the warm start if there is one, else the braking plan (else zero inputs).
-    /// Measured: the best known objective (to 1e-3) on 95–97 % of random cold problems.
+    /// Measured: the best known objective (to 1e-3) on 92.6–97.0 % of random cold problems.
     #[default]
     One,
     /// That start and two more, steering the velocity to either side of the direction the
-    /// objective pulls in; the best plan is kept. About three times the time of `One`, the best
-    /// known on 99–99.6 % of random cold problems (docs/mpc.md, "Sidestep starts"). Needs a
+    /// objective pulls in; the best plan is kept. About twice the time of `One`, the best known
+    /// on 99.2–99.4 % of random cold problems (docs/mpc.md, "Sidestep starts"). Needs a
     /// planar velocity with a braking fallback and a speed bound, and a tracking objective on
     /// the position or a shielding one (the double-integrator presets have all of it).
     Sidesteps,
