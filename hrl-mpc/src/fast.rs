@@ -21,6 +21,11 @@
 //! guarantees: plans are re-simulated exactly and checked against every hard constraint; a solve
 //! that does not converge, or whose plan fails the check, is a [`MpcStatus::Fallback`] (the
 //! [`Mpc`](crate::Mpc) front end then hands it to clarabel).
+//!
+//! With [`Starts::Sidesteps`](crate::Starts::Sidesteps) in the spec's settings a solve runs from
+//! its usual start and from two sidestep starts (`starts.rs`) and keeps the plan of least
+//! objective; an extra start stops as soon as its iterate is within the merge distance of the
+//! best plan so far.
 #![allow(clippy::needless_range_loop)] // step-indexed maths reads better with indices
 
 use nalgebra::DMatrix;
