@@ -356,4 +356,35 @@ mod tests {
             "the plan should press on the wall"
         );
     }
+
+    #[test]
+    fn with_starts_keeps_the_settings_through_a_rebuild() {
+        let params = DoubleIntegratorParams::predator();
+        let mut controller = MpcController::new(MpcKind::Tracking, &params, 0, 1)
+            .unwrap()
+            .with_starts(Starts::Sidesteps)
+            .unwrap();
+        assert_eq!(
+            controller.solver().spec().settings.starts,
+            Starts::Sidesteps
+        );
+        // A scene with other limits rebuilds the solver: the starts stay.
+        let scene = Scene::new(
+            0,
+            AgentState::new(Vec2::new(0.0, 0.0), Vec2::new(0.5, 0.0)),
+            ControlLimits {
+                max_acceleration: 1.0,
+                max_speed: 2.5,
+            },
+            params.dt,
+        );
+        let out = controller.control(&scene, &Command::Target(Vec2::new(10.0, 0.0)));
+        assert!(!out.fell_back);
+        let spec = controller.solver().spec();
+        assert_eq!(spec.settings.starts, Starts::Sidesteps);
+        assert!(
+            spec.hard
+                .contains(&crate::HardConstraint::InputNorm { max: 1.0 })
+        );
+    }
 }
