@@ -341,15 +341,16 @@ impl FastMpc {
                 "the fast path does not support this spec: {why}"
             )));
         }
-        let sidesteps = match spec.settings.starts {
+        let model = Model::new(spec)?;
+        // After the spec's validation: the sidesteps index its matrices by its velocity.
+        let sidesteps = match model.spec.settings.starts {
             Starts::One => None,
-            Starts::Sidesteps => Some(Sidesteps::new(&spec).map_err(|why| {
+            Starts::Sidesteps => Some(Sidesteps::new(&model.spec).map_err(|why| {
                 MpcError::InvalidSpec(format!(
                     "starts = sidesteps does not fit this spec: {why} (use starts = one)"
                 ))
             })?),
         };
-        let model = Model::new(spec)?;
         let (nx, nu, n) = (model.nx, model.nu, model.n);
         let nv = n * nu;
         let a = model.spec.dynamics.state_matrix().clone();
@@ -1050,9 +1051,8 @@ impl FastMpc {
                     .then_some((best.inputs.as_slice(), sidesteps.merge_distance));
                 let other = self.attempt(input, vec![start, shrunk], incumbent, &mut work);
                 iterations += other.iterations;
-                if other.status.has_plan()
-                    && (!best.status.has_plan() || other.objective < best.objective)
-                {
+                // Without a plan an attempt's objective is infinite.
+                if other.objective < best.objective {
                     best = other;
                 }
             }
