@@ -106,6 +106,103 @@ struct Constraint {
     span: (usize, usize),
 }
 
+/// A hard constraint of the common shape, a norm ball on two entries of one stage's state or
+/// input (the paper's speed, arena and input bounds), with every index its hot loops need
+/// precomputed: [`FastMpc::planar`] holds one per constraint when all have this shape, and the
+/// loops over constraints then read them instead of the general spans (the same arithmetic in
+/// the same order, so the same iterates; fewer instructions).
+#[derive(Debug, Clone, Copy)]
+struct PlanarBall {
+    on_state: bool,
+    /// The two entries in the flat stage arrays: `x` (`(N + 1) × n_x`) for a state constraint,
+    /// `u` (`N × n_u`) for an input constraint.
+    at: [usize; 2],
+    /// Entries `(0, 0)`, `(0, 1)`, `(1, 0)`, `(1, 1)` of its block in the flat per-stage
+    /// matrices (`Work::stage_m` or `Work::input_m`).
+    block_at: [usize; 4],
+    centre: [f64; 2],
+    radius: f64,
+    inv_radius: f64,
+}
+
+/// The sparsity of the planar double integrator (`x = (p, v)`): `A = [[I, T], [0, I]]` and
+/// `B = [[P], [Q]]` with `T`, `P`, `Q` diagonal, so that every `A^d B = [[P_d], [Q]]` is
+/// diagonal in its blocks too. With it the Newton matrix's stage recursion multiplies by the
+/// non-zero entries alone: each sum is the dense one's without its exactly-zero terms (and a
+/// product with an exact one is the factor itself), so the result is the same to the bit.
+#[derive(Debug, Clone)]
+struct DoubleIntegrator {
+    /// `T`'s diagonal (`A[0][2]`, `A[1][3]`).
+    t: [f64; 2],
+    /// `B`'s non-zero entries: `B[0][0]`, `B[1][1]` (`P`) and `B[2][0]`, `B[3][1]` (`Q`).
+    b: [f64; 4],
+    /// The same four entries of `A^d B`, `d = 0..N−1`.
+    powers_b: Vec<[f64; 4]>,
+}
+
+impl DoubleIntegrator {
+    /// `Some` when `a` (row-major 4 × 4), `b` (4 × 2) and `powers_b` (`A^d B`, each 4 × 2) have
+    /// exactly this sparsity, with ones on `A`'s diagonal.
+    fn detect(a: &[f64], b: &[f64], powers_b: &[f64]) -> Option<Self> {
+        let a_pattern = |r: usize, c: usize| r == c || (r < 2 && c == r + 2);
+        let b_pattern = |r: usize, c: usize| r % 2 == c;
+        let ok = a.len() == 16
+            && b.len() == 8
+            && (0..16).all(|i| {
+                let (r, c) = (i / 4, i % 4);
+                if r == c {
+                    a[i] == 1.0
+                } else {
+                    a_pattern(r, c) || a[i] == 0.0
+                }
+            })
+            && powers_b
+                .chunks_exact(8)
+                .chain(std::iter::once(b))
+                .all(|m| (0..8).all(|i| b_pattern(i / 2, i % 2) || m[i] == 0.0));
+        let entries = |m: &[f64]| [m[0], m[3], m[4], m[7]];
+        ok.then(|| Self {
+            t: [a[2], a[7]],
+            b: entries(b),
+            powers_b: powers_b.chunks_exact(8).map(entries).collect(),
+        })
+    }
+
+    /// [`simulate_into`] on the non-zero entries (the same result).
+    #[inline(always)]
+    fn simulate(&self, u: &[f64], x: &mut [f64]) {
+        let ([t0, t1], [b00, b11, b20, b31]) = (self.t, self.b);
+        for (k, uk) in u.chunks_exact(2).enumerate() {
+            let (done, next) = x.split_at_mut((k + 1) * 4);
+            let xk = &done[k * 4..];
+            next[0] = (xk[0] + t0 * xk[2]) + b00 * uk[0];
+            next[1] = (xk[1] + t1 * xk[3]) + b11 * uk[1];
+            next[2] = xk[2] + b20 * uk[0];
+            next[3] = xk[3] + b31 * uk[1];
+        }
+    }
+
+    /// [`FastMpc::map_stages_fixed`] on the non-zero entries (the same result): the adjoint
+    /// `λ_k = g_k + Aᵀ λ_{k+1}`, `out_{k−1} += Bᵀ λ_k`.
+    #[inline(always)]
+    fn map_stages(&self, n: usize, g: &[f64], out: &mut [f64]) {
+        let ([t0, t1], [b00, b11, b20, b31]) = (self.t, self.b);
+        let mut adjoint = [0.0_f64; 4];
+        for k in (1..=n).rev() {
+            let gk = &g[k * 4..(k + 1) * 4];
+            adjoint = [
+                gk[0] + adjoint[0],
+                gk[1] + adjoint[1],
+                gk[2] + (t0 * adjoint[0] + adjoint[2]),
+                gk[3] + (t1 * adjoint[1] + adjoint[3]),
+            ];
+            let o = &mut out[(k - 1) * 2..k * 2];
+            o[0] += b00 * adjoint[0] + b20 * adjoint[2];
+            o[1] += b11 * adjoint[1] + b31 * adjoint[3];
+        }
+    }
+}
+
 /// The problem's sizes. The paper's `(4, 2, 5)` is passed as a constant into an inlined copy of
 /// the iteration, so that its small loops have known trip counts (unrolled, no bounds checks).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -203,6 +300,10 @@ pub struct FastMpc {
     constraints: Vec<Constraint>,
     con_idx: Vec<usize>,
     con_centre: Vec<f64>,
+    /// `constraints` as [`PlanarBall`]s, when every one is a ball on two entries.
+    planar: Option<Vec<PlanarBall>>,
+    /// The dynamics' sparsity, when they are the planar double integrator.
+    double_integrator: Option<DoubleIntegrator>,
     work: Work,
     previous_inputs: Option<Vec<f64>>,
     /// The extra starts of [`Starts::Sidesteps`], `None` for [`Starts::One`].
@@ -475,6 +576,30 @@ impl FastMpc {
                 }
             }
         }
+        let planar = constraints
+            .iter()
+            .map(|con| match con.kind {
+                Kind::Ball { radius, inv_radius } if con.span.1 - con.span.0 == 2 => {
+                    let (lo, dim) = (con.span.0, if con.on_state { nx } else { nu });
+                    let idx = [con_idx[lo], con_idx[lo + 1]];
+                    let block = con.stage * dim * dim;
+                    Some(PlanarBall {
+                        on_state: con.on_state,
+                        at: idx.map(|i| con.stage * dim + i),
+                        block_at: [
+                            block + idx[0] * dim + idx[0],
+                            block + idx[0] * dim + idx[1],
+                            block + idx[1] * dim + idx[0],
+                            block + idx[1] * dim + idx[1],
+                        ],
+                        centre: [con_centre[lo], con_centre[lo + 1]],
+                        radius,
+                        inv_radius,
+                    })
+                }
+                _ => None,
+            })
+            .collect::<Option<Vec<_>>>();
         let m = constraints.len();
         let hard_backoff = model.spec.settings.hard_backoff;
         let sens_flat = sens.iter().flat_map(to_flat).collect();
@@ -523,14 +648,21 @@ impl FastMpc {
             multipliers: vec![0.0; m],
         };
         let max_iterations = model.spec.settings.solver_max_iterations.max(50);
-        Ok(Self {
-            nv,
-            a: to_flat(&a),
-            powers_b: powers[..n]
+        let (a, b, powers_b) = (
+            to_flat(&a),
+            to_flat(&b),
+            powers[..n]
                 .iter()
                 .flat_map(|p| to_flat(&(p * &b)))
-                .collect(),
-            b: to_flat(&b),
+                .collect::<Vec<_>>(),
+        );
+        let double_integrator = DoubleIntegrator::detect(&a, &b, &powers_b);
+        Ok(Self {
+            nv,
+            a,
+            powers_b,
+            b,
+            double_integrator,
             grad0_state: to_flat(&grad0_state),
             grad0_reference: to_flat(&grad0_reference),
             sens_flat,
@@ -538,6 +670,7 @@ impl FastMpc {
             constraints,
             con_idx,
             con_centre,
+            planar,
             work,
             previous_inputs: None,
             sidesteps,
@@ -591,14 +724,26 @@ impl FastMpc {
     /// `x` from `w.x0` and `u`.
     #[inline(always)]
     fn simulate(&self, d: Dims, u: &[f64], x: &mut [f64], x0: &[f64]) {
-        let (nx, nu) = (d.nx, d.nu);
-        x[..nx].copy_from_slice(x0);
-        simulate_into(&self.a, &self.b, nx, nu, u, x);
+        x[..d.nx].copy_from_slice(x0);
+        self.simulate_from(d, u, x);
+    }
+
+    /// `x_{k+1} = A x_k + B u_k` for `k = 0..N−1`, `x` flat with `x_0` already set.
+    #[inline(always)]
+    fn simulate_from(&self, d: Dims, u: &[f64], x: &mut [f64]) {
+        if let (PAPER_DIMS, Some(di)) = (d, &self.double_integrator) {
+            di.simulate(u, x);
+        } else {
+            simulate_into(&self.a, &self.b, d.nx, d.nu, u, x);
+        }
     }
 
     /// `out[..k·n_u] += S_kᵀ g` for every stage `k` (`g` flat `(N + 1) × n_x`).
     #[inline(always)]
     fn map_stages(&self, d: Dims, g: &[f64], out: &mut [f64]) {
+        if let (PAPER_DIMS, Some(di)) = (d, &self.double_integrator) {
+            return di.map_stages(d.n, g, out);
+        }
         if d == PAPER_DIMS {
             return self.map_stages_fixed::<4, 2>(d.n, g, out);
         }
@@ -641,6 +786,16 @@ impl FastMpc {
         }
     }
 
+    /// The constraints the general loops handle: none when [`Self::planar`] holds them all.
+    #[inline(always)]
+    fn general_constraints(&self) -> &[Constraint] {
+        if self.planar.is_some() {
+            &[]
+        } else {
+            &self.constraints
+        }
+    }
+
     /// The local variable of constraint `con`: `x_k` or `u_k`.
     #[inline(always)]
     fn local<'a>(&self, d: Dims, con: &Constraint, x: &'a [f64], u: &'a [f64]) -> &'a [f64] {
@@ -663,6 +818,20 @@ impl FastMpc {
         s: &mut [f64],
         mut grad: Option<&mut [f64]>,
     ) {
+        if let Some(balls) = &self.planar {
+            for (i, ball) in balls.iter().enumerate() {
+                let v = if ball.on_state { x } else { u };
+                let d0 = v[ball.at[0]] - ball.centre[0];
+                let d1 = v[ball.at[1]] - ball.centre[1];
+                if let Some(g) = grad.as_deref_mut() {
+                    g[2 * i] = d0 * ball.inv_radius;
+                    g[2 * i + 1] = d1 * ball.inv_radius;
+                }
+                let c = (d0 * d0 + d1 * d1 - ball.radius * ball.radius) * (0.5 * ball.inv_radius);
+                s[i] = -(c + backoff[i]);
+            }
+            return;
+        }
         for (i, con) in self.constraints.iter().enumerate() {
             let v = self.local(d, con, x, u);
             let (lo, hi) = con.span;
@@ -805,7 +974,19 @@ impl FastMpc {
         w.stage_y_barrier.fill(0.0);
         w.input_y.fill(0.0);
         w.grad_b.fill(0.0);
-        for (i, con) in self.constraints.iter().enumerate() {
+        for (i, ball) in self.planar.iter().flatten().enumerate() {
+            let (y, y_barrier) = (w.lambda[i], w.inv_s[i]);
+            let (target, target_barrier) = if ball.on_state {
+                (&mut w.stage_y, &mut w.stage_y_barrier)
+            } else {
+                (&mut w.input_y, &mut w.grad_b)
+            };
+            for (at, g) in ball.at.into_iter().zip(&w.con_grad[2 * i..2 * i + 2]) {
+                target[at] += y * g;
+                target_barrier[at] += y_barrier * g;
+            }
+        }
+        for (i, con) in self.general_constraints().iter().enumerate() {
             let (y, y_barrier) = (w.lambda[i], w.inv_s[i]);
             let (lo, hi) = con.span;
             let (base, target, target_barrier) = if con.on_state {
@@ -846,7 +1027,23 @@ impl FastMpc {
             *m = if convex { gamma * h } else { gamma * (h + hn) };
         }
         w.input_m.fill(0.0);
-        for (i, con) in self.constraints.iter().enumerate() {
+        for (i, ball) in self.planar.iter().flatten().enumerate() {
+            let block = if ball.on_state {
+                &mut w.stage_m
+            } else {
+                &mut w.input_m
+            };
+            let (ratio, curvature) = (w.lambda[i] * w.inv_s[i], w.lambda[i] * ball.inv_radius);
+            let (g0, g1) = (w.con_grad[2 * i], w.con_grad[2 * i + 1]);
+            let [a00, a01, a10, a11] = ball.block_at;
+            block[a00] += ratio * g0 * g0;
+            block[a01] += ratio * g0 * g1;
+            block[a00] += curvature;
+            block[a10] += ratio * g1 * g0;
+            block[a11] += ratio * g1 * g1;
+            block[a11] += curvature;
+        }
+        for (i, con) in self.general_constraints().iter().enumerate() {
             let (lo, hi) = con.span;
             let (dim, block) = if con.on_state {
                 (nx, &mut w.stage_m[con.stage * nn..(con.stage + 1) * nn])
@@ -867,7 +1064,9 @@ impl FastMpc {
                 }
             }
         }
-        if d == PAPER_DIMS {
+        if let (PAPER_DIMS, Some(di)) = (d, &self.double_integrator) {
+            self.stage_products_double_integrator(di, d.n, gamma, w);
+        } else if d == PAPER_DIMS {
             self.stage_products_fixed::<4, 2>(d.n, gamma, w);
         } else {
             self.stage_products(d, gamma, w);
@@ -942,6 +1141,61 @@ impl FastMpc {
                     for (c, out) in row.iter_mut().enumerate() {
                         *out += (0..NX).map(|q| y[q][r] * p[q * NU + c]).sum::<f64>();
                     }
+                }
+            }
+        }
+    }
+
+    /// [`Self::stage_products_fixed`] for the planar double integrator: the same recursion on
+    /// the non-zero entries of `A`, `B` and `A^d B` ([`DoubleIntegrator`]; the same result).
+    #[inline(always)]
+    fn stage_products_double_integrator(
+        &self,
+        di: &DoubleIntegrator,
+        n: usize,
+        gamma: f64,
+        w: &mut Work,
+    ) {
+        let nv = n * 2;
+        for (f, h) in w.factor.iter_mut().zip(&self.hess_quad) {
+            *f = gamma * h;
+        }
+        let [t0, t1] = di.t;
+        let [b00, b11, b20, b31] = di.b;
+        let mut v = [[0.0_f64; 4]; 4];
+        for j in (0..n).rev() {
+            let mut next = [[0.0_f64; 4]; 4];
+            if j + 1 < n {
+                // V A: columns 0 and 1 are V's; column 2 is V·(t0 e0 + e2), column 3 likewise.
+                let mut va = [[0.0_f64; 4]; 4];
+                for (out, row) in va.iter_mut().zip(&v) {
+                    *out = [row[0], row[1], row[0] * t0 + row[2], row[1] * t1 + row[3]];
+                }
+                // Aᵀ (V A): rows 0 and 1 are VA's; row 2 is t0 VA_0 + VA_2, row 3 likewise.
+                for c in 0..4 {
+                    next[0][c] = va[0][c];
+                    next[1][c] = va[1][c];
+                    next[2][c] = t0 * va[0][c] + va[2][c];
+                    next[3][c] = t1 * va[1][c] + va[3][c];
+                }
+            }
+            let m = &w.stage_m[(j + 1) * 16..(j + 2) * 16];
+            for (r, row) in next.iter_mut().enumerate() {
+                for (c, out) in row.iter_mut().enumerate() {
+                    *out += m[r * 4 + c];
+                }
+            }
+            v = next;
+            // y = V_jᵀ B (4 × 2).
+            let y: [[f64; 2]; 4] = std::array::from_fn(|r| {
+                [v[0][r] * b00 + v[2][r] * b20, v[1][r] * b11 + v[3][r] * b31]
+            });
+            for i in 0..=j {
+                let [p00, p11, p20, p31] = di.powers_b[j - i];
+                for r in 0..2 {
+                    let at = (j * 2 + r) * nv + i * 2;
+                    w.factor[at] += y[0][r] * p00 + y[2][r] * p20;
+                    w.factor[at + 1] += y[1][r] * p11 + y[3][r] * p31;
                 }
             }
         }
@@ -1177,7 +1431,7 @@ impl FastMpc {
         incumbent: Option<(&[f64], f64)>,
         w: &mut Work,
     ) -> Result<u32, (SubproblemStatus, u32)> {
-        let (nx, nu, nv) = (d.nx, d.nu, d.nv);
+        let (nx, nv) = (d.nx, d.nv);
         let m = self.constraints.len();
         // Scaled dual residual (the cost gradient is scaled to at most 100, so this is 1e-8
         // relative) and complementarity.
@@ -1310,19 +1564,33 @@ impl FastMpc {
             let quad_at = |alpha: f64| quad + alpha * quad_slope + 0.5 * alpha * alpha * quad_curv;
             // The direction's states, and the dual direction Δλ = diag(λ/s) J Δu + μ/s − λ.
             w.dx[..nx].fill(0.0);
-            simulate_into(&self.a, &self.b, nx, nu, &w.du, &mut w.dx);
+            self.simulate_from(d, &w.du, &mut w.dx);
             // Near the solution (small μ) the first trial is the largest step that keeps every
             // linearised slack at least `1 − FINAL_FRACTION_TO_BOUNDARY` of its value: the μ
             // update there asks active slacks to shrink by up to ~1000×, which halving from
             // α = 1 reaches one halving per iteration.
             let mut alpha_max = 1.0_f64;
-            for (i, con) in self.constraints.iter().enumerate() {
-                let dv = self.local(d, con, &w.dx, &w.du);
-                let (lo, hi) = con.span;
-                let mut jd = 0.0;
-                for j in lo..hi {
-                    jd += w.con_grad[j] * dv[self.con_idx[j]];
-                }
+            for i in 0..m {
+                // The constraint's slope along the direction, `∇c_i · Δ`.
+                let jd = match &self.planar {
+                    Some(balls) => {
+                        let ball = &balls[i];
+                        let dv = if ball.on_state { &w.dx } else { &w.du };
+                        let mut jd = 0.0;
+                        jd += w.con_grad[2 * i] * dv[ball.at[0]];
+                        jd += w.con_grad[2 * i + 1] * dv[ball.at[1]];
+                        jd
+                    }
+                    None => {
+                        let con = &self.constraints[i];
+                        let dv = self.local(d, con, &w.dx, &w.du);
+                        let mut jd = 0.0;
+                        for j in con.span.0..con.span.1 {
+                            jd += w.con_grad[j] * dv[self.con_idx[j]];
+                        }
+                        jd
+                    }
+                };
                 w.dlambda[i] = (w.lambda[i] * jd + mu) * w.inv_s[i] - w.lambda[i];
                 if jd > 0.0 {
                     alpha_max = alpha_max.min(FINAL_FRACTION_TO_BOUNDARY * w.s[i] / jd);
@@ -1477,6 +1745,96 @@ mod tests {
                 "map[{a}]: {x} vs {y}"
             );
         }
+    }
+
+    /// The planar-ball loops against the general ones: the same iterates to the bit, on
+    /// tracking and shielding problems, cold and warm.
+    #[test]
+    fn planar_ball_loops_match_the_general_ones() {
+        use crate::problem_file::{ProblemKind, random_problems};
+        let params = DoubleIntegratorParams::predator();
+        for kind in [ProblemKind::Tracking, ProblemKind::Shield] {
+            let spec = match kind {
+                ProblemKind::Tracking => params.tracking_spec(1, 3),
+                ProblemKind::Shield => params.shielding_spec(1, 3),
+            }
+            .unwrap();
+            let mut planar = FastMpc::new(spec).unwrap();
+            assert!(
+                planar.planar.as_ref().is_some_and(|b| b.len() == 15),
+                "the paper's 15 hard constraints are planar balls"
+            );
+            let mut general = planar.clone();
+            general.planar = None;
+            for problem in random_problems(kind, 40, 11).problems {
+                let reference = problem.reference().unwrap();
+                let keep_outs = problem.keep_outs();
+                for warm_start in [WarmStart::Cold, WarmStart::ShiftPrevious] {
+                    let input = MpcInput {
+                        initial_state: &problem.x0,
+                        reference: &reference,
+                        keep_outs: &keep_outs,
+                        warm_start,
+                    };
+                    let (a, b) = (
+                        planar.solve(&input).unwrap(),
+                        general.solve(&input).unwrap(),
+                    );
+                    assert_eq!(a.inputs, b.inputs, "{kind:?}, {warm_start:?}");
+                    assert_eq!(a.solver_iterations, b.solver_iterations);
+                    assert_eq!(a.status, b.status);
+                }
+            }
+        }
+    }
+
+    /// The double integrator's sparse kernels against the dense fixed-size ones, to the bit.
+    #[test]
+    fn double_integrator_kernels_match_the_dense_ones() {
+        use rand::{Rng, SeedableRng};
+        let spec = DoubleIntegratorParams::predator()
+            .shielding_spec(1, 3)
+            .unwrap();
+        let mut fast = FastMpc::new(spec).unwrap();
+        let d = fast.dims();
+        let di = fast
+            .double_integrator
+            .clone()
+            .expect("the presets are double integrators");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut w = std::mem::take(&mut fast.work);
+        for _ in 0..20 {
+            for v in w.stage_m.iter_mut() {
+                *v = rng.random_range(-2.0..2.0);
+            }
+            fast.stage_products_fixed::<4, 2>(d.n, 0.7, &mut w);
+            let dense = w.factor.clone();
+            fast.stage_products_double_integrator(&di, d.n, 0.7, &mut w);
+            for a in 0..d.nv {
+                for b in 0..=a {
+                    assert_eq!(dense[a * d.nv + b], w.factor[a * d.nv + b], "K[{a}][{b}]");
+                }
+            }
+            let g: Vec<f64> = (0..(d.n + 1) * d.nx)
+                .map(|_| rng.random_range(-2.0..2.0))
+                .collect();
+            let (mut dense_map, mut sparse_map) = (vec![0.5; d.nv], vec![0.5; d.nv]);
+            fast.map_stages_fixed::<4, 2>(d.n, &g, &mut dense_map);
+            di.map_stages(d.n, &g, &mut sparse_map);
+            assert_eq!(dense_map, sparse_map);
+            let u: Vec<f64> = (0..d.nv).map(|_| rng.random_range(-2.0..2.0)).collect();
+            let (mut dense_x, mut sparse_x) = (g.clone(), g.clone());
+            simulate_into(&fast.a, &fast.b, d.nx, d.nu, &u, &mut dense_x);
+            di.simulate(&u, &mut sparse_x);
+            assert_eq!(dense_x, sparse_x);
+        }
+        // Dynamics of another sparsity (a damped velocity) keep the dense kernels.
+        let mut a = fast.a.clone();
+        a[10] = 0.9;
+        assert!(DoubleIntegrator::detect(&a, &fast.b, &fast.powers_b).is_none());
+        let mut b = fast.b.clone();
+        b[1] = 0.1;
+        assert!(DoubleIntegrator::detect(&fast.a, &b, &fast.powers_b).is_none());
     }
 
     #[test]
