@@ -165,6 +165,10 @@ pub struct SchemeSettings {
     pub mpc: DoubleIntegratorParams,
     /// Which MPC backend.
     pub backend: hrl_mpc::Backend,
+    /// The fast path's starts per MPC solve: `"one"` (the default; every committed run used it)
+    /// or `"sidesteps"` (two more starts, the best known plan more often at about twice the
+    /// solve time; [`hrl_mpc::Starts`]).
+    pub starts: hrl_mpc::Starts,
     /// Whether each predator's MPC sees the other predators' plans from the previous step
     /// (shifted; [`Hierarchical::with_shared_plans`]) instead of their current positions held
     /// still over the horizon. Off by default (the committed paper-preset runs were trained
@@ -222,6 +226,7 @@ impl Default for SchemeSettings {
             roi: Box::new(RandomRadiusDisk::paper()),
             mpc: DoubleIntegratorParams::predator(),
             backend: hrl_mpc::Backend::Auto,
+            starts: hrl_mpc::Starts::One,
             share_plans: false,
             action_repeat: NonZeroUsize::MIN,
             roi_index: RoiIndex::Policy,
@@ -279,8 +284,14 @@ impl SchemeEnv {
         let (share_plans, repeat) = (settings.share_plans, settings.action_repeat);
         let roi_index = settings.roi_index;
         let (n_nb, n_obs) = (c.n_predators - 1, c.obstacle_count());
-        let make_mpc =
-            |kind| MpcController::with_backend(kind, &params, n_nb, n_obs, settings.backend);
+        let make_mpc = |kind| {
+            let controller =
+                MpcController::with_backend(kind, &params, n_nb, n_obs, settings.backend)?;
+            match settings.starts {
+                hrl_mpc::Starts::One => Ok(controller),
+                starts => controller.with_starts(starts),
+            }
+        };
         // Build (and so validate) the controllers before composing.
         let mut controllers = Vec::with_capacity(c.n_predators);
         Ok(match scheme {
@@ -517,6 +528,28 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("rois"), "{err}");
+    }
+
+    #[test]
+    fn scheme_settings_choose_the_mpc_starts() {
+        let starts_of = |env: &SchemeEnv| match env {
+            SchemeEnv::Roi(e, _) => e.controllers()[0].solver().spec().settings.starts,
+            SchemeEnv::Shielding(e) => e.controllers()[0].solver().spec().settings.starts,
+            SchemeEnv::EndToEnd(_) => unreachable!("end-to-end has no MPC"),
+        };
+        let config = PredatorPreyConfig::layout(super::super::Layout::One);
+        for scheme in [Scheme::Roi, Scheme::Shielding] {
+            let default =
+                SchemeEnv::new(scheme, config.clone(), SchemeSettings::default()).unwrap();
+            assert_eq!(starts_of(&default), hrl_mpc::Starts::One);
+            let settings: SchemeSettings = toml::from_str("starts = \"sidesteps\"\n").unwrap();
+            let env = SchemeEnv::new(scheme, config.clone(), settings).unwrap();
+            assert_eq!(starts_of(&env), hrl_mpc::Starts::Sidesteps, "{scheme:?}");
+        }
+        let err = toml::from_str::<SchemeSettings>("starts = \"three\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("sidesteps"), "{err}");
     }
 
     #[test]
