@@ -15,7 +15,10 @@
 //! (so a line-search trial is `x + α Δx`, no products with `S_k`), gradients as `Σ S_kᵀ g_k` and
 //! the Newton matrix as `Σ S_kᵀ M_k S_k` with one `n_x × n_x` matrix `M_k` per stage that sums
 //! every keep-out and state-constraint term of that stage. Everything after construction works
-//! in preallocated buffers.
+//! in preallocated buffers. Two shapes of the paper's problem get their own loops, chosen at
+//! construction and computing the same operations in the same order on fewer entries (so the
+//! same iterates): hard constraints that are all balls on two entries ([`PlanarBall`]), and the
+//! planar double integrator's sparsity in `A` and `B` ([`DoubleIntegrator`]).
 //!
 //! It returns the same [`MpcSolution`] as [`ClarabelMpc`](crate::ClarabelMpc) and keeps the same
 //! guarantees: plans are re-simulated exactly and checked against every hard constraint; a solve

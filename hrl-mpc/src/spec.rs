@@ -279,7 +279,8 @@ pub enum Starts {
     One,
     /// That start and two more, steering the velocity to either side of the direction the
     /// objective pulls in; the best plan is kept. About twice the time of `One`, the best known
-    /// on 99.2–99.4 % of random cold problems (docs/mpc.md, "Sidestep starts"). Needs a
+    /// on 99.0–99.4 % of random cold problems (six sets of 500; docs/mpc.md, "Sidestep
+    /// starts"). Needs a
     /// planar velocity with a braking fallback and a speed bound, and a tracking objective on
     /// the position or a shielding one (the double-integrator presets have all of it).
     Sidesteps,
