@@ -206,6 +206,15 @@ impl DoubleIntegrator {
     }
 }
 
+/// One keep-out class's penalty `weight · (ξ / scale)^power` on `ξ = margin² − f`.
+#[derive(Debug, Clone, Copy)]
+struct Penalty {
+    weight: f64,
+    scale: f64,
+    power: f64,
+    margin2: f64,
+}
+
 /// The problem's sizes. The paper's `(4, 2, 5)` is passed as a constant into an inlined copy of
 /// the iteration, so that its small loops have known trip counts (unrolled, no bounds checks).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -894,8 +903,6 @@ impl FastMpc {
         derivatives: bool,
         quad: f64,
     ) -> f64 {
-        let nx = d.nx;
-        let [px, py] = self.model.spec.position;
         let mut cost = quad;
         if derivatives {
             w.grad.copy_from_slice(&w.quad_grad);
@@ -905,65 +912,102 @@ impl FastMpc {
         }
         for ko in keep_outs {
             let class = &self.model.spec.keep_outs[ko.class];
-            let (weight, eps, q) = (
-                class.penalty.weight,
-                class.penalty.scale,
-                class.penalty.power,
-            );
-            let m2 = class.margin * class.margin;
-            for k in 1..=d.n {
-                let p = [x[k * nx + px], x[k * nx + py]];
-                let (f, gp) = match &ko.geometry {
-                    // The common case inline (the same formula as `value_and_gradient`).
-                    KeepOutGeometry::Point(o) => {
+            let penalty = Penalty {
+                weight: class.penalty.weight,
+                scale: class.penalty.scale,
+                power: class.penalty.power,
+                margin2: class.margin * class.margin,
+            };
+            // One loop over the stages per kind of geometry (the point case inline: the same
+            // formula as `value_and_gradient`).
+            cost = match &ko.geometry {
+                KeepOutGeometry::Point(o) => {
+                    let o = *o;
+                    let point = |_: usize, p: [f64; 2]| {
                         let e = [p[0] - o[0], p[1] - o[1]];
                         (e[0] * e[0] + e[1] * e[1], [2.0 * e[0], 2.0 * e[1]])
-                    }
-                    g => g.value_and_gradient(k, p),
-                };
-                let xi = m2 - f;
-                if xi <= 0.0 {
-                    continue;
+                    };
+                    self.penalty_terms(d, x, w, derivatives, cost, penalty, false, point)
                 }
-                let t = xi / eps;
-                let tq2 = pow_small(t, q - 2.0);
-                cost += weight * tq2 * t * t;
-                if !derivatives {
-                    continue;
+                g @ KeepOutGeometry::Shape { .. } => {
+                    let shape = |k, p| g.value_and_gradient(k, p);
+                    self.penalty_terms(d, x, w, derivatives, cost, penalty, true, shape)
                 }
-                let d1 = weight * q * tq2 * t / eps; // dφ/dξ
-                let d2 = weight * q * (q - 1.0) * tq2 / (eps * eps); // d²φ/dξ²
-                // ∇_x φ = −dφ/dξ ∇f; ∇²_x φ = d²φ/dξ² ∇f ∇fᵀ − dφ/dξ ∇²f, with ∇²_p f = 2 I
-                // for points (exact), 2 n nᵀ for shapes.
-                let g = &mut w.stage_grad[k * nx..(k + 1) * nx];
-                g[px] -= d1 * gp[0];
-                g[py] -= d1 * gp[1];
-                let h = &mut w.stage_hess[k * nx * nx..(k + 1) * nx * nx];
-                h[px * nx + px] += d2 * gp[0] * gp[0];
-                h[px * nx + py] += d2 * gp[0] * gp[1];
-                h[py * nx + px] += d2 * gp[1] * gp[0];
-                h[py * nx + py] += d2 * gp[1] * gp[1];
-                let hn = &mut w.stage_hess_neg[k * nx * nx..(k + 1) * nx * nx];
-                match &ko.geometry {
-                    KeepOutGeometry::Shape { .. } => {
-                        let norm2 = (gp[0] * gp[0] + gp[1] * gp[1]).max(1e-24);
-                        let c = -2.0 * d1 / norm2;
-                        hn[px * nx + px] += c * gp[0] * gp[0];
-                        hn[px * nx + py] += c * gp[0] * gp[1];
-                        hn[py * nx + px] += c * gp[1] * gp[0];
-                        hn[py * nx + py] += c * gp[1] * gp[1];
-                    }
-                    _ => {
-                        hn[px * nx + px] -= 2.0 * d1;
-                        hn[py * nx + py] -= 2.0 * d1;
-                    }
+                g => {
+                    let other = |k, p| g.value_and_gradient(k, p);
+                    self.penalty_terms(d, x, w, derivatives, cost, penalty, false, other)
                 }
-            }
+            };
         }
         if derivatives {
             let g = std::mem::take(&mut w.stage_grad);
             self.map_stages(d, &g, &mut w.grad);
             w.stage_grad = g;
+        }
+        cost
+    }
+
+    /// `cost` plus one keep-out's penalties on `k = 1..N` (`geometry(k, p)` is its `f` and
+    /// `∇f`; `shape`: `∇²f = 2 n nᵀ` instead of `2 I`), and with `derivatives` their gradient
+    /// and Hessians into the per-stage buffers (see [`Self::cost`]).
+    #[allow(clippy::too_many_arguments)] // the inlined body of `cost`'s loop
+    #[inline(always)]
+    fn penalty_terms(
+        &self,
+        d: Dims,
+        x: &[f64],
+        w: &mut Work,
+        derivatives: bool,
+        mut cost: f64,
+        penalty: Penalty,
+        shape: bool,
+        geometry: impl Fn(usize, [f64; 2]) -> (f64, [f64; 2]),
+    ) -> f64 {
+        let nx = d.nx;
+        let [px, py] = self.model.spec.position;
+        let Penalty {
+            weight,
+            scale: eps,
+            power: q,
+            margin2: m2,
+        } = penalty;
+        for k in 1..=d.n {
+            let p = [x[k * nx + px], x[k * nx + py]];
+            let (f, gp) = geometry(k, p);
+            let xi = m2 - f;
+            if xi <= 0.0 {
+                continue;
+            }
+            let t = xi / eps;
+            let tq2 = pow_small(t, q - 2.0);
+            cost += weight * tq2 * t * t;
+            if !derivatives {
+                continue;
+            }
+            let d1 = weight * q * tq2 * t / eps; // dφ/dξ
+            let d2 = weight * q * (q - 1.0) * tq2 / (eps * eps); // d²φ/dξ²
+            // ∇_x φ = −dφ/dξ ∇f; ∇²_x φ = d²φ/dξ² ∇f ∇fᵀ − dφ/dξ ∇²f, with ∇²_p f = 2 I for
+            // points (exact), 2 n nᵀ for shapes.
+            let g = &mut w.stage_grad[k * nx..(k + 1) * nx];
+            g[px] -= d1 * gp[0];
+            g[py] -= d1 * gp[1];
+            let h = &mut w.stage_hess[k * nx * nx..(k + 1) * nx * nx];
+            h[px * nx + px] += d2 * gp[0] * gp[0];
+            h[px * nx + py] += d2 * gp[0] * gp[1];
+            h[py * nx + px] += d2 * gp[1] * gp[0];
+            h[py * nx + py] += d2 * gp[1] * gp[1];
+            let hn = &mut w.stage_hess_neg[k * nx * nx..(k + 1) * nx * nx];
+            if shape {
+                let norm2 = (gp[0] * gp[0] + gp[1] * gp[1]).max(1e-24);
+                let c = -2.0 * d1 / norm2;
+                hn[px * nx + px] += c * gp[0] * gp[0];
+                hn[px * nx + py] += c * gp[0] * gp[1];
+                hn[py * nx + px] += c * gp[1] * gp[0];
+                hn[py * nx + py] += c * gp[1] * gp[1];
+            } else {
+                hn[px * nx + px] -= 2.0 * d1;
+                hn[py * nx + py] -= 2.0 * d1;
+            }
         }
         cost
     }
@@ -1022,12 +1066,16 @@ impl FastMpc {
     fn newton_matrix(&self, d: Dims, gamma: f64, convex: bool, w: &mut Work) {
         let (nx, nu, n, nv) = (d.nx, d.nu, d.n, d.nv);
         let nn = nx * nx;
-        for (m, (h, hn)) in w
-            .stage_m
-            .iter_mut()
-            .zip(w.stage_hess.iter().zip(&w.stage_hess_neg))
-        {
-            *m = if convex { gamma * h } else { gamma * (h + hn) };
+        // The penalties' Hessians are non-zero only in their position entries (`cost` writes
+        // nothing else), where they are scaled; every other entry is γ·0 = 0.
+        let [px, py] = self.model.spec.position;
+        w.stage_m.fill(0.0);
+        for k in 0..=n {
+            for at in [px * nx + px, px * nx + py, py * nx + px, py * nx + py] {
+                let i = k * nn + at;
+                let (h, hn) = (w.stage_hess[i], w.stage_hess_neg[i]);
+                w.stage_m[i] = if convex { gamma * h } else { gamma * (h + hn) };
+            }
         }
         w.input_m.fill(0.0);
         for (i, ball) in self.planar.iter().flatten().enumerate() {
