@@ -434,3 +434,125 @@ fn sidestep_starts_need_a_braking_velocity() {
         "unexpected message: {err}"
     );
 }
+
+/// The fast path's general loops (hard constraints that are not all planar balls, dynamics
+/// without the double integrator's sparsity) against clarabel on convex instances: the
+/// specialised loops chosen for the paper's shapes must not be chosen here, or not wrongly.
+#[test]
+fn fast_path_matches_clarabel_beyond_the_paper_shapes() {
+    use hrl_mpc::{Fallback, HardConstraint, LinearDynamics, MpcSpec, Objective, ScpSettings};
+    use nalgebra::DMatrix;
+    let params = DoubleIntegratorParams::predator();
+    // The double integrator with boxes instead of norm balls (its sparsity, no planar balls).
+    let mut boxed = params.tracking_spec(0, 0).unwrap();
+    boxed.hard = vec![
+        HardConstraint::InputBox {
+            lower: vec![-0.8, -0.5],
+            upper: vec![0.6, 0.9],
+        },
+        HardConstraint::StateBox {
+            lower: vec![-30.0, -30.0, -1.2, -1.0],
+            upper: vec![30.0, 30.0, 1.1, 1.3],
+        },
+    ];
+    // A damped planar system with the paper's constraints (planar balls, other dynamics).
+    let mut damped = params.tracking_spec(0, 0).unwrap();
+    let (a, b) = (
+        damped.dynamics.state_matrix().clone(),
+        damped.dynamics.input_matrix().clone(),
+    );
+    let mut a_damped = a.clone();
+    a_damped[(2, 2)] = 0.9;
+    a_damped[(3, 3)] = 0.9;
+    a_damped[(0, 1)] = 0.01;
+    damped.dynamics = LinearDynamics::new(a_damped, b).unwrap();
+    // Three states, one input: neither.
+    let three = MpcSpec {
+        dynamics: LinearDynamics::new(
+            DMatrix::from_row_slice(3, 3, &[1.0, 0.1, 0.0, 0.0, 1.0, 0.1, 0.0, -0.05, 0.95]),
+            DMatrix::from_row_slice(3, 1, &[0.0, 0.005, 0.1]),
+        )
+        .unwrap(),
+        horizon: 6,
+        objective: Objective::Tracking {
+            output: DMatrix::from_row_slice(2, 3, &[1.0, 0.0, 0.0, 0.0, 1.0, 0.0]),
+            output_weight: DMatrix::from_diagonal_element(2, 2, 10.0),
+            input_weight: DMatrix::from_element(1, 1, 0.2),
+            terminal_weight: None,
+        },
+        hard: vec![
+            HardConstraint::InputBox {
+                lower: vec![-1.0],
+                upper: vec![1.0],
+            },
+            HardConstraint::StateNorm {
+                indices: vec![1, 2],
+                center: vec![0.0, 0.0],
+                radius: 2.0,
+            },
+        ],
+        position: [0, 1],
+        keep_outs: Vec::new(),
+        fallback: Fallback::ZeroInput,
+        settings: ScpSettings::default(),
+    };
+    // Each case with the size of its first input that sits on a bound (box corner, norm ball).
+    type Size = fn(&[f64]) -> f64;
+    type Case = (&'static str, MpcSpec, Vec<f64>, Vec<f64>, Size, f64);
+    let (first, norm): (Size, Size) = (|u| u[0], |u| u[0].hypot(u[1]));
+    let cases: [Case; 3] = [
+        (
+            "boxed",
+            boxed,
+            vec![2.0, -1.0, 0.5, 0.2],
+            vec![12.0, 6.0],
+            first,
+            0.6,
+        ),
+        (
+            "damped",
+            damped,
+            vec![-3.0, 4.0, 0.3, -0.6],
+            vec![9.0, -7.0],
+            norm,
+            params.u_max,
+        ),
+        (
+            "three states",
+            three,
+            vec![0.5, 0.2, -0.3],
+            vec![3.0, 0.4],
+            first,
+            1.0,
+        ),
+    ];
+    for (name, spec, x0, reference, first_input, bound) in cases {
+        let mut fast = FastMpc::new(spec.clone()).unwrap();
+        let mut clarabel = ClarabelMpc::new(spec).unwrap();
+        let input = MpcInput {
+            initial_state: &x0,
+            reference: &reference,
+            keep_outs: &[],
+            warm_start: WarmStart::Cold,
+        };
+        let (a, b) = (fast.solve(&input).unwrap(), clarabel.solve(&input).unwrap());
+        assert!(
+            a.status.has_plan() && b.status.has_plan(),
+            "{name}: {:?} / {:?}",
+            a.status,
+            b.status
+        );
+        assert!(
+            relative(a.objective, b.objective) < 1e-5,
+            "{name}: fast {} vs clarabel {}",
+            a.objective,
+            b.objective
+        );
+        // The first input is on its bound, so the instance tests the constraint loops.
+        assert!(
+            (first_input(&a.inputs) - bound).abs() < 1e-3,
+            "{name}: {:?}",
+            a.inputs
+        );
+    }
+}
