@@ -248,8 +248,9 @@ struct Work {
     grad: Vec<f64>,
     /// Per-stage state-space gradient of the penalties, `(N + 1) × n_x`.
     stage_grad: Vec<f64>,
-    /// Per-stage state-space Hessians, `(N + 1) × n_x × n_x`: the penalties' convex part (`γ`
-    /// not applied) and their negative curvature.
+    /// Per-stage Hessians of the penalties in the position `(p_x, p_y)`, the only states they
+    /// depend on: `(N + 1) × 4` (row-major 2 × 2 blocks), their convex part (`γ` not applied)
+    /// and their negative curvature.
     stage_hess: Vec<f64>,
     stage_hess_neg: Vec<f64>,
     /// Per-stage matrices `M_k` of the Newton matrix, and the input-stage ones `N × n_u × n_u`.
@@ -626,8 +627,8 @@ impl FastMpc {
             dx: vec![0.0; stage_len],
             grad: vec![0.0; nv],
             stage_grad: vec![0.0; stage_len],
-            stage_hess: vec![0.0; stage_len * nx],
-            stage_hess_neg: vec![0.0; stage_len * nx],
+            stage_hess: vec![0.0; (n + 1) * 4],
+            stage_hess_neg: vec![0.0; (n + 1) * 4],
             stage_m: vec![0.0; stage_len * nx],
             input_m: vec![0.0; n * nu * nu],
             stage_y: vec![0.0; stage_len],
@@ -991,22 +992,22 @@ impl FastMpc {
             let g = &mut w.stage_grad[k * nx..(k + 1) * nx];
             g[px] -= d1 * gp[0];
             g[py] -= d1 * gp[1];
-            let h = &mut w.stage_hess[k * nx * nx..(k + 1) * nx * nx];
-            h[px * nx + px] += d2 * gp[0] * gp[0];
-            h[px * nx + py] += d2 * gp[0] * gp[1];
-            h[py * nx + px] += d2 * gp[1] * gp[0];
-            h[py * nx + py] += d2 * gp[1] * gp[1];
-            let hn = &mut w.stage_hess_neg[k * nx * nx..(k + 1) * nx * nx];
+            let h = &mut w.stage_hess[k * 4..(k + 1) * 4];
+            h[0] += d2 * gp[0] * gp[0];
+            h[1] += d2 * gp[0] * gp[1];
+            h[2] += d2 * gp[1] * gp[0];
+            h[3] += d2 * gp[1] * gp[1];
+            let hn = &mut w.stage_hess_neg[k * 4..(k + 1) * 4];
             if shape {
                 let norm2 = (gp[0] * gp[0] + gp[1] * gp[1]).max(1e-24);
                 let c = -2.0 * d1 / norm2;
-                hn[px * nx + px] += c * gp[0] * gp[0];
-                hn[px * nx + py] += c * gp[0] * gp[1];
-                hn[py * nx + px] += c * gp[1] * gp[0];
-                hn[py * nx + py] += c * gp[1] * gp[1];
+                hn[0] += c * gp[0] * gp[0];
+                hn[1] += c * gp[0] * gp[1];
+                hn[2] += c * gp[1] * gp[0];
+                hn[3] += c * gp[1] * gp[1];
             } else {
-                hn[px * nx + px] -= 2.0 * d1;
-                hn[py * nx + py] -= 2.0 * d1;
+                hn[0] -= 2.0 * d1;
+                hn[3] -= 2.0 * d1;
             }
         }
         cost
@@ -1066,15 +1067,19 @@ impl FastMpc {
     fn newton_matrix(&self, d: Dims, gamma: f64, convex: bool, w: &mut Work) {
         let (nx, nu, n, nv) = (d.nx, d.nu, d.n, d.nv);
         let nn = nx * nx;
-        // The penalties' Hessians are non-zero only in their position entries (`cost` writes
-        // nothing else), where they are scaled; every other entry is γ·0 = 0.
+        // The penalties' Hessians live in the position block; the rest of `M_k` starts at 0.
+        // (The position indices differ whenever there are keep-outs: `MpcSpec::validate`.)
         let [px, py] = self.model.spec.position;
+        let block = [px * nx + px, px * nx + py, py * nx + px, py * nx + py];
         w.stage_m.fill(0.0);
         for k in 0..=n {
-            for at in [px * nx + px, px * nx + py, py * nx + px, py * nx + py] {
-                let i = k * nn + at;
-                let (h, hn) = (w.stage_hess[i], w.stage_hess_neg[i]);
-                w.stage_m[i] = if convex { gamma * h } else { gamma * (h + hn) };
+            let (h, hn) = (&w.stage_hess[k * 4..], &w.stage_hess_neg[k * 4..]);
+            for (e, at) in block.into_iter().enumerate() {
+                w.stage_m[k * nn + at] = if convex {
+                    gamma * h[e]
+                } else {
+                    gamma * (h[e] + hn[e])
+                };
             }
         }
         w.input_m.fill(0.0);
