@@ -223,14 +223,18 @@ struct Dims {
     nu: usize,
     n: usize,
     nv: usize,
+    /// The number of inequality constraints.
+    m: usize,
 }
 
-/// The planar double integrator with `N = 5`.
+/// The planar double integrator with `N = 5` and the predator–prey bounds (input, speed and
+/// arena balls at every stage: 15 constraints).
 const PAPER_DIMS: Dims = Dims {
     nx: 4,
     nu: 2,
     n: 5,
     nv: 10,
+    m: 15,
 };
 
 /// Preallocated buffers of one solve.
@@ -809,6 +813,15 @@ impl FastMpc {
         }
     }
 
+    /// [`Self::planar`]'s balls (all `d.m` constraints), or none.
+    #[inline(always)]
+    fn planar_balls(&self, d: Dims) -> &[PlanarBall] {
+        match &self.planar {
+            Some(balls) => &balls[..d.m],
+            None => &[],
+        }
+    }
+
     /// The local variable of constraint `con`: `x_k` or `u_k`.
     #[inline(always)]
     fn local<'a>(&self, d: Dims, con: &Constraint, x: &'a [f64], u: &'a [f64]) -> &'a [f64] {
@@ -832,16 +845,32 @@ impl FastMpc {
         mut grad: Option<&mut [f64]>,
     ) {
         if let Some(balls) = &self.planar {
-            for (i, ball) in balls.iter().enumerate() {
+            let (balls, s, backoff) = (&balls[..d.m], &mut s[..d.m], &backoff[..d.m]);
+            // The offsets from the centre and the slack (`c` as in the general loop below).
+            let slack = |ball: &PlanarBall, b: f64| {
                 let v = if ball.on_state { x } else { u };
                 let d0 = v[ball.at[0]] - ball.centre[0];
                 let d1 = v[ball.at[1]] - ball.centre[1];
-                if let Some(g) = grad.as_deref_mut() {
-                    g[2 * i] = d0 * ball.inv_radius;
-                    g[2 * i + 1] = d1 * ball.inv_radius;
-                }
                 let c = (d0 * d0 + d1 * d1 - ball.radius * ball.radius) * (0.5 * ball.inv_radius);
-                s[i] = -(c + backoff[i]);
+                (d0, d1, -(c + b))
+            };
+            match grad {
+                Some(g) => {
+                    let g = &mut g[..2 * d.m];
+                    for (((ball, s), b), g) in
+                        balls.iter().zip(s).zip(backoff).zip(g.chunks_exact_mut(2))
+                    {
+                        let (d0, d1, slack) = slack(ball, *b);
+                        g[0] = d0 * ball.inv_radius;
+                        g[1] = d1 * ball.inv_radius;
+                        *s = slack;
+                    }
+                }
+                None => {
+                    for ((ball, s), b) in balls.iter().zip(s).zip(backoff) {
+                        *s = slack(ball, *b).2;
+                    }
+                }
             }
             return;
         }
@@ -972,8 +1001,9 @@ impl FastMpc {
             power: q,
             margin2: m2,
         } = penalty;
-        for k in 1..=d.n {
-            let p = [x[k * nx + px], x[k * nx + py]];
+        let stages = x[..(d.n + 1) * nx].chunks_exact(nx);
+        for (k, xk) in stages.enumerate().skip(1) {
+            let p = [xk[px], xk[py]];
             let (f, gp) = geometry(k, p);
             let xi = m2 - f;
             if xi <= 0.0 {
@@ -1022,7 +1052,7 @@ impl FastMpc {
         w.stage_y_barrier.fill(0.0);
         w.input_y.fill(0.0);
         w.grad_b.fill(0.0);
-        for (i, ball) in self.planar.iter().flatten().enumerate() {
+        for (i, ball) in self.planar_balls(d).iter().enumerate() {
             let (y, y_barrier) = (w.lambda[i], w.inv_s[i]);
             let (target, target_barrier) = if ball.on_state {
                 (&mut w.stage_y, &mut w.stage_y_barrier)
@@ -1083,7 +1113,7 @@ impl FastMpc {
             }
         }
         w.input_m.fill(0.0);
-        for (i, ball) in self.planar.iter().flatten().enumerate() {
+        for (i, ball) in self.planar_balls(d).iter().enumerate() {
             let block = if ball.on_state {
                 &mut w.stage_m
             } else {
@@ -1476,6 +1506,7 @@ impl FastMpc {
             nu: self.model.nu,
             n: self.model.n,
             nv: self.nv,
+            m: self.constraints.len(),
         }
     }
 
@@ -1487,8 +1518,7 @@ impl FastMpc {
         incumbent: Option<(&[f64], f64)>,
         w: &mut Work,
     ) -> Result<u32, (SubproblemStatus, u32)> {
-        let (nx, nv) = (d.nx, d.nv);
-        let m = self.constraints.len();
+        let (nx, nv, m) = (d.nx, d.nv, d.m);
         // Scaled dual residual (the cost gradient is scaled to at most 100, so this is 1e-8
         // relative) and complementarity.
         let (tol_dual, tol) = (1e-6, 1e-8);
@@ -1552,8 +1582,9 @@ impl FastMpc {
             iterations += 1;
             // Dual residual γ∇J + Jᵀλ and complementarity.
             self.dual_combinations(d, gamma, w);
-            let dual_err = max_abs(&w.rhs);
-            let comp = (0..m).fold(0.0_f64, |a, i| a.max(w.s[i] * w.lambda[i]));
+            let dual_err = max_abs(&w.rhs[..nv]);
+            let comp =
+                (w.s[..m].iter().zip(&w.lambda[..m])).fold(0.0_f64, |a, (s, l)| a.max(s * l));
             if comp <= tol && dual_err <= tol_dual {
                 break Ok(iterations);
             }
@@ -1566,7 +1597,8 @@ impl FastMpc {
             }
             // Monotone barrier update once the barrier problem is solved well enough.
             loop {
-                let comp_mu = (0..m).fold(0.0_f64, |a, i| a.max((w.s[i] * w.lambda[i] - mu).abs()));
+                let comp_mu = (w.s[..m].iter().zip(&w.lambda[..m]))
+                    .fold(0.0_f64, |a, (s, l)| a.max((s * l - mu).abs()));
                 if dual_err.max(comp_mu) <= 10.0 * mu && mu > tol / 10.0 {
                     mu = (0.1 * mu).min(mu.powf(1.5)).max(tol / 10.0);
                 } else {
@@ -1615,7 +1647,7 @@ impl FastMpc {
             }
             let slope = dot(&w.grad_b, &w.du);
             // The quadratic cost along the line: q(α) = q + α gᵀΔu + α² ΔuᵀHΔu / 2.
-            mat_vec(&self.hess_quad, nv, &w.du, &mut w.hdu);
+            mat_vec(&self.hess_quad, nv, &w.du[..nv], &mut w.hdu[..nv]);
             let (quad_slope, quad_curv) = (dot(&w.quad_grad, &w.du), dot(&w.du, &w.hdu));
             let quad_at = |alpha: f64| quad + alpha * quad_slope + 0.5 * alpha * alpha * quad_curv;
             // The direction's states, and the dual direction Δλ = diag(λ/s) J Δu + μ/s − λ.
@@ -1626,33 +1658,32 @@ impl FastMpc {
             // update there asks active slacks to shrink by up to ~1000×, which halving from
             // α = 1 reaches one halving per iteration.
             let mut alpha_max = 1.0_f64;
-            for i in 0..m {
-                // The constraint's slope along the direction, `∇c_i · Δ`.
-                let jd = match &self.planar {
-                    Some(balls) => {
-                        let ball = &balls[i];
-                        let dv = if ball.on_state { &w.dx } else { &w.du };
-                        let mut jd = 0.0;
-                        jd += w.con_grad[2 * i] * dv[ball.at[0]];
-                        jd += w.con_grad[2 * i + 1] * dv[ball.at[1]];
-                        jd
-                    }
-                    None => {
-                        let con = &self.constraints[i];
-                        let dv = self.local(d, con, &w.dx, &w.du);
-                        let mut jd = 0.0;
-                        for j in con.span.0..con.span.1 {
-                            jd += w.con_grad[j] * dv[self.con_idx[j]];
-                        }
-                        jd
-                    }
-                };
+            // Per constraint, from its slope along the direction `∇c_i · Δ`.
+            let mut dual_step = |i: usize, jd: f64, w: &mut Work| {
                 w.dlambda[i] = (w.lambda[i] * jd + mu) * w.inv_s[i] - w.lambda[i];
                 if jd > 0.0 {
                     alpha_max = alpha_max.min(FINAL_FRACTION_TO_BOUNDARY * w.s[i] / jd);
                 }
+            };
+            if let Some(balls) = &self.planar {
+                for (i, ball) in balls[..m].iter().enumerate() {
+                    let dv = if ball.on_state { &w.dx } else { &w.du };
+                    let mut jd = 0.0;
+                    jd += w.con_grad[2 * i] * dv[ball.at[0]];
+                    jd += w.con_grad[2 * i + 1] * dv[ball.at[1]];
+                    dual_step(i, jd, w);
+                }
+            } else {
+                for (i, con) in self.constraints.iter().enumerate() {
+                    let dv = self.local(d, con, &w.dx, &w.du);
+                    let mut jd = 0.0;
+                    for j in con.span.0..con.span.1 {
+                        jd += w.con_grad[j] * dv[self.con_idx[j]];
+                    }
+                    dual_step(i, jd, w);
+                }
             }
-            let b0 = gamma * cost - mu * log_sum(&w.s);
+            let b0 = gamma * cost - mu * log_sum(&w.s[..m]);
             let mut alpha = if mu <= FINAL_PHASE_MU {
                 alpha_max
             } else {
@@ -1660,11 +1691,11 @@ impl FastMpc {
             };
             let mut accepted = None;
             for _ in 0..40 {
-                for j in 0..nv {
-                    u_try[j] = u[j] + alpha * w.du[j];
+                for ((t, v), dv) in u_try.iter_mut().zip(&u).zip(&w.du) {
+                    *t = v + alpha * dv;
                 }
-                for j in 0..(d.n + 1) * nx {
-                    x_try[j] = x[j] + alpha * w.dx[j];
+                for ((t, v), dv) in x_try.iter_mut().zip(&x).zip(&w.dx) {
+                    *t = v + alpha * dv;
                 }
                 // With the gradients: the accepted trial's are the next iterate's.
                 let (mut s_try, mut grad_try) = (
@@ -1679,10 +1710,12 @@ impl FastMpc {
                     &mut s_try,
                     Some(&mut grad_try),
                 );
-                let interior = s_try.iter().zip(&w.s).all(|(t, s)| *t >= 0.005 * s);
+                let interior = (s_try[..m].iter().zip(&w.s[..m])).all(|(t, s)| *t >= 0.005 * s);
                 if interior {
                     let c_try = self.cost(d, keep_outs, &x_try, w, false, quad_at(alpha));
-                    if gamma * c_try - mu * log_sum(&s_try) <= b0 + 1e-4 * alpha * slope.min(0.0) {
+                    if gamma * c_try - mu * log_sum(&s_try[..m])
+                        <= b0 + 1e-4 * alpha * slope.min(0.0)
+                    {
                         accepted = Some(c_try);
                     }
                 }
@@ -1695,7 +1728,7 @@ impl FastMpc {
             if accepted.is_none() {
                 break Err((SubproblemStatus::InsufficientProgress, iterations));
             }
-            let step = alpha * max_abs(&w.du);
+            let step = alpha * max_abs(&w.du[..nv]);
             std::mem::swap(&mut u, &mut u_try);
             std::mem::swap(&mut x, &mut x_try);
             // An extra start whose iterate has come within the merge distance of the best plan
@@ -1708,7 +1741,7 @@ impl FastMpc {
             }
             // Stagnation at the smallest barrier parameter: converged to what double precision
             // resolves.
-            if step <= 1e-13 * max_abs(&u).max(1.0)
+            if step <= 1e-13 * max_abs(&u[..nv]).max(1.0)
                 && mu <= tol
                 && dual_err <= 100.0 * tol_dual_loose
             {
@@ -1718,8 +1751,8 @@ impl FastMpc {
                 .filter(|&i| w.dlambda[i] < 0.0)
                 .map(|i| -0.995 * w.lambda[i] / w.dlambda[i])
                 .fold(1.0_f64, f64::min);
-            for i in 0..m {
-                w.lambda[i] += alpha_d * w.dlambda[i];
+            for (l, dl) in w.lambda[..m].iter_mut().zip(&w.dlambda[..m]) {
+                *l += alpha_d * dl;
             }
             quad = quad_at(alpha);
             for (g, h) in w.quad_grad.iter_mut().zip(&w.hdu) {
@@ -1728,11 +1761,12 @@ impl FastMpc {
             cost = self.cost(d, keep_outs, &x, w, true, quad);
             std::mem::swap(&mut w.s, &mut w.s_try);
             std::mem::swap(&mut w.con_grad, &mut w.con_grad_try);
-            for i in 0..m {
-                w.inv_s[i] = 1.0 / w.s[i];
+            for ((inv_s, s), l) in (w.inv_s[..m].iter_mut().zip(&w.s[..m])).zip(&mut w.lambda[..m])
+            {
+                *inv_s = 1.0 / s;
                 // Keep each λ_i s_i within a factor of μ (IPOPT's safeguard).
-                let mu_s = mu * w.inv_s[i];
-                w.lambda[i] = w.lambda[i].clamp(mu_s * (1.0 / KAPPA), KAPPA * mu_s);
+                let mu_s = mu * *inv_s;
+                *l = l.clamp(mu_s * (1.0 / KAPPA), KAPPA * mu_s);
             }
         };
         (w.u, w.x, w.u_try, w.x_try) = (u, x, u_try, x_try);
