@@ -1243,9 +1243,11 @@ impl FastMpc {
         w: &mut Work,
     ) {
         let nv = n * 2;
-        for (f, h) in w.factor.iter_mut().zip(&self.hess_quad) {
+        let factor = &mut w.factor[..nv * nv];
+        for (f, h) in factor.iter_mut().zip(&self.hess_quad[..nv * nv]) {
             *f = gamma * h;
         }
+        let (stage_m, powers_b) = (&w.stage_m[..(n + 1) * 16], &di.powers_b[..n]);
         let [t0, t1] = di.t;
         let [b00, b11, b20, b31] = di.b;
         let mut v = [[0.0_f64; 4]; 4];
@@ -1265,10 +1267,10 @@ impl FastMpc {
                     next[3][c] = t1 * va[1][c] + va[3][c];
                 }
             }
-            let m = &w.stage_m[(j + 1) * 16..(j + 2) * 16];
-            for (r, row) in next.iter_mut().enumerate() {
-                for (c, out) in row.iter_mut().enumerate() {
-                    *out += m[r * 4 + c];
+            let m = &stage_m[(j + 1) * 16..(j + 2) * 16];
+            for (row, m_row) in next.iter_mut().zip(m.chunks_exact(4)) {
+                for (out, m) in row.iter_mut().zip(m_row) {
+                    *out += m;
                 }
             }
             v = next;
@@ -1276,13 +1278,17 @@ impl FastMpc {
             let y: [[f64; 2]; 4] = std::array::from_fn(|r| {
                 [v[0][r] * b00 + v[2][r] * b20, v[1][r] * b11 + v[3][r] * b31]
             });
-            for i in 0..=j {
-                let [p00, p11, p20, p31] = di.powers_b[j - i];
-                for r in 0..2 {
-                    let at = (j * 2 + r) * nv + i * 2;
-                    w.factor[at] += y[0][r] * p00 + y[2][r] * p20;
-                    w.factor[at + 1] += y[1][r] * p11 + y[3][r] * p31;
-                }
+            // Rows 2j and 2j + 1, columns 0..2j + 2: the blocks (j, i), i = 0..=j.
+            let (row0, row1) = factor[j * 2 * nv..(j * 2 + 2) * nv].split_at_mut(nv);
+            let blocks = row0[..2 * j + 2]
+                .chunks_exact_mut(2)
+                .zip(row1[..2 * j + 2].chunks_exact_mut(2));
+            for (i, (f0, f1)) in blocks.enumerate() {
+                let [p00, p11, p20, p31] = powers_b[j - i];
+                f0[0] += y[0][0] * p00 + y[2][0] * p20;
+                f0[1] += y[1][0] * p11 + y[3][0] * p31;
+                f1[0] += y[0][1] * p00 + y[2][1] * p20;
+                f1[1] += y[1][1] * p11 + y[3][1] * p31;
             }
         }
     }
