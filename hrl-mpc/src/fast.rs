@@ -124,8 +124,10 @@ struct PlanarBall {
     /// matrices (`Work::stage_m` or `Work::input_m`).
     block_at: [usize; 4],
     centre: [f64; 2],
-    radius: f64,
     inv_radius: f64,
+    /// `r²` and `1 / (2r)`, the factors of `c` (the same products as the general loop's).
+    radius_sq: f64,
+    half_inv_radius: f64,
 }
 
 /// The sparsity of the planar double integrator (`x = (p, v)`): `A = [[I, T], [0, I]]` and
@@ -175,13 +177,16 @@ impl DoubleIntegrator {
     #[inline(always)]
     fn simulate(&self, u: &[f64], x: &mut [f64]) {
         let ([t0, t1], [b00, b11, b20, b31]) = (self.t, self.b);
-        for (k, uk) in u.chunks_exact(2).enumerate() {
-            let (done, next) = x.split_at_mut((k + 1) * 4);
-            let xk = &done[k * 4..];
-            next[0] = (xk[0] + t0 * xk[2]) + b00 * uk[0];
-            next[1] = (xk[1] + t1 * xk[3]) + b11 * uk[1];
-            next[2] = xk[2] + b20 * uk[0];
-            next[3] = xk[3] + b31 * uk[1];
+        let (first, rest) = x.split_at_mut(4);
+        let mut xk = [first[0], first[1], first[2], first[3]];
+        for (uk, next) in u.chunks_exact(2).zip(rest.chunks_exact_mut(4)) {
+            xk = [
+                (xk[0] + t0 * xk[2]) + b00 * uk[0],
+                (xk[1] + t1 * xk[3]) + b11 * uk[1],
+                xk[2] + b20 * uk[0],
+                xk[3] + b31 * uk[1],
+            ];
+            next.copy_from_slice(&xk);
         }
     }
 
@@ -190,6 +195,7 @@ impl DoubleIntegrator {
     #[inline(always)]
     fn map_stages(&self, n: usize, g: &[f64], out: &mut [f64]) {
         let ([t0, t1], [b00, b11, b20, b31]) = (self.t, self.b);
+        let (g, out) = (&g[..(n + 1) * 4], &mut out[..2 * n]);
         let mut adjoint = [0.0_f64; 4];
         for k in (1..=n).rev() {
             let gk = &g[k * 4..(k + 1) * 4];
@@ -610,8 +616,9 @@ impl FastMpc {
                             block + idx[1] * dim + idx[1],
                         ],
                         centre: [con_centre[lo], con_centre[lo + 1]],
-                        radius,
                         inv_radius,
+                        radius_sq: radius * radius,
+                        half_inv_radius: 0.5 * inv_radius,
                     })
                 }
                 _ => None,
@@ -749,7 +756,7 @@ impl FastMpc {
     #[inline(always)]
     fn simulate_from(&self, d: Dims, u: &[f64], x: &mut [f64]) {
         if let (PAPER_DIMS, Some(di)) = (d, &self.double_integrator) {
-            di.simulate(u, x);
+            di.simulate(&u[..d.nv], &mut x[..(d.n + 1) * 4]);
         } else {
             simulate_into(&self.a, &self.b, d.nx, d.nu, u, x);
         }
@@ -851,7 +858,7 @@ impl FastMpc {
                 let v = if ball.on_state { x } else { u };
                 let d0 = v[ball.at[0]] - ball.centre[0];
                 let d1 = v[ball.at[1]] - ball.centre[1];
-                let c = (d0 * d0 + d1 * d1 - ball.radius * ball.radius) * (0.5 * ball.inv_radius);
+                let c = (d0 * d0 + d1 * d1 - ball.radius_sq) * ball.half_inv_radius;
                 (d0, d1, -(c + b))
             };
             match grad {
