@@ -423,6 +423,70 @@ fn cholesky_solve(k: &mut [f64], n: usize, b: &mut [f64]) -> bool {
     true
 }
 
+/// [`cholesky_solve`] for a compile-time size: the same operations in the same order (each
+/// sum from `−0.0`, as `dot`'s), in loops of known trip counts on a slice of known length.
+#[inline(always)]
+fn cholesky_solve_fixed<const N: usize>(k: &mut [f64], b: &mut [f64]) -> bool {
+    let (k, b) = (&mut k[..N * N], &mut b[..N]);
+    // One column at a time with its index a literal, so that every inner loop has a constant
+    // trip count (unrolled).
+    macro_rules! column {
+        ($($j:literal)*) => {$(
+            if $j < N && !cholesky_column::<N>(k, $j) {
+                return false;
+            }
+        )*};
+    }
+    column!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15);
+    for j in 16..N {
+        if !cholesky_column::<N>(k, j) {
+            return false;
+        }
+    }
+    for i in 0..N {
+        let mut acc = -0.0;
+        for q in 0..i {
+            acc += k[i * N + q] * b[q];
+        }
+        b[i] = (b[i] - acc) * k[i * N + i];
+    }
+    for i in (0..N).rev() {
+        let mut v = b[i];
+        for p in i + 1..N {
+            v -= k[p * N + i] * b[p];
+        }
+        b[i] = v * k[i * N + i];
+    }
+    true
+}
+
+/// Column `j` of [`cholesky_solve_fixed`]'s factorisation.
+#[inline(always)]
+fn cholesky_column<const N: usize>(k: &mut [f64], j: usize) -> bool {
+    let k = &mut k[..N * N];
+    {
+        let d0 = k[j * N + j];
+        let mut sq = -0.0;
+        for q in 0..j {
+            sq += k[j * N + q] * k[j * N + q];
+        }
+        let d = d0 - sq;
+        if d.is_nan() || d <= 1e-14 * d0.abs().max(1e-300) || !d.is_finite() {
+            return false;
+        }
+        let inv = 1.0 / d.sqrt();
+        k[j * N + j] = inv;
+        for i in j + 1..N {
+            let mut acc = -0.0;
+            for q in 0..j {
+                acc += k[i * N + q] * k[j * N + q];
+            }
+            k[i * N + j] = (k[i * N + j] - acc) * inv;
+        }
+    }
+    true
+}
+
 fn to_flat(m: &DMatrix<f64>) -> Vec<f64> {
     // Row-major flattening (symmetric matrices are the same either way).
     (0..m.nrows())
@@ -1344,6 +1408,17 @@ impl FastMpc {
         }
     }
 
+    /// `w.du ← K⁻¹ w.du` with `K` in `w.factor` (overwritten by its factor); `false` if `K` is
+    /// not numerically positive definite.
+    #[inline(always)]
+    fn newton_solve(&self, d: Dims, w: &mut Work) -> bool {
+        if d == PAPER_DIMS {
+            cholesky_solve_fixed::<10>(&mut w.factor, &mut w.du)
+        } else {
+            cholesky_solve(&mut w.factor, d.nv, &mut w.du)
+        }
+    }
+
     /// The full constraint Jacobian at the current point into `w.jac` (`m × nv`, row-major).
     fn jacobian(&self, w: &mut Work) {
         let (nx, nu, nv) = (self.model.nx, self.model.nu, self.nv);
@@ -1570,7 +1645,11 @@ impl FastMpc {
                 w.gram[i * m + j] = if i == j { v + 1e-8 } else { v };
             }
         }
-        let least_squares = cholesky_solve(&mut w.gram, m, &mut w.multipliers);
+        let least_squares = if d == PAPER_DIMS {
+            cholesky_solve_fixed::<15>(&mut w.gram, &mut w.multipliers)
+        } else {
+            cholesky_solve(&mut w.gram, m, &mut w.multipliers)
+        };
         for i in 0..m {
             w.inv_s[i] = 1.0 / w.s[i];
             let floor = mu * w.inv_s[i];
@@ -1628,7 +1707,7 @@ impl FastMpc {
             let mut solved = false;
             self.newton_matrix(d, gamma, false, w);
             w.du.copy_from_slice(&w.grad_b);
-            if cholesky_solve(&mut w.factor, nv, &mut w.du) {
+            if self.newton_solve(d, w) {
                 solved = true;
             } else {
                 self.newton_matrix(d, gamma, true, w);
@@ -1641,7 +1720,7 @@ impl FastMpc {
                         w.factor[j * nv + j] += delta;
                     }
                     w.du.copy_from_slice(&w.grad_b);
-                    if cholesky_solve(&mut w.factor, nv, &mut w.du) {
+                    if self.newton_solve(d, w) {
                         solved = true;
                         break;
                     }
