@@ -1881,6 +1881,43 @@ mod tests {
         assert!(!cholesky_solve(&mut indefinite, 2, &mut [1.0, 1.0]));
     }
 
+    /// The unrolled Cholesky of the paper's sizes (10, and 15 for the initial duals) against
+    /// the generic one, to the bit, on random positive definite and indefinite matrices.
+    #[test]
+    fn fixed_size_cholesky_matches_the_generic_one() {
+        use rand::{Rng, SeedableRng};
+        fn check<const N: usize>(rng: &mut impl Rng, shift: f64) -> bool {
+            // K = G Gᵀ + shift I: positive definite for shift > 0, indefinite for shift ≪ 0.
+            let g: Vec<f64> = (0..N * N).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let mut k = vec![0.0; N * N];
+            for i in 0..N {
+                for j in 0..N {
+                    k[i * N + j] = dot(&g[i * N..(i + 1) * N], &g[j * N..(j + 1) * N])
+                        + if i == j { shift } else { 0.0 };
+                }
+            }
+            let b: Vec<f64> = (0..N).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let (mut k_fixed, mut b_fixed) = (k.clone(), b.clone());
+            let (mut k_generic, mut b_generic) = (k, b);
+            let fixed = cholesky_solve_fixed::<N>(&mut k_fixed, &mut b_fixed);
+            let generic = cholesky_solve(&mut k_generic, N, &mut b_generic);
+            assert_eq!(fixed, generic);
+            if fixed {
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&b_fixed), bits(&b_generic));
+                assert_eq!(bits(&k_fixed), bits(&k_generic));
+            }
+            fixed
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for _ in 0..50 {
+            assert!(check::<10>(&mut rng, 0.1));
+            assert!(check::<15>(&mut rng, 0.1));
+            assert!(!check::<10>(&mut rng, -20.0));
+            assert!(!check::<15>(&mut rng, -20.0));
+        }
+    }
+
     /// The fixed-size recursions of the paper's sizes against the generic products with `S_k`.
     #[test]
     fn fixed_size_recursions_match_the_generic_products() {
