@@ -221,8 +221,9 @@ struct Penalty {
     margin2: f64,
 }
 
-/// The problem's sizes. The paper's `(4, 2, 5)` is passed as a constant into an inlined copy of
-/// the iteration, so that its small loops have known trip counts (unrolled, no bounds checks).
+/// The problem's sizes. The paper's (`n_x = 4`, `n_u = 2`, `N = 5`, 15 constraints) are passed as
+/// a constant into an inlined copy of the iteration, so that its small loops have known trip
+/// counts (unrolled, no bounds checks).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Dims {
     nx: usize,
@@ -819,7 +820,7 @@ impl FastMpc {
     /// `x_{k+1} = A x_k + B u_k` for `k = 0..N−1`, `x` flat with `x_0` already set.
     #[inline(always)]
     fn simulate_from(&self, d: Dims, u: &[f64], x: &mut [f64]) {
-        if let (PAPER_DIMS, Some(di)) = (d, &self.double_integrator) {
+        if let Some(di) = &self.double_integrator {
             di.simulate(&u[..d.nv], &mut x[..(d.n + 1) * 4]);
         } else {
             simulate_into(&self.a, &self.b, d.nx, d.nu, u, x);
@@ -829,7 +830,7 @@ impl FastMpc {
     /// `out[..k·n_u] += S_kᵀ g` for every stage `k` (`g` flat `(N + 1) × n_x`).
     #[inline(always)]
     fn map_stages(&self, d: Dims, g: &[f64], out: &mut [f64]) {
-        if let (PAPER_DIMS, Some(di)) = (d, &self.double_integrator) {
+        if let Some(di) = &self.double_integrator {
             return di.map_stages(d.n, g, out);
         }
         if d == PAPER_DIMS {
@@ -1221,7 +1222,7 @@ impl FastMpc {
                 }
             }
         }
-        if let (PAPER_DIMS, Some(di)) = (d, &self.double_integrator) {
+        if let Some(di) = &self.double_integrator {
             self.stage_products_double_integrator(di, d.n, gamma, w);
         } else if d == PAPER_DIMS {
             self.stage_products_fixed::<4, 2>(d.n, gamma, w);
