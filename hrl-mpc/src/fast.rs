@@ -472,7 +472,8 @@ fn cholesky_column<const N: usize>(k: &mut [f64], j: usize) -> bool {
             sq += k[j * N + q] * k[j * N + q];
         }
         let d = d0 - sq;
-        if d.is_nan() || d <= 1e-14 * d0.abs().max(1e-300) || !d.is_finite() {
+        // `cholesky_solve`'s test (NaN, too small or infinite fails) as one condition.
+        if !(d > 1e-14 * d0.abs().max(1e-300) && d < f64::INFINITY) {
             return false;
         }
         let inv = 1.0 / d.sqrt();
@@ -1754,9 +1755,10 @@ impl FastMpc {
             // Per constraint, from its slope along the direction `∇c_i · Δ`.
             let mut dual_step = |i: usize, jd: f64, w: &mut Work| {
                 w.dlambda[i] = (w.lambda[i] * jd + mu) * w.inv_s[i] - w.lambda[i];
-                if jd > 0.0 {
-                    alpha_max = alpha_max.min(FINAL_FRACTION_TO_BOUNDARY * w.s[i] / jd);
-                }
+                // Only where the slope is positive; branch-free (its sign is data, and a third
+                // of the branches on it were mispredicted): a slope ≤ 0 (never −0.0: the sums
+                // start from +0.0) or NaN divides by +0.0, giving +∞.
+                alpha_max = alpha_max.min(FINAL_FRACTION_TO_BOUNDARY * w.s[i] / jd.max(0.0));
             };
             if let Some(balls) = &self.planar {
                 for (i, ball) in balls[..m].iter().enumerate() {
@@ -1803,7 +1805,10 @@ impl FastMpc {
                     &mut s_try,
                     Some(&mut grad_try),
                 );
-                let interior = (s_try[..m].iter().zip(&w.s[..m])).all(|(t, s)| *t >= 0.005 * s);
+                // Every slack keeps 0.5 % of its value (a fold, not an early exit: no
+                // data-dependent branch per constraint).
+                let interior = (s_try[..m].iter().zip(&w.s[..m]))
+                    .fold(true, |all, (t, s)| all & (*t >= 0.005 * s));
                 if interior {
                     let c_try = self.cost(d, keep_outs, &x_try, w, false, quad_at(alpha));
                     if gamma * c_try - mu * log_sum(&s_try[..m])
@@ -1840,9 +1845,11 @@ impl FastMpc {
             {
                 break Ok(iterations);
             }
-            let alpha_d = (0..m)
-                .filter(|&i| w.dlambda[i] < 0.0)
-                .map(|i| -0.995 * w.lambda[i] / w.dlambda[i])
+            // The largest dual step keeping 0.5 % of every decreasing multiplier, branch-free:
+            // `0.995 λ / (−Δλ)` is `−0.995 λ / Δλ` to the bit, and a Δλ ≥ 0 divides by a
+            // positive floor (the ratio is then above 1: λ ≥ μ / (κ s) is far above the floor).
+            let alpha_d = (w.lambda[..m].iter().zip(&w.dlambda[..m]))
+                .map(|(l, dl)| 0.995 * l / (-dl).max(f64::MIN_POSITIVE))
                 .fold(1.0_f64, f64::min);
             for (l, dl) in w.lambda[..m].iter_mut().zip(&w.dlambda[..m]) {
                 *l += alpha_d * dl;
