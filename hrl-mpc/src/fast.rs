@@ -1832,7 +1832,9 @@ impl FastMpc {
             // An extra start whose iterate has come within the merge distance of the best plan
             // so far, input by input, is taken to end there: stop it, returning that plan.
             if let Some((inc, distance)) = incumbent {
-                if u.iter().zip(inc).all(|(a, b)| (a - b).abs() <= distance) {
+                let within = (u[..nv].iter().zip(&inc[..nv]))
+                    .fold(true, |all, (a, b)| all & ((a - b).abs() <= distance));
+                if within {
                     u.copy_from_slice(inc);
                     break Ok(iterations);
                 }
