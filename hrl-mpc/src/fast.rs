@@ -410,9 +410,22 @@ fn cholesky_solve(k: &mut [f64], n: usize, b: &mut [f64]) -> bool {
             row_i[j] = v * inv;
         }
     }
+    cholesky_substitute(k, n, b);
+    true
+}
+
+/// `b ← K⁻¹ b` from the factor [`cholesky_solve`] leaves in `k` (the lower triangle, the
+/// inverses of the diagonal on the diagonal): the forward and the back substitution.
+#[inline(always)]
+fn cholesky_substitute(k: &[f64], n: usize, b: &mut [f64]) {
+    // The forward sums written out (from `−0.0`, as `dot`'s): with `n` a constant this
+    // measured 2 % faster than `dot` on sub-slices.
     for i in 0..n {
-        let row = &k[i * n..i * n + i + 1];
-        b[i] = (b[i] - dot(&row[..i], &b[..i])) * row[i];
+        let mut acc = -0.0;
+        for q in 0..i {
+            acc += k[i * n + q] * b[q];
+        }
+        b[i] = (b[i] - acc) * k[i * n + i];
     }
     for i in (0..n).rev() {
         let mut v = b[i];
@@ -421,11 +434,11 @@ fn cholesky_solve(k: &mut [f64], n: usize, b: &mut [f64]) -> bool {
         }
         b[i] = v * k[i * n + i];
     }
-    true
 }
 
 /// [`cholesky_solve`] for a compile-time size: the same operations in the same order (each
-/// sum from `−0.0`, as `dot`'s), in loops of known trip counts on a slice of known length.
+/// sum from `−0.0`, as `dot`'s), the factorisation in loops of known trip counts on a slice of
+/// known length (the substitutions are shared: unrolled, they were no faster).
 #[inline(always)]
 fn cholesky_solve_fixed<const N: usize>(k: &mut [f64], b: &mut [f64]) -> bool {
     let (k, b) = (&mut k[..N * N], &mut b[..N]);
@@ -444,47 +457,31 @@ fn cholesky_solve_fixed<const N: usize>(k: &mut [f64], b: &mut [f64]) -> bool {
             return false;
         }
     }
-    for i in 0..N {
-        let mut acc = -0.0;
-        for q in 0..i {
-            acc += k[i * N + q] * b[q];
-        }
-        b[i] = (b[i] - acc) * k[i * N + i];
-    }
-    for i in (0..N).rev() {
-        let mut v = b[i];
-        for p in i + 1..N {
-            v -= k[p * N + i] * b[p];
-        }
-        b[i] = v * k[i * N + i];
-    }
+    cholesky_substitute(k, N, b);
     true
 }
 
 /// Column `j` of [`cholesky_solve_fixed`]'s factorisation.
 #[inline(always)]
 fn cholesky_column<const N: usize>(k: &mut [f64], j: usize) -> bool {
-    let k = &mut k[..N * N];
-    {
-        let d0 = k[j * N + j];
-        let mut sq = -0.0;
+    let d0 = k[j * N + j];
+    let mut sq = -0.0;
+    for q in 0..j {
+        sq += k[j * N + q] * k[j * N + q];
+    }
+    let d = d0 - sq;
+    // `cholesky_solve`'s test (NaN, too small or infinite fails) as one condition.
+    if !(d > 1e-14 * d0.abs().max(1e-300) && d < f64::INFINITY) {
+        return false;
+    }
+    let inv = 1.0 / d.sqrt();
+    k[j * N + j] = inv;
+    for i in j + 1..N {
+        let mut acc = -0.0;
         for q in 0..j {
-            sq += k[j * N + q] * k[j * N + q];
+            acc += k[i * N + q] * k[j * N + q];
         }
-        let d = d0 - sq;
-        // `cholesky_solve`'s test (NaN, too small or infinite fails) as one condition.
-        if !(d > 1e-14 * d0.abs().max(1e-300) && d < f64::INFINITY) {
-            return false;
-        }
-        let inv = 1.0 / d.sqrt();
-        k[j * N + j] = inv;
-        for i in j + 1..N {
-            let mut acc = -0.0;
-            for q in 0..j {
-                acc += k[i * N + q] * k[j * N + q];
-            }
-            k[i * N + j] = (k[i * N + j] - acc) * inv;
-        }
+        k[i * N + j] = (k[i * N + j] - acc) * inv;
     }
     true
 }
