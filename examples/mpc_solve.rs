@@ -54,6 +54,10 @@ struct Args {
     /// (about 2x the time, the best known objective more often; docs/mpc.md).
     #[arg(long, value_enum, default_value_t = StartsArg::One)]
     starts: StartsArg,
+    /// With `--starts sidesteps`: skip the extra starts once the first plan's optimality-gap
+    /// bound is at most this fraction of its objective (0: always run them).
+    #[arg(long, default_value_t = ScpSettings::default().certified_gap)]
+    certified_gap: f64,
     /// Interior-point tolerance of each subproblem (tuned profile).
     #[arg(long, default_value_t = 1e-6)]
     solver_tolerance: f64,
@@ -173,6 +177,7 @@ fn run(args: Args) -> Result<(), String> {
             StartsArg::One => Starts::One,
             StartsArg::Sidesteps => Starts::Sidesteps,
         },
+        certified_gap: args.certified_gap,
         ..ScpSettings::default()
     };
     let backend = match args.backend {
@@ -262,6 +267,23 @@ fn run(args: Args) -> Result<(), String> {
         percentile(&per_socp, 0.5),
         percentile(&ipm, 0.5)
     );
+    // The fast path's bound on each plan's distance to the global optimum, relative.
+    let mut gaps: Vec<f64> = solutions
+        .solutions
+        .iter()
+        .filter_map(|s| s.optimality_gap.map(|g| g / s.objective.abs().max(1e-300)))
+        .collect();
+    if !gaps.is_empty() {
+        gaps.sort_by(f64::total_cmp);
+        let within = |t: f64| gaps.iter().filter(|g| **g <= t).count();
+        eprintln!(
+            "  optimality-gap bound (relative) on {} plans: median {:.2e}; within 1e-4: {}, within 1e-3: {} (certified globally optimal to that)",
+            gaps.len(),
+            percentile(&gaps, 0.5),
+            within(1e-4),
+            within(1e-3)
+        );
+    }
     eprintln!(
         "  independent check of plans: max dynamics residual {worst_dynamics:.2e}, max hard-constraint violation {:.2e}",
         worst_hard.max(0.0)

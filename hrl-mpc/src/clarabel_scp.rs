@@ -46,6 +46,11 @@ pub struct MpcStats {
     pub linearisations: u64,
     /// Interior-point iterations.
     pub solver_iterations: u64,
+    /// Fast-path solves whose plan was certified within
+    /// [`certified_gap`](crate::ScpSettings::certified_gap) of the global optimum before the
+    /// extra starts of [`Starts::Sidesteps`](crate::Starts::Sidesteps) (the rest then skipped).
+    #[serde(default)]
+    pub certified: u64,
 }
 
 /// How a slack's penalty is encoded.
@@ -896,6 +901,7 @@ impl ClarabelMpc {
             retries,
             tightenings: total_tightenings,
             converged_by,
+            optimality_gap: None,
             horizon: n,
         })
     }

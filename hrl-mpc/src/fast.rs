@@ -29,6 +29,13 @@
 //! its usual start and from two sidestep starts (`starts.rs`) and keeps the plan of least
 //! objective; an extra start stops as soon as its iterate is within the merge distance of the
 //! best plan so far.
+//!
+//! Every plan comes with an upper bound on its distance to the global optimum
+//! ([`MpcSolution::optimality_gap`]): the hard constraints are convex and the penalties
+//! non-negative, so the Lagrangian of the problem without keep-outs, at the interior-point
+//! multipliers, bounds every feasible plan's objective from below (`FastMpc::optimality_gap`).
+//! It is small when the keep-outs hardly bend the plan; the sidesteps are then skipped
+//! ([`ScpSettings::certified_gap`](crate::ScpSettings::certified_gap)).
 #![allow(clippy::needless_range_loop)] // step-indexed maths reads better with indices
 
 use nalgebra::DMatrix;
@@ -301,6 +308,8 @@ struct Work {
     jac: Vec<f64>,
     gram: Vec<f64>,
     multipliers: Vec<f64>,
+    /// The last interior-point solve's cost scale γ (its multipliers are those of `γ J`).
+    gamma: f64,
 }
 
 /// The fast backend for one spec. Build once, solve many times.
@@ -321,6 +330,9 @@ pub struct FastMpc {
     b: Vec<f64>,
     /// Hessian of the quadratic cost (constant), `nv × nv`.
     hess_quad: Vec<f64>,
+    /// Its Cholesky factor ([`cholesky_solve`]'s layout), for the optimality-gap bound; `None`
+    /// when the quadratic cost is not strictly convex (then no bound is given).
+    hess_quad_factor: Option<Vec<f64>>,
     constraints: Vec<Constraint>,
     con_idx: Vec<usize>,
     con_centre: Vec<f64>,
@@ -514,6 +526,8 @@ struct Attempt {
     objective: f64,
     max_slack: f64,
     iterations: u32,
+    /// [`FastMpc::optimality_gap`] of the plan; infinite without one or without a bound.
+    gap: f64,
 }
 
 impl FastMpc {
@@ -733,6 +747,7 @@ impl FastMpc {
             jac: vec![0.0; m * nv],
             gram: vec![0.0; m * m],
             multipliers: vec![0.0; m],
+            gamma: 1.0,
         };
         let max_iterations = model.spec.settings.solver_max_iterations.max(50);
         let (a, b, powers_b) = (
@@ -744,6 +759,11 @@ impl FastMpc {
                 .collect::<Vec<_>>(),
         );
         let double_integrator = DoubleIntegrator::detect(&a, &b, &powers_b);
+        let hess_quad = to_flat(&hess_quad);
+        let hess_quad_factor = {
+            let mut factor = hess_quad.clone();
+            cholesky_solve(&mut factor, nv, &mut vec![0.0; nv]).then_some(factor)
+        };
         Ok(Self {
             nv,
             a,
@@ -753,7 +773,8 @@ impl FastMpc {
             grad0_state: to_flat(&grad0_state),
             grad0_reference: to_flat(&grad0_reference),
             sens_flat,
-            hess_quad: to_flat(&hess_quad),
+            hess_quad,
+            hess_quad_factor,
             constraints,
             con_idx,
             con_centre,
@@ -1465,10 +1486,18 @@ impl FastMpc {
             None => vec![shrunk_brake, vec![0.0; n * self.model.nu]],
         };
         let mut work = std::mem::take(&mut self.work);
-        let mut best = self.attempt(input, candidates, None, &mut work);
+        let mut best = self.attempt(input, candidates, None, f64::INFINITY, &mut work);
         let mut iterations = best.iterations;
         if let Some(sidesteps) = &self.sidesteps {
+            let certified_gap = self.model.spec.settings.certified_gap;
             for side in [1.0, -1.0] {
+                // A plan no other start can improve on by more than the tolerance.
+                if best.status.has_plan() && best.gap <= certified_gap * best.objective.abs() {
+                    if side == 1.0 {
+                        self.stats.certified += 1;
+                    }
+                    break;
+                }
                 let start =
                     sidesteps.inputs(&self.model, input.initial_state, input.reference, side);
                 let shrunk = start.iter().map(|v| 0.98 * v).collect();
@@ -1476,7 +1505,13 @@ impl FastMpc {
                     .status
                     .has_plan()
                     .then_some((best.inputs.as_slice(), sidesteps.merge_distance));
-                let other = self.attempt(input, vec![start, shrunk], incumbent, &mut work);
+                let other = self.attempt(
+                    input,
+                    vec![start, shrunk],
+                    incumbent,
+                    best.objective,
+                    &mut work,
+                );
                 iterations += other.iterations;
                 // Without a plan an attempt's objective is infinite.
                 if other.objective < best.objective {
@@ -1491,6 +1526,7 @@ impl FastMpc {
             mut states,
             objective,
             max_slack,
+            gap,
             ..
         } = best;
         let (objective, max_slack) = if status.has_plan() {
@@ -1517,17 +1553,20 @@ impl FastMpc {
             tightenings: 0,
             horizon: n,
             converged_by: status.has_plan().then_some(Convergence::Kkt),
+            optimality_gap: (status.has_plan() && gap.is_finite()).then_some(gap),
         })
     }
 
     /// One interior-point solve from the first strictly feasible of `candidates`, its plan
     /// checked against the hard constraints (a status without a plan when none is feasible,
-    /// the iteration fails or the check does).
+    /// the iteration fails or the check does), and its optimality-gap bound if its objective
+    /// is below `gap_below` (an extra start's plan is kept only then).
     fn attempt(
         &self,
         input: &MpcInput<'_>,
         candidates: Vec<Vec<f64>>,
         incumbent: Option<(&[f64], f64)>,
+        gap_below: f64,
         work: &mut Work,
     ) -> Attempt {
         let nx = self.model.nx;
@@ -1547,7 +1586,7 @@ impl FastMpc {
         };
         let mut inputs = work.u.clone();
         let mut states = Vec::with_capacity((self.model.n + 1) * nx);
-        let (mut objective, mut max_slack) = (f64::INFINITY, 0.0);
+        let (mut objective, mut max_slack, mut gap) = (f64::INFINITY, 0.0, f64::INFINITY);
         if status.has_plan() {
             self.model.project_inputs(&mut inputs);
             self.model
@@ -1557,6 +1596,9 @@ impl FastMpc {
                 status = MpcStatus::Fallback(SolveFailure::HardConstraintViolation { violation });
             } else {
                 (objective, max_slack) = self.model.true_objective(input, &inputs, &states);
+                if objective < gap_below {
+                    gap = self.optimality_gap(input.keep_outs, &inputs, &states, work);
+                }
             }
         }
         Attempt {
@@ -1566,6 +1608,89 @@ impl FastMpc {
             objective,
             max_slack,
             iterations,
+            gap,
+        }
+    }
+
+    /// An upper bound on how far the objective of the plan `(inputs, states)` is above the
+    /// global optimum, from the multipliers `w.lambda` of the interior-point solve that ended
+    /// there (infinite when the quadratic cost is not strictly convex).
+    ///
+    /// Every hard constraint `c_i` is convex in the inputs (balls and half-spaces of affine
+    /// functions of `U`) and the cost is `J = Q(U) + P(U)` with `Q` a convex quadratic (Hessian
+    /// `H`) and the keep-out penalties `P ≥ 0`. So for any multipliers `λ̃ ≥ 0` and any
+    /// feasible `V`, `J(V) ≥ Q(V) + λ̃ᵀc(V) ≥ min_V L(V)` with the Lagrangian `L = Q + λ̃ᵀc`,
+    /// and `L(V) ≥ L(U) + ∇L(U)ᵀ(V − U) + ½ (V − U)ᵀH(V − U)` (the constraint terms are
+    /// convex), whose minimum is `L(U) − ½ ∇Lᵀ H⁻¹ ∇L`. The gap `J(U) − J*` is therefore at most
+    /// `P(U) − λ̃ᵀc(U) + ½ ∇L(U)ᵀ H⁻¹ ∇L(U)`: with the interior-point multipliers (those of
+    /// `γ J`, so `λ̃ = λ / γ`) this is small exactly when the keep-outs hardly bend the plan,
+    /// and then no other start can do better by more than it. (The `k = 0` penalties are
+    /// constants and cancel.)
+    fn optimality_gap(
+        &self,
+        keep_outs: &[KeepOut],
+        inputs: &[f64],
+        states: &[f64],
+        w: &mut Work,
+    ) -> f64 {
+        let d = self.dims();
+        if d == PAPER_DIMS {
+            self.optimality_gap_in(PAPER_DIMS, keep_outs, inputs, states, w)
+        } else {
+            self.optimality_gap_in(d, keep_outs, inputs, states, w)
+        }
+    }
+
+    #[inline(always)]
+    fn optimality_gap_in(
+        &self,
+        d: Dims,
+        keep_outs: &[KeepOut],
+        inputs: &[f64],
+        states: &[f64],
+        w: &mut Work,
+    ) -> f64 {
+        let Some(factor) = &self.hess_quad_factor else {
+            return f64::INFINITY;
+        };
+        let (nv, m) = (d.nv, d.m);
+        // ∇Q, the penalties on k = 1..N, the slacks (into `w.s_try`: `w.s` and `w.inv_s` stay
+        // the iterate's) and the constraint gradients at the plan.
+        self.quadratic(nv, inputs, w);
+        let penalties = self.cost(d, keep_outs, states, w, false, 0.0);
+        let mut grads = std::mem::take(&mut w.con_grad);
+        self.slacks(
+            d,
+            inputs,
+            states,
+            &w.backoff,
+            &mut w.s_try,
+            Some(&mut grads),
+        );
+        w.con_grad = grads;
+        // ∇L = ∇Q + Jᵀλ̃ = (γ ∇Q + Jᵀλ) / γ, by the dual residual's pass with ∇J = ∇Q.
+        let gamma = w.gamma;
+        w.grad.copy_from_slice(&w.quad_grad);
+        self.dual_combinations(d, gamma, w);
+        let scale = 1.0 / gamma;
+        let grad_l = &mut w.rhs[..nv];
+        for g in grad_l.iter_mut() {
+            *g *= scale;
+        }
+        // −λ̃ᵀc = λ̃ᵀ(s + backoff).
+        let complementarity = scale
+            * (w.lambda[..m].iter().zip(&w.s_try[..m]).zip(&w.backoff[..m]))
+                .map(|((l, s), b)| l * (s + b))
+                .sum::<f64>();
+        let h_inv_grad = &mut w.grad_b[..nv];
+        h_inv_grad.copy_from_slice(grad_l);
+        cholesky_substitute(factor, nv, h_inv_grad);
+        let gap = penalties + complementarity + 0.5 * dot(grad_l, h_inv_grad);
+        // Round-off can take an exact 0 a little below; NaN (no bound) reads as infinite.
+        if gap.is_nan() {
+            f64::INFINITY
+        } else {
+            gap.max(0.0)
         }
     }
 
@@ -1617,6 +1742,7 @@ impl FastMpc {
         let quad_grad = max_abs(&w.quad_grad);
         let mut cost = self.cost(d, keep_outs, &x, w, true, quad);
         let gamma = 100.0 / max_abs(&w.grad).max(100.0);
+        w.gamma = gamma;
         // The dual tolerance in the scale of the quadratic cost: when the keep-out penalties'
         // gradient at the start is orders larger (a start deep in a keep-out), γ is as much
         // smaller, and `tol_dual` on γ∇J alone would accept points far from stationary once the

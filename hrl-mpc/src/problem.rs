@@ -225,6 +225,11 @@ pub struct MpcSolution {
     pub tightenings: u32,
     /// Which test ended SCP, when it converged.
     pub converged_by: Option<Convergence>,
+    /// An upper bound on how far `objective` is above the problem's global optimum (the best
+    /// any plan meeting the hard constraints can reach), when the solver can give one: the
+    /// fast path's Lagrangian bound (see [`FastMpc`](crate::FastMpc)), `None` from clarabel-SCP
+    /// and for a fallback plan. Near 0 the plan is certified globally optimal.
+    pub optimality_gap: Option<f64>,
     /// The horizon `N`.
     pub horizon: usize,
 }

@@ -11,7 +11,9 @@
 //!
 //! Output: `{"solutions": [S, ...]}` in input order, each `S` with `status`, `u` (N × 2),
 //! `x` ((N + 1) × 4), `objective`, `iterations` (linearisations), `solver_iterations`
-//! (interior-point iterations), `max_slack` and `solve_time_us` (the solve alone).
+//! (interior-point iterations), `max_slack`, `optimality_gap` (the fast path's bound on the
+//! distance to the global optimum; absent from clarabel-SCP) and `solve_time_us` (the solve
+//! alone).
 
 use std::collections::HashMap;
 use std::time::Instant;
@@ -178,6 +180,9 @@ pub struct SolutionRecord {
     /// Which test ended SCP (`step_below_tolerance`, `objective_stalled`, `keep_outs_inactive`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub converged_by: Option<crate::Convergence>,
+    /// The solver's bound on the objective's distance to the global optimum, if it gives one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub optimality_gap: Option<f64>,
     /// Wall time of the solve alone \[µs\].
     pub solve_time_us: f64,
 }
@@ -303,6 +308,7 @@ pub fn solve_all_with(
             retries: solution.retries,
             tightenings: solution.tightenings,
             converged_by: solution.converged_by,
+            optimality_gap: solution.optimality_gap,
             solve_time_us: elapsed.as_secs_f64() * 1e6,
         });
     }

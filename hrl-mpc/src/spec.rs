@@ -280,7 +280,8 @@ pub enum Starts {
     /// That start and two more, steering the velocity to either side of the direction the
     /// objective pulls in; the best plan is kept. About twice the time of `One`, the best known
     /// on 99.0–99.4 % of random cold problems (six sets of 500; docs/mpc.md, "Sidestep
-    /// starts"). Needs a
+    /// starts"). The extra starts are skipped when the first plan is certified within
+    /// [`ScpSettings::certified_gap`] of the global optimum (6–19 % of those problems). Needs a
     /// planar velocity with a braking fallback and a speed bound, and a tracking objective on
     /// the position or a shielding one (the double-integrator presets have all of it).
     Sidesteps,
@@ -310,6 +311,10 @@ pub struct ScpSettings {
     pub penalty_encoding: PenaltyEncoding,
     /// The fast path's starts (clarabel-SCP ignores it).
     pub starts: Starts,
+    /// With [`Starts::Sidesteps`], the extra starts are skipped once the best plan's
+    /// [`optimality_gap`](crate::MpcSolution::optimality_gap) is at most this fraction of its
+    /// objective: no start can then improve it by more. 0 keeps every start.
+    pub certified_gap: f64,
 }
 
 impl Default for ScpSettings {
@@ -324,6 +329,7 @@ impl Default for ScpSettings {
             solver_profile: SolverProfile::Tuned,
             penalty_encoding: PenaltyEncoding::Auto,
             starts: Starts::One,
+            certified_gap: 1e-4,
         }
     }
 }
@@ -341,6 +347,13 @@ impl ScpSettings {
                 name: "hard_backoff".into(),
                 value: self.hard_backoff,
                 expected: "a finite number ≥ 0".into(),
+            });
+        }
+        if !(self.certified_gap.is_finite() && self.certified_gap >= 0.0) {
+            return Err(MpcError::InvalidParameter {
+                name: "certified_gap".into(),
+                value: self.certified_gap,
+                expected: "a finite fraction ≥ 0".into(),
             });
         }
         if self.max_iterations == 0 || self.solver_max_iterations == 0 {

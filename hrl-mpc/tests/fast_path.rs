@@ -352,23 +352,44 @@ fn a_cold_start_with_speed_begins_from_the_braking_plan() {
     }
 }
 
+/// Calls `check` with the parameters, the preset spec and the cold input of each of `count`
+/// random problems of `kind` (`problem_file::random_problems`, `seed`).
+fn for_random_problems(
+    kind: hrl_mpc::problem_file::ProblemKind,
+    count: usize,
+    seed: u64,
+    mut check: impl FnMut(&DoubleIntegratorParams, hrl_mpc::MpcSpec, &MpcInput<'_>),
+) {
+    use hrl_mpc::problem_file::{ProblemKind, random_problems};
+    for p in &random_problems(kind, count, seed).problems {
+        let params = p.params();
+        let spec = match kind {
+            ProblemKind::Tracking => params.tracking_spec(p.others.len(), p.obstacles.len()),
+            ProblemKind::Shield => params.shielding_spec(p.others.len(), p.obstacles.len()),
+        }
+        .expect("a preset spec");
+        let reference = p.reference().expect("a generated problem's reference");
+        let keep_outs = p.keep_outs();
+        let input = MpcInput {
+            initial_state: &p.x0,
+            reference: &reference,
+            keep_outs: &keep_outs,
+            warm_start: WarmStart::Cold,
+        };
+        check(&params, spec, &input);
+    }
+}
+
 /// `Starts::Sidesteps` keeps the best of its starts: never worse than one start, better on some
 /// of the random problems where one start ends in another homotopy class, valid and
 /// deterministic.
 #[test]
 fn sidestep_starts_keep_the_best_plan() {
-    use hrl_mpc::problem_file::{ProblemKind, random_problems};
+    use hrl_mpc::problem_file::ProblemKind;
     use hrl_mpc::{MpcSpec, ScpSettings, Starts};
     for (kind, seed) in [(ProblemKind::Tracking, 1), (ProblemKind::Shield, 2)] {
-        let file = random_problems(kind, 80, seed);
         let mut better = 0;
-        for p in &file.problems {
-            let params = p.params();
-            let spec = match kind {
-                ProblemKind::Tracking => params.tracking_spec(p.others.len(), p.obstacles.len()),
-                ProblemKind::Shield => params.shielding_spec(p.others.len(), p.obstacles.len()),
-            }
-            .unwrap();
+        for_random_problems(kind, 80, seed, |params, spec, input| {
             let wide_spec = MpcSpec {
                 settings: ScpSettings {
                     starts: Starts::Sidesteps,
@@ -380,18 +401,10 @@ fn sidestep_starts_keep_the_best_plan() {
                 FastMpc::new(spec).unwrap(),
                 FastMpc::new(wide_spec).unwrap(),
             );
-            let reference = p.reference().unwrap();
-            let keep_outs = p.keep_outs();
-            let input = MpcInput {
-                initial_state: &p.x0,
-                reference: &reference,
-                keep_outs: &keep_outs,
-                warm_start: WarmStart::Cold,
-            };
-            let a = one.solve(&input).unwrap();
-            let b = wide.solve(&input).unwrap();
+            let a = one.solve(input).unwrap();
+            let b = wide.solve(input).unwrap();
             assert!(b.status.has_plan(), "{kind:?} seed {seed}: {:?}", b.status);
-            assert_valid(&b, &params);
+            assert_valid(&b, params);
             assert!(
                 b.objective <= a.objective * (1.0 + 1e-12),
                 "sidesteps {} worse than one start {}",
@@ -402,14 +415,116 @@ fn sidestep_starts_keep_the_best_plan() {
                 better += 1;
             }
             wide.reset();
-            let again = wide.solve(&input).unwrap();
+            let again = wide.solve(input).unwrap();
             assert_eq!(again.inputs, b.inputs, "not deterministic");
             assert!(b.solver_iterations >= a.solver_iterations);
-        }
+        });
         assert!(
             better >= 1,
             "{kind:?}: the sidesteps never found a better plan"
         );
+    }
+}
+
+/// The fast path's optimality gap is a true bound: no plan found by any start is below a
+/// plan's objective minus its gap. It is ~0 on convex instances, small on some random ones
+/// (which the sidesteps then skip, with the same plans as running them all) and large where the
+/// keep-outs bend the plan.
+#[test]
+fn optimality_gap_bounds_every_other_start() {
+    use hrl_mpc::problem_file::ProblemKind;
+    use hrl_mpc::{MpcSpec, ScpSettings, Starts};
+    for (kind, seed) in [(ProblemKind::Tracking, 3), (ProblemKind::Shield, 4)] {
+        let (mut certified, mut loose, mut improved) = (0, 0, 0);
+        for_random_problems(kind, 80, seed, |_, spec, input| {
+            let with = |certified_gap| MpcSpec {
+                settings: ScpSettings {
+                    starts: Starts::Sidesteps,
+                    certified_gap,
+                    ..spec.settings
+                },
+                ..spec.clone()
+            };
+            let mut one = FastMpc::new(spec.clone()).unwrap();
+            let mut all = FastMpc::new(with(0.0)).unwrap();
+            let mut skipping = FastMpc::new(with(1e-4)).unwrap();
+            let a = one.solve(input).unwrap();
+            let b = all.solve(input).unwrap();
+            let c = skipping.solve(input).unwrap();
+            assert!(a.status.has_plan() && b.status.has_plan(), "{kind:?}");
+            let gap = a.optimality_gap.expect("a plan has a gap bound");
+            assert!(gap >= 0.0 && !gap.is_nan());
+            assert!(
+                a.objective - gap <= b.objective + 1e-9 * b.objective.abs(),
+                "{kind:?}: one start {} with gap {gap} but the sidesteps found {}",
+                a.objective,
+                b.objective
+            );
+            if b.objective < a.objective * (1.0 - 1e-3) {
+                improved += 1;
+            }
+            if gap <= 1e-4 * a.objective.abs() {
+                certified += 1;
+                assert_eq!(
+                    c.solver_iterations, a.solver_iterations,
+                    "{kind:?}: not skipped"
+                );
+            } else if gap > 1e-2 * a.objective.abs() {
+                loose += 1;
+            }
+            // Skipping where certified keeps every plan (measured on 4,000 problems).
+            assert_eq!(c.inputs, b.inputs, "{kind:?}: skipping changed the plan");
+            assert!(c.solver_iterations <= b.solver_iterations);
+            assert_eq!(
+                skipping.stats().certified,
+                u64::from(gap <= 1e-4 * a.objective.abs())
+            );
+        });
+        assert!(
+            certified >= 3 && loose >= 10 && improved >= 1,
+            "{kind:?}: certified {certified}, loose {loose}, improved {improved}"
+        );
+    }
+    // Convex instances: the bound is what the interior-point solution leaves, the duality gap
+    // and the price of the state bounds' back-off (multiplier × 1e-4): within the 1e-5 of the
+    // differential test against clarabel.
+    let params = DoubleIntegratorParams::predator();
+    for spec in [params.tracking_spec(0, 0), params.shielding_spec(0, 0)] {
+        let mut fast = FastMpc::new(spec.unwrap()).unwrap();
+        let s = solve(
+            &mut |i| fast.solve(i).unwrap(),
+            &[3.0, -2.0, 0.5, 0.2],
+            &[0.3, -0.4],
+            &[],
+        );
+        let gap = s.optimality_gap.unwrap();
+        assert!(
+            gap <= 1e-5 * s.objective.abs().max(1.0),
+            "gap {gap} of {}",
+            s.objective
+        );
+    }
+}
+
+/// A negative or non-finite `certified_gap` is refused before any solve.
+#[test]
+fn certified_gap_is_validated() {
+    use hrl_mpc::{MpcError, MpcSpec, ScpSettings};
+    let spec = DoubleIntegratorParams::predator()
+        .tracking_spec(1, 3)
+        .unwrap();
+    for bad in [-1e-4, f64::NAN, f64::INFINITY] {
+        let spec = MpcSpec {
+            settings: ScpSettings {
+                certified_gap: bad,
+                ..spec.settings
+            },
+            ..spec.clone()
+        };
+        match FastMpc::new(spec) {
+            Err(MpcError::InvalidParameter { name, .. }) => assert_eq!(name, "certified_gap"),
+            other => panic!("{bad}: expected InvalidParameter, got {other:?}"),
+        }
     }
 }
 
