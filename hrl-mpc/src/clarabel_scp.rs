@@ -51,6 +51,10 @@ pub struct MpcStats {
     /// extra starts of [`Starts::Sidesteps`](crate::Starts::Sidesteps) (the rest then skipped).
     #[serde(default)]
     pub certified: u64,
+    /// Fast-path solves none of whose start candidates was strictly feasible, started from one
+    /// restored to the hard constraints' interior (`FastMpc` docs) instead of falling back.
+    #[serde(default)]
+    pub restored: u64,
 }
 
 /// How a slack's penalty is encoded.

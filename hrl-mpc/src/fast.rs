@@ -23,7 +23,10 @@
 //! It returns the same [`MpcSolution`] as [`ClarabelMpc`](crate::ClarabelMpc) and keeps the same
 //! guarantees: plans are re-simulated exactly and checked against every hard constraint; a solve
 //! that does not converge, or whose plan fails the check, is a [`MpcStatus::Fallback`] (the
-//! [`Mpc`](crate::Mpc) front end then hands it to clarabel).
+//! [`Mpc`](crate::Mpc) front end then hands it to clarabel). When no start candidate is strictly
+//! feasible (an agent at the world's edge moving out: braking still crosses it), the last one is
+//! first moved into the hard constraints' interior by Gauss–Newton on their shortfall (convex,
+//! so it finds the interior when there is one; [`MpcStats::restored`]).
 //!
 //! With [`Starts::Sidesteps`](crate::Starts::Sidesteps) in the spec's settings a solve runs from
 //! its usual start and from two sidestep starts (`starts.rs`) and keeps the plan of least
@@ -77,6 +80,11 @@ const EXTRA_ITERATIONS: u32 = 10;
 /// `interior_point_in`): 1e-3 gave 482 of 500 shielding problems within 1e-3 of the best known
 /// (465 untightened, 484 unlimited) for 9 % more instructions (unlimited: 15 %).
 const DUAL_TIGHTENING_LIMIT: f64 = 1e-3;
+
+/// The slacks (about distance units) a restored start aims for on every hard constraint, in
+/// turn, and the most Gauss–Newton steps for each ([`FastMpc::restore_feasibility`]).
+const FEASIBILITY_MARGINS: [f64; 3] = [1e-3, 1e-5, 1e-7];
+const FEASIBILITY_ITERATIONS: usize = 20;
 
 /// Why a spec cannot use the fast path.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -528,6 +536,8 @@ struct Attempt {
     iterations: u32,
     /// [`FastMpc::optimality_gap`] of the plan; infinite without one or without a bound.
     gap: f64,
+    /// Whether its start was restored to the hard constraints' interior.
+    restored: bool,
 }
 
 impl FastMpc {
@@ -998,6 +1008,90 @@ impl FastMpc {
         self.slacks(self.dims(), u, &x, &w.backoff, &mut w.s, None);
         w.x = x;
         w.s.iter().all(|s| *s > 1e-12)
+    }
+
+    /// Moves `u` into the strict interior of the hard constraints (with their back-off), if it
+    /// can: Gauss–Newton on `Σ_i max(0, margin − s_i(U))²`, the squared shortfall of
+    /// each slack from a small margin. The constraints are convex (balls and half-spaces of
+    /// affine functions of `U`), so this has no local minima but the interior, when there is
+    /// one with room for the margin (the margins 1e-3, 1e-5, 1e-7 in turn); a step is kept
+    /// only if it lowers the shortfall. `true` when `u` ends strictly feasible.
+    fn restore_feasibility(&self, u: &mut [f64], w: &mut Work) -> bool {
+        let d = self.dims();
+        let (nv, m) = (d.nv, d.m);
+        let shortfall = |this: &Self, u: &[f64], w: &mut Work, margin: f64, grads: bool| {
+            let mut x = std::mem::take(&mut w.x);
+            this.simulate(d, u, &mut x, &w.x0);
+            let mut g = std::mem::take(&mut w.con_grad);
+            this.slacks(d, u, &x, &w.backoff, &mut w.s, grads.then_some(&mut g[..]));
+            (w.x, w.con_grad) = (x, g);
+            w.s[..m]
+                .iter()
+                .map(|s| (margin - s).max(0.0).powi(2))
+                .sum::<f64>()
+        };
+        let interior = |w: &Work| w.s[..m].iter().all(|s| *s > 1e-12);
+        // A smaller margin where the interior is too thin for the larger (a plan that must turn
+        // at full input).
+        for margin in FEASIBILITY_MARGINS {
+            let mut merit = shortfall(self, u, w, margin, true);
+            for _ in 0..FEASIBILITY_ITERATIONS {
+                if interior(w) {
+                    return true;
+                }
+                // (Jₐᵀ Jₐ + ε I) Δ = Jₐᵀ r on the constraints short of the margin (∇s = −∇c).
+                self.jacobian(w);
+                w.factor.fill(0.0);
+                w.du.fill(0.0);
+                for i in 0..m {
+                    let r = (margin - w.s[i]).max(0.0);
+                    if r == 0.0 {
+                        continue;
+                    }
+                    let row = &w.jac[i * nv..(i + 1) * nv];
+                    for a in 0..nv {
+                        w.du[a] -= r * row[a];
+                        for b in 0..=a {
+                            w.factor[a * nv + b] += row[a] * row[b];
+                        }
+                    }
+                }
+                let scale = (0..nv).fold(0.0_f64, |t, a| t.max(w.factor[a * nv + a]));
+                for a in 0..nv {
+                    w.factor[a * nv + a] += 1e-10 * scale.max(1e-300);
+                }
+                if !cholesky_solve(&mut w.factor, nv, &mut w.du) {
+                    break;
+                }
+                // Halving until the shortfall drops by a meaningful fraction (else this margin
+                // has stalled at its least-squares point).
+                let (mut alpha, mut improved) = (1.0, false);
+                for _ in 0..12 {
+                    for ((t, v), dv) in w.u_try.iter_mut().zip(u.iter()).zip(&w.du) {
+                        *t = v + alpha * dv;
+                    }
+                    let trial = std::mem::take(&mut w.u_try);
+                    let value = shortfall(self, &trial, w, margin, false);
+                    w.u_try = trial;
+                    if value < 0.99 * merit {
+                        u.copy_from_slice(&w.u_try);
+                        merit = value;
+                        improved = true;
+                        break;
+                    }
+                    alpha *= 0.5;
+                }
+                // The slacks and gradients at `u` (a trial's came without gradients).
+                shortfall(self, u, w, margin, true);
+                if !improved {
+                    break;
+                }
+            }
+            if interior(w) {
+                return true;
+            }
+        }
+        false
     }
 
     /// The quadratic part of the cost at `u` (without constants), and its gradient into
@@ -1488,6 +1582,7 @@ impl FastMpc {
         let mut work = std::mem::take(&mut self.work);
         let mut best = self.attempt(input, candidates, None, f64::INFINITY, &mut work);
         let mut iterations = best.iterations;
+        let mut restored = best.restored;
         if let Some(sidesteps) = &self.sidesteps {
             let certified_gap = self.model.spec.settings.certified_gap;
             for side in [1.0, -1.0] {
@@ -1513,6 +1608,7 @@ impl FastMpc {
                     &mut work,
                 );
                 iterations += other.iterations;
+                restored |= other.restored;
                 // Without a plan an attempt's objective is infinite.
                 if other.objective < best.objective {
                     best = other;
@@ -1540,6 +1636,7 @@ impl FastMpc {
             self.model.true_objective(input, &inputs, &states)
         };
         self.stats.solver_iterations += u64::from(iterations);
+        self.stats.restored += u64::from(restored);
         self.previous_inputs = status.has_plan().then(|| inputs.clone());
         Ok(MpcSolution {
             status,
@@ -1570,9 +1667,19 @@ impl FastMpc {
         work: &mut Work,
     ) -> Attempt {
         let nx = self.model.nx;
+        let last = candidates.last().cloned();
+        let mut restored = false;
         let start = candidates
             .into_iter()
-            .find(|candidate| self.strictly_feasible(candidate, work));
+            .find(|candidate| self.strictly_feasible(candidate, work))
+            .or_else(|| {
+                // None is: restore the hard constraints' interior from the last candidate (a
+                // start near the world's edge, moving out, where every candidate crosses a
+                // bound).
+                let mut u = last?;
+                restored = self.restore_feasibility(&mut u, work);
+                restored.then_some(u)
+            });
         let outcome = match start {
             Some(u) => {
                 work.u.copy_from_slice(&u);
@@ -1609,6 +1716,7 @@ impl FastMpc {
             max_slack,
             iterations,
             gap,
+            restored,
         }
     }
 

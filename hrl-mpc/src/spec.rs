@@ -279,8 +279,8 @@ pub enum Starts {
     One,
     /// That start and two more, steering the velocity to either side of the direction the
     /// objective pulls in; the best plan is kept. About twice the time of `One`, the best known
-    /// on 99.0–99.4 % of random cold problems (six sets of 500; docs/mpc.md, "Sidestep
-    /// starts"). The extra starts are skipped when the first plan is certified within
+    /// on 99.2–99.6 % of random cold problems (six sets of 500; docs/mpc.md, "Sidestep
+    /// starts" and "Starts restored to the interior"). The extra starts are skipped when the first plan is certified within
     /// [`ScpSettings::certified_gap`] of the global optimum (6–19 % of those problems). Needs a
     /// planar velocity with a braking fallback and a speed bound, and a tracking objective on
     /// the position or a shielding one (the double-integrator presets have all of it).

@@ -506,6 +506,65 @@ fn optimality_gap_bounds_every_other_start() {
     }
 }
 
+/// An agent at the world's edge moving out: braking still crosses the edge, so no start
+/// candidate is strictly feasible, but the problem has an interior (a hard turn inwards). The
+/// fast path restores a start there and solves it, as well as clarabel-SCP; where there is no
+/// interior at all (too fast to turn), it still falls back, counted, with the braking plan.
+#[test]
+fn a_start_across_the_world_edge_is_restored_to_the_interior() {
+    use hrl_mpc::{MpcStatus, SolveFailure, SubproblemStatus};
+    let params = DoubleIntegratorParams::predator();
+    let spec = params.shielding_spec(1, 3).unwrap();
+    let keep_outs: Vec<KeepOut> = [
+        (SEPARATION_CLASS, [-16.929554269393623, -6.519931421578566]),
+        (OBSTACLE_CLASS, [-13.91780852267566, -6.1388866713813695]),
+        (OBSTACLE_CLASS, [-13.869104496015527, -5.717435311295846]),
+        (OBSTACLE_CLASS, [-14.655054167403396, -7.382687005938715]),
+    ]
+    .into_iter()
+    .map(|(class, o)| KeepOut {
+        class,
+        geometry: KeepOutGeometry::Point(o),
+    })
+    .collect();
+    // 19.46 from the centre of the world (radius 20), at the speed limit, heading out.
+    let x0 = [
+        -16.774924556356222,
+        -9.858879211954823,
+        0.048419688982538456,
+        -1.4991155568848236,
+    ];
+    let reference = [-0.41687040024607136, 0.2636825559245548];
+    let mut fast = FastMpc::new(spec.clone()).unwrap();
+    let mut clarabel = ClarabelMpc::new(spec.clone()).unwrap();
+    let a = solve(&mut |i| fast.solve(i).unwrap(), &x0, &reference, &keep_outs);
+    let b = solve(
+        &mut |i| clarabel.solve(i).unwrap(),
+        &x0,
+        &reference,
+        &keep_outs,
+    );
+    assert_eq!(a.status, MpcStatus::Solved, "{:?}", a.status);
+    assert_eq!(fast.stats().restored, 1);
+    assert_valid(&a, &params);
+    assert!(b.status.has_plan());
+    assert_no_worse_than_clarabel(&a, &b);
+    // Too fast to turn: p_1 is beyond the edge whatever the input.
+    let mut fast = FastMpc::new(spec).unwrap();
+    let out = solve(
+        &mut |i| fast.solve(i).unwrap(),
+        &[19.9, 0.0, 1.5, 0.0],
+        &reference,
+        &keep_outs,
+    );
+    assert_eq!(
+        out.status,
+        MpcStatus::Fallback(SolveFailure::Subproblem(SubproblemStatus::PrimalInfeasible))
+    );
+    assert_eq!((fast.stats().restored, fast.stats().fallbacks), (0, 1));
+    assert!(out.objective.is_finite() && out.optimality_gap.is_none());
+}
+
 /// A negative or non-finite `certified_gap` is refused before any solve.
 #[test]
 fn certified_gap_is_validated() {
