@@ -26,7 +26,8 @@
 //! [`Mpc`](crate::Mpc) front end then hands it to clarabel). When no start candidate is strictly
 //! feasible (an agent at the world's edge moving out: braking still crosses it), the last one is
 //! first moved into the hard constraints' interior by Gauss–Newton on their shortfall (convex,
-//! so it finds the interior when there is one; [`MpcStats::restored`]).
+//! so it finds the interior when there is one; [`MpcStats::restored`]), inside the state
+//! bounds' back-off or, where that has none, inside the true bounds.
 //!
 //! With [`Starts::Sidesteps`](crate::Starts::Sidesteps) in the spec's settings a solve runs from
 //! its usual start and from two sidestep starts (`starts.rs`) and keeps the plan of least
@@ -84,7 +85,7 @@ const DUAL_TIGHTENING_LIMIT: f64 = 1e-3;
 /// The slacks (about distance units) a restored start aims for on every hard constraint, in
 /// turn, and the most Gauss–Newton steps for each ([`FastMpc::restore_feasibility`]).
 const FEASIBILITY_MARGINS: [f64; 3] = [1e-3, 1e-5, 1e-7];
-const FEASIBILITY_ITERATIONS: usize = 20;
+const FEASIBILITY_ITERATIONS: usize = 30;
 
 /// Why a spec cannot use the fast path.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -1014,8 +1015,8 @@ impl FastMpc {
     /// can: Gauss–Newton on `Σ_i max(0, margin − s_i(U))²`, the squared shortfall of
     /// each slack from a small margin. The constraints are convex (balls and half-spaces of
     /// affine functions of `U`), so this has no local minima but the interior, when there is
-    /// one with room for the margin (the margins 1e-3, 1e-5, 1e-7 in turn); a step is kept
-    /// only if it lowers the shortfall. `true` when `u` ends strictly feasible.
+    /// one with room for the margin (the margins 1e-3, 1e-5, 1e-7 in turn); each step passes
+    /// an Armijo test on the shortfall. `true` when `u` ends strictly feasible.
     fn restore_feasibility(&self, u: &mut [f64], w: &mut Work) -> bool {
         let d = self.dims();
         let (nv, m) = (d.nv, d.m);
@@ -1060,20 +1061,22 @@ impl FastMpc {
                 for a in 0..nv {
                     w.factor[a * nv + a] += 1e-10 * scale.max(1e-300);
                 }
+                // The right-hand side −Jᵀr, kept for the slope of the shortfall along Δ,
+                // 2 rᵀJΔ = −2 (−Jᵀr)·Δ (negative): the Armijo test below.
+                w.grad_b[..nv].copy_from_slice(&w.du[..nv]);
                 if !cholesky_solve(&mut w.factor, nv, &mut w.du) {
                     break;
                 }
-                // Halving until the shortfall drops by a meaningful fraction (else this margin
-                // has stalled at its least-squares point).
+                let slope = -2.0 * dot(&w.du[..nv], &w.grad_b[..nv]);
                 let (mut alpha, mut improved) = (1.0, false);
-                for _ in 0..12 {
+                for _ in 0..30 {
                     for ((t, v), dv) in w.u_try.iter_mut().zip(u.iter()).zip(&w.du) {
                         *t = v + alpha * dv;
                     }
                     let trial = std::mem::take(&mut w.u_try);
                     let value = shortfall(self, &trial, w, margin, false);
                     w.u_try = trial;
-                    if value < 0.99 * merit {
+                    if value <= merit + 1e-4 * alpha * slope && value < merit {
                         u.copy_from_slice(&w.u_try);
                         merit = value;
                         improved = true;
@@ -1669,6 +1672,8 @@ impl FastMpc {
         let nx = self.model.nx;
         let last = candidates.last().cloned();
         let mut restored = false;
+        // The back-off, while this attempt runs without it.
+        let mut backoff = None;
         let start = candidates
             .into_iter()
             .find(|candidate| self.strictly_feasible(candidate, work))
@@ -1678,6 +1683,14 @@ impl FastMpc {
                 // bound).
                 let mut u = last?;
                 restored = self.restore_feasibility(&mut u, work);
+                if !restored {
+                    // No interior inside the back-off (the best plan presses against a bound:
+                    // clarabel's own sits on the backed-off one): the true bounds' interior
+                    // (the plan is still checked against them).
+                    let zeros = vec![0.0; work.backoff.len()];
+                    backoff = Some(std::mem::replace(&mut work.backoff, zeros));
+                    restored = self.restore_feasibility(&mut u, work);
+                }
                 restored.then_some(u)
             });
         let outcome = match start {
@@ -1707,6 +1720,9 @@ impl FastMpc {
                     gap = self.optimality_gap(input.keep_outs, &inputs, &states, work);
                 }
             }
+        }
+        if let Some(backoff) = backoff {
+            work.backoff = backoff;
         }
         Attempt {
             status,

@@ -508,54 +508,101 @@ fn optimality_gap_bounds_every_other_start() {
 
 /// An agent at the world's edge moving out: braking still crosses the edge, so no start
 /// candidate is strictly feasible, but the problem has an interior (a hard turn inwards). The
-/// fast path restores a start there and solves it, as well as clarabel-SCP; where there is no
-/// interior at all (too fast to turn), it still falls back, counted, with the braking plan.
+/// fast path restores a start there and solves it, as well as clarabel-SCP: inside the state
+/// bounds' back-off, inside the true bounds only (clarabel's own plan sits on the backed-off
+/// one), and from a start outside the world. Where there is no interior at all (too fast to
+/// turn), it still falls back, counted, with the braking plan.
 #[test]
 fn a_start_across_the_world_edge_is_restored_to_the_interior() {
     use hrl_mpc::{MpcStatus, SolveFailure, SubproblemStatus};
     let params = DoubleIntegratorParams::predator();
-    let spec = params.shielding_spec(1, 3).unwrap();
-    let keep_outs: Vec<KeepOut> = [
-        (SEPARATION_CLASS, [-16.929554269393623, -6.519931421578566]),
-        (OBSTACLE_CLASS, [-13.91780852267566, -6.1388866713813695]),
-        (OBSTACLE_CLASS, [-13.869104496015527, -5.717435311295846]),
-        (OBSTACLE_CLASS, [-14.655054167403396, -7.382687005938715]),
-    ]
-    .into_iter()
-    .map(|(class, o)| KeepOut {
-        class,
-        geometry: KeepOutGeometry::Point(o),
-    })
-    .collect();
-    // 19.46 from the centre of the world (radius 20), at the speed limit, heading out.
-    let x0 = [
-        -16.774924556356222,
-        -9.858879211954823,
-        0.048419688982538456,
-        -1.4991155568848236,
+    let points = |neighbour: [f64; 2], obstacles: [[f64; 2]; 3]| -> Vec<KeepOut> {
+        std::iter::once((SEPARATION_CLASS, neighbour))
+            .chain(obstacles.map(|o| (OBSTACLE_CLASS, o)))
+            .map(|(class, o)| KeepOut {
+                class,
+                geometry: KeepOutGeometry::Point(o),
+            })
+            .collect()
+    };
+    let cases = [
+        // 19.46 from the centre of the world (radius 20), at the speed limit, heading out.
+        (
+            params.shielding_spec(1, 3).unwrap(),
+            [
+                -16.774924556356222,
+                -9.858879211954823,
+                0.048419688982538456,
+                -1.4991155568848236,
+            ],
+            [-0.41687040024607136, 0.2636825559245548],
+            points(
+                [-16.929554269393623, -6.519931421578566],
+                [
+                    [-13.91780852267566, -6.1388866713813695],
+                    [-13.869104496015527, -5.717435311295846],
+                    [-14.655054167403396, -7.382687005938715],
+                ],
+            ),
+        ),
+        // 19.90 out, heading out: only a full turn at the first input keeps p_1 inside.
+        (
+            params.shielding_spec(1, 3).unwrap(),
+            [
+                11.11960441057225,
+                -16.502866424790874,
+                0.10901873184498156,
+                -0.498738566887449,
+            ],
+            [0.5738408638310917, -0.35984784416804777],
+            points(
+                [17.64133415172274, -16.069300118885884],
+                [
+                    [14.72155960915601, -14.301414967414251],
+                    [14.022907264567978, -10.798494246074561],
+                    [13.057735895948168, -12.669231866891229],
+                ],
+            ),
+        ),
+        // At rest 20.19 from the centre, outside the world: back in at the first step.
+        (
+            params.tracking_spec(1, 3).unwrap(),
+            [10.442720593436052, 17.278332076792584, 0.0, 0.0],
+            [10.623108350366326, 13.329195912271246],
+            points(
+                [7.368618920000802, 13.542078999350883],
+                [
+                    [11.897781631417606, 14.637640714783586],
+                    [12.518120513654964, 14.186922981687356],
+                    [7.905706459007231, 15.851215732784581],
+                ],
+            ),
+        ),
     ];
-    let reference = [-0.41687040024607136, 0.2636825559245548];
-    let mut fast = FastMpc::new(spec.clone()).unwrap();
-    let mut clarabel = ClarabelMpc::new(spec.clone()).unwrap();
-    let a = solve(&mut |i| fast.solve(i).unwrap(), &x0, &reference, &keep_outs);
-    let b = solve(
-        &mut |i| clarabel.solve(i).unwrap(),
-        &x0,
-        &reference,
-        &keep_outs,
-    );
-    assert_eq!(a.status, MpcStatus::Solved, "{:?}", a.status);
-    assert_eq!(fast.stats().restored, 1);
-    assert_valid(&a, &params);
-    assert!(b.status.has_plan());
-    assert_no_worse_than_clarabel(&a, &b);
+    for (spec, x0, reference, keep_outs) in &cases {
+        let mut fast = FastMpc::new(spec.clone()).unwrap();
+        let mut clarabel = ClarabelMpc::new(spec.clone()).unwrap();
+        let a = solve(&mut |i| fast.solve(i).unwrap(), x0, reference, keep_outs);
+        let b = solve(
+            &mut |i| clarabel.solve(i).unwrap(),
+            x0,
+            reference,
+            keep_outs,
+        );
+        assert_eq!(a.status, MpcStatus::Solved, "{x0:?}: {:?}", a.status);
+        assert_eq!(fast.stats().restored, 1, "{x0:?}");
+        assert_valid(&a, &params);
+        assert!(b.status.has_plan(), "{x0:?}");
+        assert_no_worse_than_clarabel(&a, &b);
+    }
     // Too fast to turn: p_1 is beyond the edge whatever the input.
-    let mut fast = FastMpc::new(spec).unwrap();
+    let (spec, _, reference, keep_outs) = &cases[0];
+    let mut fast = FastMpc::new(spec.clone()).unwrap();
     let out = solve(
         &mut |i| fast.solve(i).unwrap(),
         &[19.9, 0.0, 1.5, 0.0],
-        &reference,
-        &keep_outs,
+        reference,
+        keep_outs,
     );
     assert_eq!(
         out.status,
