@@ -1667,24 +1667,24 @@ impl FastMpc {
     fn attempt(
         &self,
         input: &MpcInput<'_>,
-        candidates: Vec<Vec<f64>>,
+        mut candidates: Vec<Vec<f64>>,
         incumbent: Option<(&[f64], f64)>,
         gap_below: f64,
         work: &mut Work,
     ) -> Attempt {
         let nx = self.model.nx;
-        let last = candidates.last().cloned();
         let mut restored = false;
         // The back-off, while this attempt runs without it.
         let mut backoff = None;
         let start = candidates
-            .into_iter()
-            .find(|candidate| self.strictly_feasible(candidate, work))
+            .iter()
+            .position(|candidate| self.strictly_feasible(candidate, work))
+            .map(|i| candidates.swap_remove(i))
             .or_else(|| {
                 // None is: restore the hard constraints' interior from the last candidate (a
                 // start near the world's edge, moving out, where every candidate crosses a
                 // bound).
-                let mut u = last?;
+                let mut u = candidates.pop()?;
                 restored = self.restore_feasibility(&mut u, work);
                 if !restored {
                     // No interior inside the back-off (the best plan presses against a bound:
