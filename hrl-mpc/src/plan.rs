@@ -39,6 +39,16 @@ pub(crate) fn mul_add(m: &nalgebra::DMatrix<f64>, v: &[f64], out: &mut [f64]) {
     }
 }
 
+/// `vᵀ M v` for a square column-major dense matrix, without allocating.
+pub(crate) fn quadratic_form(m: &nalgebra::DMatrix<f64>, v: &[f64]) -> f64 {
+    let mut total = 0.0;
+    for (column, vj) in m.as_slice().chunks_exact(v.len()).zip(v) {
+        let row_times_column: f64 = column.iter().zip(v).map(|(a, b)| a * b).sum();
+        total += row_times_column * vj;
+    }
+    total
+}
+
 /// A validated spec with its sizes and the braking gain of its fallback.
 #[derive(Debug, Clone)]
 pub(crate) struct Model {
@@ -178,24 +188,22 @@ impl Model {
         }
     }
 
-    /// `x_0 … x_N` from `x_0` and the inputs.
+    /// `x_0 … x_N` from `x_0` and the inputs (into `states`, without allocating once it has
+    /// the room).
     pub(crate) fn simulate(&self, x0: &[f64], inputs: &[f64], states: &mut Vec<f64>) {
         let (nx, nu) = (self.nx, self.nu);
         states.clear();
-        states.extend_from_slice(x0);
+        states.resize((self.n + 1) * nx, 0.0);
+        states[..nx].copy_from_slice(x0);
         for k in 0..self.n {
-            let mut next = vec![0.0; nx];
-            mul_add(
-                self.spec.dynamics.state_matrix(),
-                &states[k * nx..(k + 1) * nx],
-                &mut next,
-            );
+            let (done, rest) = states.split_at_mut((k + 1) * nx);
+            let next = &mut rest[..nx];
+            mul_add(self.spec.dynamics.state_matrix(), &done[k * nx..], next);
             mul_add(
                 self.spec.dynamics.input_matrix(),
                 &inputs[k * nu..(k + 1) * nu],
-                &mut next,
+                next,
             );
-            states.extend_from_slice(&next);
         }
     }
 
@@ -259,10 +267,6 @@ impl Model {
         states: &[f64],
     ) -> (f64, f64) {
         let (nx, nu, n) = (self.nx, self.nu, self.n);
-        let quad = |m: &nalgebra::DMatrix<f64>, v: &[f64]| {
-            let v = nalgebra::DVector::from_column_slice(v);
-            (v.transpose() * m * &v)[(0, 0)]
-        };
         let mut cost = 0.0;
         match &self.spec.objective {
             Objective::Tracking {
@@ -271,32 +275,46 @@ impl Model {
                 input_weight,
                 terminal_weight,
             } => {
-                let target = nalgebra::DVector::from_column_slice(input.reference);
-                let err = |k: usize| {
-                    output * nalgebra::DVector::from_column_slice(&states[k * nx..(k + 1) * nx])
-                        - &target
+                // The output error `C x_k − r`, in a buffer on the stack for the usual sizes.
+                let (mut on_stack, mut on_heap) = ([0.0; 8], Vec::new());
+                let err = if output.nrows() <= on_stack.len() {
+                    &mut on_stack[..output.nrows()]
+                } else {
+                    on_heap.resize(output.nrows(), 0.0);
+                    &mut on_heap[..]
+                };
+                let mut output_cost = |k: usize, weight: &nalgebra::DMatrix<f64>| {
+                    for (e, r) in err.iter_mut().zip(input.reference) {
+                        *e = -r;
+                    }
+                    mul_add(output, &states[k * nx..(k + 1) * nx], err);
+                    quadratic_form(weight, err)
                 };
                 for k in 0..n {
-                    cost += quad(output_weight, err(k).as_slice());
-                    cost += quad(input_weight, &inputs[k * nu..(k + 1) * nu]);
+                    cost += output_cost(k, output_weight);
+                    cost += quadratic_form(input_weight, &inputs[k * nu..(k + 1) * nu]);
                 }
                 if let Some(t) = terminal_weight {
-                    cost += quad(t, err(n).as_slice());
+                    cost += output_cost(n, t);
                 }
             }
             Objective::Shielding {
                 first_input_weight,
                 input_weight,
             } => {
-                let d: Vec<f64> = input
-                    .reference
-                    .iter()
-                    .zip(&inputs[..nu])
-                    .map(|(r, u)| r - u)
-                    .collect();
-                cost += quad(first_input_weight, &d);
+                let (mut on_stack, mut on_heap) = ([0.0; 8], Vec::new());
+                let d = if nu <= on_stack.len() {
+                    &mut on_stack[..nu]
+                } else {
+                    on_heap.resize(nu, 0.0);
+                    &mut on_heap[..]
+                };
+                for ((d, r), u) in d.iter_mut().zip(input.reference).zip(&inputs[..nu]) {
+                    *d = r - u;
+                }
+                cost += quadratic_form(first_input_weight, d);
                 for k in 1..n {
-                    cost += quad(input_weight, &inputs[k * nu..(k + 1) * nu]);
+                    cost += quadratic_form(input_weight, &inputs[k * nu..(k + 1) * nu]);
                 }
             }
         }
@@ -332,5 +350,26 @@ impl Model {
             x = next;
         }
         inputs
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quadratic_form_matches_the_matrix_products() {
+        // Not symmetric (a quadratic form sees only the symmetric part: the cross terms must
+        // come from both triangles).
+        let m = nalgebra::DMatrix::from_row_slice(
+            3,
+            3,
+            &[2.0, -1.0, 0.5, 3.0, 4.0, -2.0, 0.0, 1.5, 1.0],
+        );
+        let v = [0.3, -1.2, 2.5];
+        let dv = nalgebra::DVector::from_column_slice(&v);
+        let expected = (dv.transpose() * &m * &dv)[(0, 0)];
+        assert!((quadratic_form(&m, &v) - expected).abs() <= 1e-12 * expected.abs().max(1.0));
+        assert_eq!(quadratic_form(&m, &[0.0; 3]), 0.0);
     }
 }

@@ -11,7 +11,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::plan::Model;
+use crate::plan::{Model, mul_add};
 use crate::{Fallback, HardConstraint, MpcSpec, Objective};
 
 /// Fraction of the speed bound the sidestep starts steer to.
@@ -162,21 +162,27 @@ impl Sidesteps {
             model.spec.dynamics.state_matrix(),
             model.spec.dynamics.input_matrix(),
         );
-        let mut inputs = Vec::with_capacity(n * nu);
-        let mut x = DVector::from_column_slice(x0);
-        for _ in 0..n {
-            let mut u: Vec<f64> = (&self.gain * &x + &steer).iter().copied().collect();
-            // At most INPUT_FRACTION of the bound: project the stretched input, then shrink.
-            for v in u.iter_mut() {
-                *v /= INPUT_FRACTION;
+        // `u_k = gain · x_k + steer`, `x_{k+1} = A x_k + B u_k`, in a few buffers (each product
+        // accumulated from zero, then the sums, as nalgebra's operators would).
+        let mut inputs = vec![0.0; n * nu];
+        let (mut x, mut ax, mut bu) = (x0.to_vec(), vec![0.0; nx], vec![0.0; nx]);
+        for u in inputs.chunks_exact_mut(nu) {
+            mul_add(&self.gain, &x, u);
+            for (v, s) in u.iter_mut().zip(steer.iter()) {
+                // At most INPUT_FRACTION of the bound: project the stretched input, then shrink.
+                *v = (*v + s) / INPUT_FRACTION;
             }
-            model.project_inputs(&mut u);
+            model.project_inputs(u);
             for v in u.iter_mut() {
                 *v *= INPUT_FRACTION;
             }
-            x = a * &x + b * DVector::from_column_slice(&u);
-            debug_assert_eq!(x.len(), nx);
-            inputs.extend_from_slice(&u);
+            ax.fill(0.0);
+            bu.fill(0.0);
+            mul_add(a, &x, &mut ax);
+            mul_add(b, u, &mut bu);
+            for ((x, ax), bu) in x.iter_mut().zip(&ax).zip(&bu) {
+                *x = ax + bu;
+            }
         }
         inputs
     }
