@@ -74,6 +74,15 @@ const FINAL_PHASE_MU: f64 = 1e-4;
 /// take (the line search still checks the true slacks).
 const FINAL_FRACTION_TO_BOUNDARY: f64 = 0.99;
 
+/// The duality gap `Σ λ_i s_i / γ`, relative to the objective, at which the interior point may
+/// stop (with the dual tolerance met) before every `λ_i s_i` is below the absolute tolerance
+/// (clarabel's `tol_gap_rel`). A constraint only just active at the optimum (its multiplier
+/// tends to zero with its slack) halves both per Newton step, and the absolute test alone spent
+/// ~1.5 of tracking's ~26 iterations on it. On the eight problem files the same number of plans
+/// reach the best known; cold plans moved by at most 2.5e-9 (tracking) and 1e-7 (shielding)
+/// relative, or 3e-13 absolute on objectives below 1e-10 (docs/mpc.md).
+const GAP_TOLERANCE_REL: f64 = 1e-8;
+
 /// Iterations allowed past the scaled dual tolerance towards the stricter one (see
 /// `interior_point_in`).
 const EXTRA_ITERATIONS: u32 = 10;
@@ -1927,9 +1936,14 @@ impl FastMpc {
             // Dual residual γ∇J + Jᵀλ and complementarity.
             self.dual_combinations(d, gamma, w);
             let dual_err = max_abs(&w.rhs[..nv]);
-            let comp =
-                (w.s[..m].iter().zip(&w.lambda[..m])).fold(0.0_f64, |a, (s, l)| a.max(s * l));
-            if comp <= tol && dual_err <= tol_dual {
+            let (comp, comp_sum) = (w.s[..m].iter().zip(&w.lambda[..m]))
+                .fold((0.0_f64, 0.0), |(a, sum), (s, l)| {
+                    (a.max(s * l), sum + s * l)
+                });
+            // Complementarity met in absolute terms, or the duality gap `Σ λ s / γ` small
+            // relative to the objective.
+            let gap_met = comp <= tol || comp_sum <= GAP_TOLERANCE_REL * gamma * cost.abs();
+            if gap_met && dual_err <= tol_dual {
                 break Ok(iterations);
             }
             if comp <= tol && dual_err <= tol_dual_loose {
