@@ -39,8 +39,10 @@ pub(crate) fn mul_add(m: &nalgebra::DMatrix<f64>, v: &[f64], out: &mut [f64]) {
     }
 }
 
-/// `vᵀ M v` for a square column-major dense matrix, without allocating.
+/// `vᵀ M v` for a square column-major dense matrix, without allocating (the spec's validation
+/// gives every weight the size of what it weighs).
 pub(crate) fn quadratic_form(m: &nalgebra::DMatrix<f64>, v: &[f64]) -> f64 {
+    debug_assert_eq!((m.nrows(), m.ncols()), (v.len(), v.len()));
     let mut total = 0.0;
     for (column, vj) in m.as_slice().chunks_exact(v.len()).zip(v) {
         let row_times_column: f64 = column.iter().zip(v).map(|(a, b)| a * b).sum();
