@@ -9,6 +9,7 @@
 //! the link. The install goes into a temporary folder that is renamed into place when pip has
 //! succeeded, so an interrupted install is redone, never half-used.
 
+use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -22,18 +23,34 @@ pub(crate) fn cuda_requested() -> bool {
     std::env::var("HRL_TORCH_CUDA").is_ok_and(|v| v == "1")
 }
 
+/// The project-local install's folder (`target/libtorch`, or `target/libtorch-cuda`); the
+/// `torch` folder to point `LIBTORCH` at is its `site/torch`, and the CPU one is what
+/// `.cargo/config.toml` (`[env]`) points `LIBTORCH` at for plain cargo commands.
+fn project_local(root: &Path, cuda: bool) -> PathBuf {
+    root.join("target")
+        .join(if cuda { "libtorch-cuda" } else { "libtorch" })
+}
+
+/// The user's own libtorch: `LIBTORCH` unless it is the project-local CPU install that
+/// `.cargo/config.toml` names (cargo hands that to xtask too, so it is not the user's choice,
+/// and it may not be installed yet).
+fn user_libtorch(libtorch: Option<OsString>, root: &Path) -> Option<PathBuf> {
+    let dir = PathBuf::from(libtorch?);
+    let default = project_local(root, false).join("site").join("torch");
+    let same = dir == default
+        || matches!((dir.canonicalize(), default.canonicalize()), (Ok(a), Ok(b)) if a == b);
+    (!same).then_some(dir)
+}
+
 /// The `torch` folder to point `LIBTORCH` at: the user's `LIBTORCH` when set (checked), else
 /// the project-local install, made first if missing.
 pub(crate) fn provision(root: &Path) -> Result<PathBuf, String> {
-    if let Some(dir) = std::env::var_os("LIBTORCH") {
-        let dir = PathBuf::from(dir);
+    if let Some(dir) = user_libtorch(std::env::var_os("LIBTORCH"), root) {
         check_install(&dir).map_err(|e| format!("LIBTORCH={}: {e}", dir.display()))?;
         return Ok(dir);
     }
     let cuda = cuda_requested();
-    let base = root
-        .join("target")
-        .join(if cuda { "libtorch-cuda" } else { "libtorch" });
+    let base = project_local(root, cuda);
     let torch = base.join("site").join("torch");
     if check_install(&torch).is_ok() {
         return Ok(torch);
@@ -147,5 +164,19 @@ mod tests {
             .unwrap_or_default();
         assert_eq!(check_install(&torch), Ok(()));
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn the_configured_project_local_libtorch_is_not_taken_for_the_users() {
+        let root = Path::new("/work/hrl");
+        assert_eq!(user_libtorch(None, root), None);
+        // What `.cargo/config.toml` sets: xtask installs it (or the CUDA set) itself.
+        let configured = OsString::from("/work/hrl/target/libtorch/site/torch");
+        assert_eq!(user_libtorch(Some(configured), root), None);
+        let own = OsString::from("/opt/libtorch");
+        assert_eq!(
+            user_libtorch(Some(own), root),
+            Some(PathBuf::from("/opt/libtorch"))
+        );
     }
 }
