@@ -93,11 +93,12 @@ const DUAL_TIGHTENING_LIMIT: f64 = 1e-3;
 
 /// The slacks (about distance units) a restored start aims for on every hard constraint, in
 /// turn, and the most Gauss–Newton steps for each ([`FastMpc::restore_feasibility`]), each
-/// with at most 8 halvings: an infeasible start costs at most a few hundred slack evaluations
+/// with at most `FEASIBILITY_HALVINGS` halvings: an infeasible start costs at most a few hundred slack evaluations
 /// (30 steps and 30 halvings made the failed restorations 0.07 M instructions per solve of
 /// the sidesteps' 0.64 M on the shielding problems).
 const FEASIBILITY_MARGINS: [f64; 3] = [1e-3, 1e-5, 1e-7];
 const FEASIBILITY_ITERATIONS: usize = 30;
+const FEASIBILITY_HALVINGS: usize = 8;
 
 /// Why a spec cannot use the fast path.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -1081,7 +1082,7 @@ impl FastMpc {
                 }
                 let slope = -2.0 * dot(&w.du[..nv], &w.grad_b[..nv]);
                 let (mut alpha, mut improved) = (1.0, false);
-                for _ in 0..8 {
+                for _ in 0..FEASIBILITY_HALVINGS {
                     for ((t, v), dv) in w.u_try.iter_mut().zip(u.iter()).zip(&w.du) {
                         *t = v + alpha * dv;
                     }

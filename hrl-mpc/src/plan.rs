@@ -51,6 +51,17 @@ pub(crate) fn quadratic_form(m: &nalgebra::DMatrix<f64>, v: &[f64]) -> f64 {
     total
 }
 
+/// `len` zeros on the stack when they fit, else on the heap (a short vector without allocating
+/// for the usual sizes).
+fn scratch<'a>(on_stack: &'a mut [f64; 8], on_heap: &'a mut Vec<f64>, len: usize) -> &'a mut [f64] {
+    if len <= on_stack.len() {
+        &mut on_stack[..len]
+    } else {
+        on_heap.resize(len, 0.0);
+        on_heap
+    }
+}
+
 /// A validated spec with its sizes and the braking gain of its fallback.
 #[derive(Debug, Clone)]
 pub(crate) struct Model {
@@ -277,14 +288,9 @@ impl Model {
                 input_weight,
                 terminal_weight,
             } => {
-                // The output error `C x_k − r`, in a buffer on the stack for the usual sizes.
+                // The output error `C x_k − r`.
                 let (mut on_stack, mut on_heap) = ([0.0; 8], Vec::new());
-                let err = if output.nrows() <= on_stack.len() {
-                    &mut on_stack[..output.nrows()]
-                } else {
-                    on_heap.resize(output.nrows(), 0.0);
-                    &mut on_heap[..]
-                };
+                let err = scratch(&mut on_stack, &mut on_heap, output.nrows());
                 let mut output_cost = |k: usize, weight: &nalgebra::DMatrix<f64>| {
                     for (e, r) in err.iter_mut().zip(input.reference) {
                         *e = -r;
@@ -305,12 +311,7 @@ impl Model {
                 input_weight,
             } => {
                 let (mut on_stack, mut on_heap) = ([0.0; 8], Vec::new());
-                let d = if nu <= on_stack.len() {
-                    &mut on_stack[..nu]
-                } else {
-                    on_heap.resize(nu, 0.0);
-                    &mut on_heap[..]
-                };
+                let d = scratch(&mut on_stack, &mut on_heap, nu);
                 for ((d, r), u) in d.iter_mut().zip(input.reference).zip(&inputs[..nu]) {
                     *d = r - u;
                 }
