@@ -64,7 +64,8 @@ struct ExperimentArgs {
     /// Layout: 1 (no obstacles), 2 (obstacles), 3 (obstacles, collisions end the episode).
     #[arg(long)]
     layout: Option<u8>,
-    /// Learner preset: fast (small nets, learns in minutes) or paper (the paper's settings).
+    /// Learner preset: fast (small nets, learns in minutes), paper (the paper's settings) or marllib
+    /// (the paper's settings with MARLlib's MAPPO algorithm, the learner the paper ran).
     #[arg(long)]
     preset: Option<String>,
     /// A TOML experiment file (see examples/configs/); --scheme, --layout and --preset

@@ -3,6 +3,9 @@
 
     python3 results/results_page.py           # rewrite docs/results.md in place
     python3 results/results_page.py --check   # exit 1 if docs/results.md is out of date
+    python3 results/results_page.py --diagnostics OUT.svg LABEL=RUN_FOLDER ...
+                                              # plot per-head training diagnostics
+                                              # (results/diagnostics.py)
 
 Sources (all committed, all written by `predator_prey reproduce` / `eval`; see
 results/regenerate.sh): `results/*/results.json` (Tables 1 and 2 of each reproduce folder),
@@ -485,6 +488,11 @@ def render(text):
 
 
 def main():
+    if sys.argv[1:2] == ["--diagnostics"]:
+        sys.path.insert(0, str(ROOT / "results"))
+        import diagnostics
+
+        sys.exit(diagnostics.main(["--out", *sys.argv[2:3], *sys.argv[3:]]))
     check = "--check" in sys.argv[1:]
     old = PAGE.read_text()
     new = render(old)

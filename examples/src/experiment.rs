@@ -7,7 +7,7 @@
 //! ```toml
 //! scheme = "roi"        # roi | e2e | shield
 //! layout = 2            # 1 | 2 | 3
-//! preset = "fast"       # fast | paper: the learner defaults the [mappo] table overrides
+//! preset = "fast"       # fast | paper | marllib: the learner defaults the [mappo] table overrides
 //! [env]                 # PredatorPreyConfig fields overriding the layout's values
 //! [scheme_settings]     # SchemeSettings: roi (a typetag ROI design), mpc, backend, starts,
 //!                       # share_plans, action_repeat, roi_index

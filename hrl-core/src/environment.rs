@@ -103,6 +103,14 @@ pub trait MultiAgentEnv {
         false
     }
 
+    /// The reference index a simple rule would choose for agent `agent_idx` now (predator–prey:
+    /// the nearest prey not yet caught), for learners' diagnostics: how often a policy's index
+    /// agrees with it. `None` (the default) for environments without such a rule, and where
+    /// the rule has no answer.
+    fn index_hint(&self, _agent_idx: usize) -> Option<usize> {
+        None
+    }
+
     /// Applies one action per agent and advances the world by one step.
     ///
     /// # Errors

@@ -42,8 +42,8 @@ impl Adam {
         }
     }
 
-    /// Scales the gradients so that their global norm is at most `max_norm`; returns the norm
-    /// before clipping.
+    /// Scales the gradients so that their global norm is at most `max_norm` (`0`: no
+    /// clipping); returns the norm before clipping.
     pub fn clip_grad_norm(&mut self, max_norm: f64) -> f64 {
         let norm = tch::no_grad(|| {
             let mut total = Tensor::zeros([], (Kind::Float, self.device()));
@@ -55,7 +55,7 @@ impl Adam {
             }
             total.sqrt().double_value(&[])
         });
-        if norm.is_finite() && norm > max_norm {
+        if max_norm > 0.0 && norm.is_finite() && norm > max_norm {
             let scale = max_norm / (norm + 1e-6);
             tch::no_grad(|| {
                 for (_, p) in &self.params {

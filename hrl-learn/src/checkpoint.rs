@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use tch::{Tensor, nn};
 
 use crate::trainer::Counters;
-use crate::{Activation, LearnError, MappoConfig, ValueNorm};
+use crate::{Activation, LearnError, MappoConfig, ParamDist, ValueNorm};
 
 /// The format name written into every checkpoint.
 pub const FORMAT: &str = "hrl-learn checkpoint";
@@ -36,6 +36,10 @@ pub struct PolicyMeta {
     pub hidden: Vec<usize>,
     /// Hidden activation.
     pub activation: Activation,
+    /// Distribution of the continuous parameters (Beta in checkpoints written before it
+    /// was a setting).
+    #[serde(default)]
+    pub param_dist: ParamDist,
 }
 
 /// What a resumed run needs besides the tensors.
@@ -53,6 +57,10 @@ pub struct TrainingState {
     pub counters: Counters,
     /// The value normaliser's statistics.
     pub value_norm: ValueNorm,
+    /// The KL penalty's current (adapted) weight; absent in checkpoints written before the
+    /// penalty existed, and for runs without it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kl_coef: Option<f64>,
 }
 
 /// The contents of `checkpoint.json`.

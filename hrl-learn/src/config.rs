@@ -1,5 +1,5 @@
 //! MAPPO settings: every hyper-parameter is a field with a documented default, two presets
-//! (`paper`, `fast`), and validation before anything runs.
+//! (`paper`, `fast`, `marllib`), and validation before anything runs.
 
 use serde::{Deserialize, Serialize};
 
@@ -48,6 +48,36 @@ pub enum Activation {
     Tanh,
 }
 
+/// The distribution of the continuous action parameters (the ROI point, or the accelerations
+/// of the end-to-end and shielding schemes), each in `[0, 1]` when it reaches the environment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ParamDist {
+    /// Beta(1 + softplus, 1 + softplus) on `[0, 1]`: unimodal, never exactly at a bound.
+    #[default]
+    Beta,
+    /// RLlib's `DiagGaussian` with `normalize_actions`: an unbounded Gaussian `z` (mean and
+    /// log-std both network outputs) in a normalised space, sent to the environment as
+    /// `clamp((z + 1) / 2, 0, 1)`; the log-density is the raw sample's. A bound is reached with
+    /// a clear probability (and made certain by moving the mean past it).
+    ClippedGaussian,
+    /// The same Gaussian squashed by `(tanh z + 1) / 2`; the ratio uses the raw sample's
+    /// density (the squash's Jacobian cancels in it), the entropy bonus the raw Gaussian's.
+    TanhGaussian,
+}
+
+/// Initialisation of the networks' weights (biases are zero).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WeightInit {
+    /// Orthogonal, gain √2 (ReLU) or 5/3 (tanh) on hidden layers (the official MAPPO's).
+    #[default]
+    Orthogonal,
+    /// RLlib's `normc_initializer`: Gaussian rows scaled to norm 1 on hidden layers and 0.01 on
+    /// the output layers (MARLlib's encoders and heads).
+    Normc,
+}
+
 /// A named set of defaults.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -57,6 +87,12 @@ pub enum Preset {
     Paper,
     /// Small nets and batches that learn visibly in minutes on two cores.
     Fast,
+    /// The paper's settings with MARLlib's MAPPO defaults (the learner the paper ran):
+    /// clipped Gaussian parameters, the teammates' actions in the critic's input, an adaptive
+    /// KL penalty (0.2 toward 0.01), clip 0.3,
+    /// λ = 1, one full-batch step per epoch, plain returns with the value clipped at 10, no
+    /// gradient clipping, tanh and normc initialisation (docs/learning.md).
+    Marllib,
 }
 
 impl std::str::FromStr for Preset {
@@ -65,8 +101,9 @@ impl std::str::FromStr for Preset {
         match s {
             "paper" => Ok(Preset::Paper),
             "fast" => Ok(Preset::Fast),
+            "marllib" => Ok(Preset::Marllib),
             other => Err(LearnError::InvalidConfig(format!(
-                "unknown preset `{other}`, expected `paper` or `fast`"
+                "unknown preset `{other}`, expected `paper`, `fast` or `marllib`"
             ))),
         }
     }
@@ -106,8 +143,26 @@ pub struct MappoConfig {
     pub value_loss_coef: f64,
     /// Weight of the entropy bonus (official MAPPO: 0.01).
     pub entropy_coef: f64,
-    /// Global gradient-norm clip for each network (official MAPPO: 10).
+    /// Global gradient-norm clip for each network (official MAPPO: 10); 0 for no clipping
+    /// (RLlib's default).
     pub max_grad_norm: f64,
+    /// Initial weight of the KL penalty `β · KL(rollout policy ‖ policy)` in the actor's loss,
+    /// adapted once per update toward [`kl_target`](Self::kl_target) (RLlib: ×1.5 when the
+    /// update's KL exceeds twice the target, ×0.5 below half of it); 0 for no penalty.
+    pub kl_coef: f64,
+    /// The KL the penalty's weight is adapted toward (RLlib: 0.01).
+    pub kl_target: f64,
+    /// The clipped surrogate taken per head (index and parameters, each with its own ratio,
+    /// summed) instead of on the joint ratio.
+    pub per_head_clip: bool,
+    /// Distribution of the continuous action parameters.
+    pub param_dist: ParamDist,
+    /// The centralised critic also sees the teammates' actions of the step (each one's index
+    /// one-hot and parameters; MARLlib's `opp_action_in_cc`); a time-limit bootstrap uses
+    /// their most likely actions in the final state.
+    pub critic_teammate_actions: bool,
+    /// Weight initialisation of both networks.
+    pub weight_init: WeightInit,
     /// Passes over each batch.
     pub epochs: usize,
     /// Minibatches per pass.
@@ -162,6 +217,12 @@ impl MappoConfig {
             value_loss_coef: 1.0,
             entropy_coef: 0.01,
             max_grad_norm: 10.0,
+            kl_coef: 0.0,
+            kl_target: 0.01,
+            per_head_clip: false,
+            param_dist: ParamDist::Beta,
+            critic_teammate_actions: false,
+            weight_init: WeightInit::Orthogonal,
             epochs: 5,
             minibatches: 4,
             value_norm: true,
@@ -175,19 +236,47 @@ impl MappoConfig {
             rollout_torch_threads: 1,
             learn_torch_threads: 0,
         };
+        let paper = Self {
+            n_envs: 16,
+            steps_per_update: 80_000,
+            total_steps: 20_000_000,
+            actor_lr: 5e-4,
+            critic_lr: 5e-4,
+            actor_hidden: vec![512, 512, 256, 256],
+            critic_hidden: vec![512, 512, 256, 256],
+            checkpoint_every: 5,
+            ..fast
+        };
         match preset {
             Preset::Fast => fast,
-            Preset::Paper => Self {
-                n_envs: 16,
-                steps_per_update: 80_000,
-                total_steps: 20_000_000,
-                actor_lr: 5e-4,
-                critic_lr: 5e-4,
-                actor_hidden: vec![512, 512, 256, 256],
-                critic_hidden: vec![512, 512, 256, 256],
-                checkpoint_every: 5,
-                ..fast
-            },
+            Preset::Marllib => paper.with_marllib_algorithm(),
+            Preset::Paper => paper,
+        }
+    }
+
+    /// These settings with MARLlib's MAPPO algorithm in place of ours (network sizes, batch,
+    /// learning rates and budget kept): clipped Gaussian parameters, the teammates' actions in
+    /// the critic's input, KL penalty 0.2 toward 0.01, clip 0.3, λ = 1, one full-batch Adam step per epoch (5 epochs), returns without
+    /// normalisation with the value clipped at 10 and a squared error, no gradient clipping,
+    /// tanh activations, normc initialisation.
+    pub fn with_marllib_algorithm(self) -> Self {
+        Self {
+            param_dist: ParamDist::ClippedGaussian,
+            critic_teammate_actions: true,
+            kl_coef: 0.2,
+            kl_target: 0.01,
+            clip_range: 0.3,
+            gae_lambda: 1.0,
+            epochs: 5,
+            minibatches: 1,
+            value_norm: false,
+            value_clip_range: Some(10.0),
+            huber_delta: None,
+            value_loss_coef: 1.0,
+            max_grad_norm: 0.0,
+            activation: Activation::Tanh,
+            weight_init: WeightInit::Normc,
+            ..self
         }
     }
 
@@ -207,7 +296,6 @@ impl MappoConfig {
             ("critic_lr", self.critic_lr),
             ("adam_eps", self.adam_eps),
             ("clip_range", self.clip_range),
-            ("max_grad_norm", self.max_grad_norm),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -229,6 +317,8 @@ impl MappoConfig {
         for (name, v) in [
             ("value_loss_coef", self.value_loss_coef),
             ("entropy_coef", self.entropy_coef),
+            ("max_grad_norm", self.max_grad_norm),
+            ("kl_coef", self.kl_coef),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(format!("{name} = {v}, expected a finite number ≥ 0"));
@@ -242,6 +332,12 @@ impl MappoConfig {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
                 return bad(format!("{name} = {v}, expected a number in [0, 1]"));
             }
+        }
+        if self.kl_coef > 0.0 && !(self.kl_target.is_finite() && self.kl_target > 0.0) {
+            return bad(format!(
+                "kl_target = {}, expected a finite number > 0 with kl_coef > 0",
+                self.kl_target
+            ));
         }
         if self.value_norm_beta >= 1.0 {
             return bad(format!(
@@ -303,6 +399,43 @@ mod tests {
     }
 
     #[test]
+    fn the_marllib_preset_is_the_paper_preset_with_marllibs_algorithm() {
+        let marllib = MappoConfig::preset(Preset::Marllib);
+        marllib.validate().unwrap();
+        let paper = MappoConfig::preset(Preset::Paper);
+        // The paper's sizes, batch, learning rates and budget.
+        assert_eq!(marllib.actor_hidden, paper.actor_hidden);
+        assert_eq!(marllib.steps_per_update, 80_000);
+        assert_eq!(marllib.actor_lr, 5e-4);
+        assert_eq!(marllib.total_steps, paper.total_steps);
+        // MARLlib's (RLlib 1.8's) algorithm.
+        assert_eq!(marllib.param_dist, ParamDist::ClippedGaussian);
+        assert_eq!((marllib.kl_coef, marllib.kl_target), (0.2, 0.01));
+        assert_eq!(marllib.clip_range, 0.3);
+        assert_eq!(marllib.gae_lambda, 1.0);
+        assert_eq!((marllib.epochs, marllib.minibatches), (5, 1));
+        assert!(!marllib.value_norm);
+        assert_eq!(marllib.value_clip_range, Some(10.0));
+        assert_eq!(marllib.huber_delta, None);
+        assert_eq!(marllib.max_grad_norm, 0.0);
+        assert_eq!(marllib.activation, Activation::Tanh);
+        assert_eq!(marllib.weight_init, WeightInit::Normc);
+        assert!(marllib.critic_teammate_actions);
+        assert_eq!("marllib".parse::<Preset>().unwrap(), Preset::Marllib);
+        // The other presets keep the behaviour of checkpoints written before these settings.
+        for preset in [Preset::Fast, Preset::Paper] {
+            let c = MappoConfig::preset(preset);
+            assert_eq!(c.param_dist, ParamDist::Beta);
+            assert_eq!(c.kl_coef, 0.0);
+            assert!(!c.per_head_clip);
+            assert_eq!(c.weight_init, WeightInit::Orthogonal);
+        }
+        // A configuration written before the fields existed reads with the old behaviour.
+        let old: MappoConfig = serde_json::from_str(r#"{"seed": 3}"#).unwrap();
+        assert_eq!((old.param_dist, old.kl_coef), (ParamDist::Beta, 0.0));
+    }
+
+    #[test]
     fn bad_settings_name_the_field() {
         let cases: Vec<(MappoConfig, &str)> = vec![
             (
@@ -346,6 +479,21 @@ mod tests {
                     ..Default::default()
                 },
                 "huber_delta",
+            ),
+            (
+                MappoConfig {
+                    max_grad_norm: -1.0,
+                    ..Default::default()
+                },
+                "max_grad_norm",
+            ),
+            (
+                MappoConfig {
+                    kl_coef: 0.2,
+                    kl_target: 0.0,
+                    ..Default::default()
+                },
+                "kl_target",
             ),
         ];
         for (config, field) in cases {

@@ -54,6 +54,33 @@ pub struct CurveRow {
     pub critic_grad_norm: f64,
     /// Environment steps per second during this update (rollout and learning).
     pub steps_per_s: f64,
+    /// The continuous parameters' part of `entropy` (mean over minibatches). The per-head
+    /// fields below are absent in curves written before they were logged.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub params_entropy: Option<f64>,
+    /// `approx_kl` of the continuous parameters' own ratio.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub params_approx_kl: Option<f64>,
+    /// `clip_fraction` of the continuous parameters' own ratio.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub params_clip_fraction: Option<f64>,
+    /// `approx_kl` of the index's own ratio (actions with a discrete part).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub index_approx_kl: Option<f64>,
+    /// `clip_fraction` of the index's own ratio (actions with a discrete part).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub index_clip_fraction: Option<f64>,
+    /// The exact `KL(rollout policy ‖ policy)` (mean over minibatches), with a KL penalty.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kl: Option<f64>,
+    /// The KL penalty's weight during this update, with a KL penalty.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kl_coef: Option<f64>,
+    /// Fraction of the rollout's active decisions whose sampled index is the environment's
+    /// [`index_hint`](hrl_core::MultiAgentEnv::index_hint) (predator–prey: the nearest prey
+    /// not yet caught), for environments that give one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub index_agreement: Option<f64>,
 }
 
 /// Appends `row` to the JSON-lines file at `path` and flushes it.
@@ -251,6 +278,14 @@ mod tests {
             actor_grad_norm: 0.0,
             critic_grad_norm: 0.0,
             steps_per_s: 0.0,
+            params_entropy: None,
+            params_approx_kl: None,
+            params_clip_fraction: None,
+            index_approx_kl: None,
+            index_clip_fraction: None,
+            kl: None,
+            kl_coef: None,
+            index_agreement: None,
         }
     }
 

@@ -53,7 +53,7 @@ mod value_norm;
 
 pub use adam::Adam;
 pub use checkpoint::{Checkpoint, PolicyMeta, TrainingState};
-pub use config::{Activation, DeviceChoice, MappoConfig, Preset};
+pub use config::{Activation, DeviceChoice, MappoConfig, ParamDist, Preset, WeightInit};
 pub use curve::CurveRow;
 pub use dist::{ActionDist, RowParams, beta_mode};
 pub use error::LearnError;

@@ -7,12 +7,26 @@ use rand_distr::{Distribution, StandardNormal};
 use tch::nn::{self, Module};
 use tch::{Device, Tensor};
 
-use crate::Activation;
+use crate::{Activation, WeightInit};
 
-/// A multi-layer perceptron: linear layers with `activation` between them, orthogonally
-/// initialised (gain √2 for ReLU and 5/3 for tanh on hidden layers, `out_gain` on the last),
-/// biases zero. The random matrices come from a generator seeded with `seed`, not from
-/// libtorch's global one, so that concurrent learners in one process stay reproducible.
+/// How an [`Mlp`]'s weights start: the scheme, the gain (orthogonal) or row norm (normc) of
+/// the output layer, and the seed of the random matrices.
+#[derive(Debug, Clone, Copy)]
+pub struct Init {
+    /// Orthogonal or normc.
+    pub weights: WeightInit,
+    /// Gain (orthogonal) or row norm (normc) of the output layer.
+    pub out_gain: f64,
+    /// Seed of the random matrices.
+    pub seed: u64,
+}
+
+/// A multi-layer perceptron: linear layers with `activation` between them, initialised by
+/// `init` (orthogonal: gain √2 for ReLU and 5/3 for tanh on hidden layers, `out_gain` on the
+/// last; normc: each unit's incoming weights a Gaussian vector of norm 1 on hidden layers and
+/// `out_gain` on the last), biases zero. The random matrices come from a generator seeded with
+/// `seed`, not from libtorch's global one, so that concurrent learners in one process stay
+/// reproducible.
 #[derive(Debug)]
 pub struct Mlp {
     layers: Vec<nn::Linear>,
@@ -26,14 +40,19 @@ impl Mlp {
         input: usize,
         hidden: &[usize],
         output: usize,
-        out_gain: f64,
         activation: Activation,
-        seed: u64,
+        init: Init,
     ) -> Self {
+        let Init {
+            weights: init,
+            out_gain,
+            seed,
+        } = init;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let hidden_gain = match activation {
-            Activation::Relu => std::f64::consts::SQRT_2,
-            Activation::Tanh => 5.0 / 3.0,
+        let hidden_gain = match (init, activation) {
+            (WeightInit::Normc, _) => 1.0,
+            (WeightInit::Orthogonal, Activation::Relu) => std::f64::consts::SQRT_2,
+            (WeightInit::Orthogonal, Activation::Tanh) => 5.0 / 3.0,
         };
         let mut layers = Vec::with_capacity(hidden.len() + 1);
         let mut width = input as i64;
@@ -49,8 +68,12 @@ impl Mlp {
                 bias: true,
             };
             let mut layer = nn::linear(path / format!("layer{i}"), width, h as i64, config);
-            let init = orthogonal(h, width as usize, gain, &mut rng).to_device(layer.ws.device());
-            tch::no_grad(|| layer.ws.copy_(&init));
+            let weights = match init {
+                WeightInit::Orthogonal => orthogonal(h, width as usize, gain, &mut rng),
+                WeightInit::Normc => normc(h, width as usize, gain, &mut rng),
+            };
+            let weights = weights.to_device(layer.ws.device());
+            tch::no_grad(|| layer.ws.copy_(&weights));
             layers.push(layer);
             width = h as i64;
         }
@@ -88,6 +111,27 @@ pub fn orthogonal(rows: usize, cols: usize, gain: f64, rng: &mut ChaCha8Rng) -> 
     let q = q * r.diag(0).sign();
     let q = if rows < cols { q.t_copy() } else { q };
     (q * gain).contiguous()
+}
+
+/// A `rows × cols` matrix whose rows are Gaussian vectors scaled to norm `gain` (RLlib's
+/// `normc_initializer` for a torch weight `[out, in]`: each output unit's incoming weights),
+/// the entries drawn from `rng`.
+pub fn normc(rows: usize, cols: usize, gain: f64, rng: &mut ChaCha8Rng) -> Tensor {
+    let mut data: Vec<f32> = (0..rows * cols)
+        .map(|_| StandardNormal.sample(rng))
+        .collect();
+    for row in data.chunks_exact_mut(cols.max(1)) {
+        let norm = row
+            .iter()
+            .map(|v| f64::from(*v).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let scale = if norm > 0.0 { gain / norm } else { 0.0 };
+        for v in row {
+            *v = (f64::from(*v) * scale) as f32;
+        }
+    }
+    Tensor::from_slice(&data).view([rows as i64, cols as i64])
 }
 
 /// Copies `data` (`rows × cols`, row-major) to a float tensor on `device`.
@@ -156,6 +200,25 @@ mod tests {
             let mut again = ChaCha8Rng::seed_from_u64(4);
             assert!(w.equal(&orthogonal(rows, cols, 2.0, &mut again)));
         }
+    }
+
+    #[test]
+    fn normc_rows_have_the_gain_as_norm_and_are_seeded() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let w = normc(6, 9, 0.5, &mut rng);
+        let norms = Vec::<f32>::try_from(
+            w.pow_tensor_scalar(2)
+                .sum_dim_intlist(1, false, tch::Kind::Float)
+                .sqrt(),
+        )
+        .unwrap();
+        assert_eq!(norms.len(), 6);
+        assert!(norms.iter().all(|n| (n - 0.5).abs() < 1e-5), "{norms:?}");
+        let mut again = ChaCha8Rng::seed_from_u64(4);
+        assert!(w.equal(&normc(6, 9, 0.5, &mut again)));
+        // Not all rows alike: a Gaussian direction each.
+        let gram = w.mm(&w.t_copy());
+        assert!(gram.double_value(&[0, 1]).abs() < 0.2);
     }
 
     #[test]

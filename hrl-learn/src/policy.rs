@@ -12,7 +12,7 @@ use tch::{Device, Tensor};
 use crate::LearnError;
 use crate::checkpoint::{self, Checkpoint, PolicyMeta};
 use crate::dist::{ActionDist, RowParams, head_width};
-use crate::nets::{Mlp, matrix, to_vec};
+use crate::nets::{Init, Mlp, matrix, to_vec};
 
 /// The actor's weights as plain data (`Send + Sync`), with what inference needs to know.
 #[derive(Debug, Clone, PartialEq)]
@@ -126,9 +126,13 @@ impl TrainedPolicy {
             meta.observation_len,
             &meta.hidden,
             head_width(&meta.action_spec),
-            0.01,
             meta.activation,
-            0,
+            // The weights are replaced by the snapshot's.
+            Init {
+                weights: crate::WeightInit::Orthogonal,
+                out_gain: 0.01,
+                seed: 0,
+            },
         );
         let tensors = snapshot
             .tensors
@@ -191,14 +195,14 @@ impl Policy for TrainedPolicy {
             let output = self
                 .actor
                 .forward(&matrix(observations, rows, len, Device::Cpu));
-            let dist = ActionDist::from_output(&output, &spec);
+            let dist = ActionDist::from_output(&output, &spec, self.meta.param_dist);
             let logits = match &dist.logits {
                 Some(l) => to_vec(l)?,
                 None => Vec::new(),
             };
-            Ok((logits, to_vec(&dist.alpha)?, to_vec(&dist.beta)?))
+            Ok((logits, to_vec(&dist.first)?, to_vec(&dist.second)?))
         });
-        let Ok((logits, alpha, beta)) = params else {
+        let Ok((logits, first, second)) = params else {
             // Only reachable if libtorch fails on a CPU float tensor; act safely.
             for action in out {
                 *action = HybridAction::new(0, vec![0.5; p]);
@@ -207,9 +211,10 @@ impl Policy for TrainedPolicy {
         };
         for (r, action) in out.iter_mut().enumerate() {
             RowParams {
+                kind: self.meta.param_dist,
                 logits: &logits[r * k..(r + 1) * k],
-                alpha: &alpha[r * p..(r + 1) * p],
-                beta: &beta[r * p..(r + 1) * p],
+                first: &first[r * p..(r + 1) * p],
+                second: &second[r * p..(r + 1) * p],
             }
             .choose(self.deterministic, rng, action);
         }

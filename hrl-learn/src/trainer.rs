@@ -18,8 +18,8 @@ use crate::checkpoint::{self, Checkpoint, PolicyMeta, TrainingState};
 use crate::curve::{self, CurveRow};
 use crate::dist::{ActionDist, RowParams, head_width};
 use crate::gae::{StepEnd, gae};
-use crate::nets::{Mlp, TorchThreads, matrix, to_vec};
-use crate::{LearnError, MappoConfig, ValueNorm};
+use crate::nets::{Init, Mlp, TorchThreads, matrix, to_vec};
+use crate::{LearnError, MappoConfig, ValueNorm, WeightInit};
 
 /// Counters of a training run (saved in checkpoints).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -108,6 +108,9 @@ struct EpisodeStats {
     successes: Vec<bool>,
     collisions: Vec<usize>,
     lengths: Vec<usize>,
+    /// Active decisions with an index hint, and how many of them chose the hinted index.
+    hinted: u64,
+    agreed: u64,
 }
 
 /// The rollout of one update (from [`Mappo::collect`]), flattened sample-major: sample
@@ -120,6 +123,12 @@ pub struct Rollout {
     index: Vec<i64>,
     params: Vec<f32>,
     log_prob: Vec<f32>,
+    /// The index's part of `log_prob` (empty without a discrete part).
+    index_log_prob: Vec<f32>,
+    /// The continuous parameters' part of `log_prob`.
+    params_log_prob: Vec<f32>,
+    /// The rollout policy's raw head output per sample (for the KL penalty; empty without).
+    dist_in: Vec<f32>,
     value_raw: Vec<f32>,
     value: Vec<f32>,
     reward: Vec<f32>,
@@ -142,6 +151,7 @@ pub struct Mappo<E> {
     actor_opt: Adam,
     critic_opt: Adam,
     value_norm: ValueNorm,
+    kl_coef: f64,
     slots: Vec<Slot<E>>,
     counters: Counters,
     meta: serde_json::Value,
@@ -207,25 +217,35 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             obs_len,
             &config.actor_hidden,
             head_width(&spec),
-            0.01,
             config.activation,
-            mix(config.seed, &[0xac70]),
+            Init {
+                weights: config.weight_init,
+                out_gain: 0.01,
+                seed: mix(config.seed, &[0xac70]),
+            },
         );
         let critic_vs = nn::VarStore::new(device);
         let critic = Mlp::new(
             &critic_vs.root(),
-            state_len + n_agents,
+            critic_width(&config, state_len, n_agents, &spec),
             &config.critic_hidden,
             1,
-            1.0,
             config.activation,
-            mix(config.seed, &[0xc217]),
+            Init {
+                weights: config.weight_init,
+                out_gain: match config.weight_init {
+                    WeightInit::Orthogonal => 1.0,
+                    WeightInit::Normc => 0.01,
+                },
+                seed: mix(config.seed, &[0xc217]),
+            },
         );
         let named = |vs: &nn::VarStore| vs.variables().into_iter().collect::<Vec<_>>();
         let actor_opt = Adam::new(named(&actor_vs), config.actor_lr, config.adam_eps);
         let critic_opt = Adam::new(named(&critic_vs), config.critic_lr, config.adam_eps);
         Ok(Self {
             value_norm: ValueNorm::new(config.value_norm_beta),
+            kl_coef: config.kl_coef,
             config,
             device,
             spec,
@@ -301,6 +321,9 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             .load_state("critic_adam", &tensors)
             .map_err(bad)?;
         learner.value_norm = training.value_norm;
+        if let Some(kl_coef) = training.kl_coef {
+            learner.kl_coef = kl_coef;
+        }
         learner.counters = training.counters;
         Ok(learner)
     }
@@ -327,6 +350,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             action_spec: self.spec,
             hidden: self.config.actor_hidden.clone(),
             activation: self.config.activation,
+            param_dist: self.config.param_dist,
         }
     }
 
@@ -353,6 +377,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             global_state_len: self.state_len,
             counters: self.counters,
             value_norm: self.value_norm.clone(),
+            kl_coef: (self.config.kl_coef > 0.0).then_some(self.kl_coef),
         };
         checkpoint::save(
             dir,
@@ -427,6 +452,8 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         let elapsed = started.elapsed().as_secs_f64();
         self.counters.wall_time_s += elapsed;
         let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+        let has_index = self.spec.n_choices.is_some();
+        let index_agreement = (stats.hinted > 0).then(|| stats.agreed as f64 / stats.hinted as f64);
         let success: Vec<f64> = stats
             .successes
             .iter()
@@ -457,6 +484,14 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             first_minibatch_ratio_dev: losses.first_ratio_dev,
             actor_grad_norm: losses.actor_grad_norm,
             critic_grad_norm: losses.critic_grad_norm,
+            params_entropy: Some(losses.params_entropy),
+            params_approx_kl: Some(losses.params_approx_kl),
+            params_clip_fraction: Some(losses.params_clip_fraction),
+            index_approx_kl: has_index.then_some(losses.index_approx_kl),
+            index_clip_fraction: has_index.then_some(losses.index_clip_fraction),
+            kl: (self.config.kl_coef > 0.0).then_some(losses.kl),
+            kl_coef: (self.config.kl_coef > 0.0).then_some(losses.kl_coef),
+            index_agreement,
             steps_per_s: steps as f64 / elapsed.max(1e-9),
         })
     }
@@ -470,7 +505,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
 
     /// Values (de-normalised) of the critic on `critic_in` rows.
     fn values(&self, critic_in: &[f32], rows: usize) -> Result<(Vec<f32>, Vec<f32>), LearnError> {
-        let width = self.state_len + self.n_agents;
+        let width = self.critic_width();
         let raw = tch::no_grad(|| {
             self.critic
                 .forward(&matrix(critic_in, rows, width, self.device))
@@ -489,8 +524,42 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         Ok((raw, value))
     }
 
+    /// Width of one critic input row.
+    fn critic_width(&self) -> usize {
+        critic_width(&self.config, self.state_len, self.n_agents, &self.spec)
+    }
+
+    /// Writes the teammates' actions of one environment copy (`actions`, one per agent) into
+    /// its `n_agents` critic rows `out`, after the state and the one-hot agent index: for each
+    /// other agent in order, its index one-hot and its parameters as the environment receives
+    /// them. Nothing without [`MappoConfig::critic_teammate_actions`].
+    fn write_teammate_actions(&self, actions: &[HybridAction], out: &mut [f32]) {
+        if !self.config.critic_teammate_actions {
+            return;
+        }
+        let width = self.critic_width();
+        let (k, p) = (self.spec.n_choices.unwrap_or(0), self.spec.n_params);
+        for (a, row) in out.chunks_exact_mut(width).enumerate() {
+            let mut at = self.state_len + self.n_agents;
+            for (j, action) in actions.iter().enumerate() {
+                if j == a {
+                    continue;
+                }
+                let slot = &mut row[at..at + k + p];
+                slot.fill(0.0);
+                if k > 0 {
+                    slot[action.index.min(k - 1)] = 1.0;
+                }
+                for (x, v) in slot[k..].iter_mut().zip(&action.params) {
+                    *x = *v as f32;
+                }
+                at += k + p;
+            }
+        }
+    }
+
     fn write_critic_in(&self, env: &E, out: &mut [f32]) {
-        let width = self.state_len + self.n_agents;
+        let width = self.critic_width();
         let (first, rest) = out.split_at_mut(width);
         env.global_state(&mut first[..self.state_len]);
         first[self.state_len..].fill(0.0);
@@ -500,6 +569,42 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             row[self.state_len..].fill(0.0);
             row[self.state_len + a + 1] = 1.0;
         }
+    }
+
+    /// The current policy's most likely action of every agent of `env` (arg-max index, Beta
+    /// modes or Gaussian means), as the environment would receive them.
+    fn most_likely_actions(&self, env: &E) -> Result<Vec<HybridAction>, LearnError> {
+        let (n_agents, obs_len) = (self.n_agents, self.obs_len);
+        let mut obs = vec![0.0; n_agents * obs_len];
+        for (a, chunk) in obs.chunks_exact_mut(obs_len).enumerate() {
+            env.observe(a, chunk);
+        }
+        let kind = self.config.param_dist;
+        let (logits, first, second) = tch::no_grad(|| -> Result<_, LearnError> {
+            let out = self
+                .actor
+                .forward(&matrix(&obs, n_agents, obs_len, self.device));
+            let dist = ActionDist::from_output(&out, &self.spec, kind);
+            let logits = match &dist.logits {
+                Some(l) => to_vec(l)?,
+                None => Vec::new(),
+            };
+            Ok((logits, to_vec(&dist.first)?, to_vec(&dist.second)?))
+        })?;
+        let (k, p) = (self.spec.n_choices.unwrap_or(0), self.spec.n_params);
+        // The most likely action draws nothing; the generator is only a placeholder.
+        let mut unused = ChaCha8Rng::seed_from_u64(0);
+        let mut actions = vec![HybridAction::default(); n_agents];
+        for (a, action) in actions.iter_mut().enumerate() {
+            RowParams {
+                kind,
+                logits: &logits[a * k..(a + 1) * k],
+                first: &first[a * p..(a + 1) * p],
+                second: &second[a * p..(a + 1) * p],
+            }
+            .choose(true, &mut unused, action);
+        }
+        Ok(actions)
     }
 
     /// Runs the rollout of the next update: `steps_per_update` environment steps with the
@@ -513,7 +618,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         let (n_envs, n_agents, t_len) =
             (self.config.n_envs, self.n_agents, self.config.rollout_len());
         let rows = n_envs * n_agents;
-        let width = self.state_len + n_agents;
+        let width = self.critic_width();
         let (obs_len, n_params) = (self.obs_len, self.spec.n_params);
         let n_samples = t_len * rows;
         let mut batch = Rollout {
@@ -523,6 +628,13 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             index: vec![0; n_samples],
             params: vec![0.0; n_samples * n_params],
             log_prob: vec![0.0; n_samples],
+            index_log_prob: if self.spec.n_choices.is_some() {
+                vec![0.0; n_samples]
+            } else {
+                Vec::new()
+            },
+            params_log_prob: vec![0.0; n_samples],
+            dist_in: Vec::new(),
             value_raw: vec![0.0; n_samples],
             value: vec![0.0; n_samples],
             reward: vec![0.0; n_samples],
@@ -551,6 +663,11 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             .collect();
         let mut actions = vec![HybridAction::default(); rows];
         let k = self.spec.n_choices.unwrap_or(0);
+        let (kind, head) = (self.config.param_dist, head_width(&self.spec));
+        let keep_dist_in = self.config.kl_coef > 0.0;
+        if keep_dist_in {
+            batch.dist_in = vec![0.0; n_samples * head];
+        }
         for t in 0..t_len {
             let base = t * rows;
             // Observations, critic inputs and activity of every (env, agent).
@@ -570,38 +687,55 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             // One batched forward of the actor and the critic for all envs × agents.
             let obs = &batch.obs[base * obs_len..(base + rows) * obs_len];
             // The rollout policy's distribution, kept for the sampled actions' log-probabilities.
-            let (dist, logits, alpha, beta) = tch::no_grad(|| -> Result<_, LearnError> {
+            let (dist, logits, first, second) = tch::no_grad(|| -> Result<_, LearnError> {
                 let out = self.actor.forward(&matrix(obs, rows, obs_len, self.device));
-                let dist = ActionDist::from_output(&out, &self.spec);
+                if keep_dist_in {
+                    batch.dist_in[base * head..(base + rows) * head]
+                        .copy_from_slice(&to_vec(&out)?);
+                }
+                let dist = ActionDist::from_output(&out, &self.spec, kind);
                 let logits = match &dist.logits {
                     Some(l) => to_vec(l)?,
                     None => Vec::new(),
                 };
-                let (alpha, beta) = (to_vec(&dist.alpha)?, to_vec(&dist.beta)?);
-                Ok((dist, logits, alpha, beta))
+                let (first, second) = (to_vec(&dist.first)?, to_vec(&dist.second)?);
+                Ok((dist, logits, first, second))
             })?;
-            let (raw, value) =
-                self.values(&batch.critic_in[base * width..(base + rows) * width], rows)?;
-            batch.value_raw[base..base + rows].copy_from_slice(&raw);
-            batch.value[base..base + rows].copy_from_slice(&value);
             for (e, rng) in rngs.iter_mut().enumerate() {
                 for a in 0..n_agents {
                     let r = e * n_agents + a;
                     let row = RowParams {
+                        kind,
                         logits: &logits[r * k..(r + 1) * k],
-                        alpha: &alpha[r * n_params..(r + 1) * n_params],
-                        beta: &beta[r * n_params..(r + 1) * n_params],
+                        first: &first[r * n_params..(r + 1) * n_params],
+                        second: &second[r * n_params..(r + 1) * n_params],
                     };
-                    row.choose(false, rng, &mut actions[r]);
                     let s = base + r;
+                    let raw = &mut batch.params[s * n_params..(s + 1) * n_params];
+                    row.choose_raw(false, rng, &mut actions[r], |p, x| raw[p] = x as f32);
                     batch.index[s] = actions[r].index as i64;
-                    for (p, x) in actions[r].params.iter().enumerate() {
-                        batch.params[s * n_params + p] = *x as f32;
+                    if batch.active[s] > 0.0
+                        && let Some(hint) = self.slots[e].env.index_hint(a)
+                    {
+                        stats.hinted += 1;
+                        stats.agreed += u64::from(hint == actions[r].index);
                     }
                 }
             }
+            // The critic on the state (and, as configured, the teammates' sampled actions).
+            for e in 0..n_envs {
+                let s = base + e * n_agents;
+                self.write_teammate_actions(
+                    &actions[e * n_agents..(e + 1) * n_agents],
+                    &mut batch.critic_in[s * width..(s + n_agents) * width],
+                );
+            }
+            let (raw, value) =
+                self.values(&batch.critic_in[base * width..(base + rows) * width], rows)?;
+            batch.value_raw[base..base + rows].copy_from_slice(&raw);
+            batch.value[base..base + rows].copy_from_slice(&value);
             // Log-probabilities of the sampled actions under the rollout policy.
-            let lp = tch::no_grad(|| -> Result<Vec<f32>, LearnError> {
+            let (params_lp, index_lp) = tch::no_grad(|| -> Result<_, LearnError> {
                 let index =
                     Tensor::from_slice(&batch.index[base..base + rows]).to_device(self.device);
                 let params = matrix(
@@ -610,9 +744,23 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                     n_params,
                     self.device,
                 );
-                Ok(to_vec(&dist.log_prob(&index, &params))?)
+                let index_lp = dist
+                    .index_log_prob(&index)
+                    .map(|t| to_vec(&t))
+                    .transpose()?;
+                Ok((to_vec(&dist.params_log_prob(&params))?, index_lp))
             })?;
-            batch.log_prob[base..base + rows].copy_from_slice(&lp);
+            // The joint log-density is the parts' f32 sum, as the tensor sum would give.
+            batch.params_log_prob[base..base + rows].copy_from_slice(&params_lp);
+            match &index_lp {
+                Some(index_lp) => {
+                    batch.index_log_prob[base..base + rows].copy_from_slice(index_lp);
+                    for (i, out) in batch.log_prob[base..base + rows].iter_mut().enumerate() {
+                        *out = params_lp[i] + index_lp[i];
+                    }
+                }
+                None => batch.log_prob[base..base + rows].copy_from_slice(&params_lp),
+            }
             // Step every environment copy in parallel.
             let outcomes: Vec<Result<hrl_core::StepOutcome, hrl_core::CoreError>> = self
                 .slots
@@ -674,6 +822,11 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                 for (i, e) in truncated.iter().enumerate() {
                     let chunk = &mut critic_in[i * n_agents * width..(i + 1) * n_agents * width];
                     self.write_critic_in(&self.slots[*e].env, chunk);
+                    if self.config.critic_teammate_actions {
+                        // The teammates' most likely actions in the final state.
+                        let final_actions = self.most_likely_actions(&self.slots[*e].env)?;
+                        self.write_teammate_actions(&final_actions, chunk);
+                    }
                 }
                 let (_, bootstrap) = self.values(&critic_in, truncated.len() * n_agents)?;
                 for (i, e) in truncated.iter().enumerate() {
@@ -779,7 +932,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             }
         }
         let dev = self.device;
-        let width = self.state_len + n_agents;
+        let width = self.critic_width();
         let n = n_samples;
         let obs = matrix(&batch.obs, n, self.obs_len, dev);
         let critic_in = matrix(&batch.critic_in, n, width, dev);
@@ -798,8 +951,18 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         let mut totals = Losses::default();
         let mut count = 0.0;
         let eps = self.config.clip_range;
+        let kind = self.config.param_dist;
+        let old_params_lp = Tensor::from_slice(&batch.params_log_prob).to_device(dev);
+        let old_index_lp = (!batch.index_log_prob.is_empty())
+            .then(|| Tensor::from_slice(&batch.index_log_prob).to_device(dev));
+        let old_out = (!batch.dist_in.is_empty())
+            .then(|| matrix(&batch.dist_in, n, head_width(&self.spec), dev));
+        // The mean KL of the last epoch, to adapt the penalty's weight (RLlib's `update_kl`).
+        let (mut last_epoch_kl, mut last_epoch_count) = (0.0, 0.0);
+        totals.kl_coef = self.kl_coef;
         for epoch in 0..self.config.epochs {
             order.shuffle(&mut rng);
+            (last_epoch_kl, last_epoch_count) = (0.0, 0.0);
             for mb in 0..self.config.minibatches {
                 let lo = mb * mb_size;
                 let hi = if mb + 1 == self.config.minibatches {
@@ -813,16 +976,49 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                 let masked_mean = |x: &Tensor| (x * &mask).sum(Kind::Float) / &denom;
                 // Actor.
                 let out = self.actor.forward(&obs.index_select(0, &idx));
-                let dist = ActionDist::from_output(&out, &self.spec);
-                let lp = dist.log_prob(&index.index_select(0, &idx), &params.index_select(0, &idx));
+                let dist = ActionDist::from_output(&out, &self.spec, kind);
+                let params_lp = dist.params_log_prob(&params.index_select(0, &idx));
+                let index_lp = dist.index_log_prob(&index.index_select(0, &idx));
+                let lp = match &index_lp {
+                    Some(index_lp) => &params_lp + index_lp,
+                    None => params_lp.shallow_clone(),
+                };
                 let log_ratio = &lp - old_lp.index_select(0, &idx);
                 let ratio = log_ratio.exp();
                 let a = adv_t.index_select(0, &idx);
-                let surr = (&ratio * &a).minimum(&(ratio.clamp(1.0 - eps, 1.0 + eps) * &a));
+                let clipped_surrogate = |ratio: &Tensor| {
+                    (ratio * &a).minimum(&(ratio.clamp(1.0 - eps, 1.0 + eps) * &a))
+                };
+                // Per-head log-ratios, for the per-head surrogate and the statistics.
+                let params_log_ratio = &params_lp - old_params_lp.index_select(0, &idx);
+                let index_log_ratio = index_lp
+                    .as_ref()
+                    .zip(old_index_lp.as_ref())
+                    .map(|(lp, old)| lp - old.index_select(0, &idx));
+                let surr = if self.config.per_head_clip {
+                    let params_surr = clipped_surrogate(&params_log_ratio.exp());
+                    match &index_log_ratio {
+                        Some(index_log_ratio) => {
+                            params_surr + clipped_surrogate(&index_log_ratio.exp())
+                        }
+                        None => params_surr,
+                    }
+                } else {
+                    clipped_surrogate(&ratio)
+                };
                 let policy_loss = -masked_mean(&surr);
                 let (entropy, index_entropy) = dist.entropy_and_index_entropy();
                 let entropy = masked_mean(&entropy);
                 let actor_loss = &policy_loss - &entropy * self.config.entropy_coef;
+                let kl = old_out.as_ref().map(|old_out| {
+                    let old =
+                        ActionDist::from_output(&old_out.index_select(0, &idx), &self.spec, kind);
+                    masked_mean(&old.kl(&dist))
+                });
+                let actor_loss = match &kl {
+                    Some(kl) => actor_loss + kl * self.kl_coef,
+                    None => actor_loss,
+                };
                 self.actor_opt.zero_grad();
                 actor_loss.backward();
                 let actor_grad_norm = self.actor_opt.clip_grad_norm(self.config.max_grad_norm);
@@ -866,8 +1062,28 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                     }
                     totals.approx_kl +=
                         masked_mean(&((&ratio - 1.0) - &log_ratio)).double_value(&[]);
+                    let approx_kl = |log_ratio: &Tensor| {
+                        masked_mean(&(log_ratio.exp() - 1.0 - log_ratio)).double_value(&[])
+                    };
+                    let clip_fraction = |log_ratio: &Tensor| {
+                        masked_mean(&(log_ratio.exp() - 1.0).abs().gt(eps).to_kind(Kind::Float))
+                            .double_value(&[])
+                    };
                     totals.clip_fraction +=
                         masked_mean(&ratio_dev.gt(eps).to_kind(Kind::Float)).double_value(&[]);
+                    totals.params_entropy += masked_mean(&dist.params_entropy()).double_value(&[]);
+                    totals.params_approx_kl += approx_kl(&params_log_ratio);
+                    totals.params_clip_fraction += clip_fraction(&params_log_ratio);
+                    if let Some(index_log_ratio) = &index_log_ratio {
+                        totals.index_approx_kl += approx_kl(index_log_ratio);
+                        totals.index_clip_fraction += clip_fraction(index_log_ratio);
+                    }
+                    if let Some(kl) = &kl {
+                        let kl = kl.double_value(&[]);
+                        totals.kl += kl;
+                        last_epoch_kl += kl;
+                        last_epoch_count += 1.0;
+                    }
                     totals.actor_grad_norm += actor_grad_norm;
                     totals.critic_grad_norm += critic_grad_norm;
                 });
@@ -883,10 +1099,52 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             &mut totals.clip_fraction,
             &mut totals.actor_grad_norm,
             &mut totals.critic_grad_norm,
+            &mut totals.params_entropy,
+            &mut totals.params_approx_kl,
+            &mut totals.params_clip_fraction,
+            &mut totals.index_approx_kl,
+            &mut totals.index_clip_fraction,
+            &mut totals.kl,
         ] {
             *x /= count;
         }
+        if self.config.kl_coef > 0.0 && last_epoch_count > 0.0 {
+            self.kl_coef = adapt_kl_coef(
+                self.kl_coef,
+                last_epoch_kl / last_epoch_count,
+                self.config.kl_target,
+            );
+        }
         Ok(totals)
+    }
+}
+
+/// Width of one critic input row: the global state, the agent's one-hot index and, with
+/// [`MappoConfig::critic_teammate_actions`], each teammate's action (index one-hot and
+/// parameters).
+fn critic_width(
+    config: &MappoConfig,
+    state_len: usize,
+    n_agents: usize,
+    spec: &ActionSpec,
+) -> usize {
+    let teammates = if config.critic_teammate_actions {
+        n_agents.saturating_sub(1) * (spec.n_choices.unwrap_or(0) + spec.n_params)
+    } else {
+        0
+    };
+    state_len + n_agents + teammates
+}
+
+/// RLlib's `update_kl`: the KL penalty's weight after an update whose mean KL was `kl`, ×1.5
+/// above twice the target, ×0.5 below half of it, unchanged between.
+pub(crate) fn adapt_kl_coef(coef: f64, kl: f64, target: f64) -> f64 {
+    if kl > 2.0 * target {
+        coef * 1.5
+    } else if kl < 0.5 * target {
+        coef * 0.5
+    } else {
+        coef
     }
 }
 
@@ -901,4 +1159,108 @@ struct Losses {
     first_ratio_dev: f64,
     actor_grad_norm: f64,
     critic_grad_norm: f64,
+    params_entropy: f64,
+    params_approx_kl: f64,
+    params_clip_fraction: f64,
+    index_approx_kl: f64,
+    index_clip_fraction: f64,
+    kl: f64,
+    kl_coef: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{DeviceChoice, ParamDist, Preset};
+    use hrl_core::testing::Waypoints;
+    use hrl_core::{DiskRoi, Hierarchical, PassThrough, RoiTargets};
+
+    type RoiEnv = Hierarchical<Waypoints, RoiTargets<DiskRoi>, PassThrough>;
+
+    fn roi_learner(config: MappoConfig) -> Mappo<RoiEnv> {
+        Mappo::new(
+            MappoConfig {
+                n_envs: 2,
+                steps_per_update: 40,
+                actor_hidden: vec![16],
+                critic_hidden: vec![16],
+                device: DeviceChoice::Cpu,
+                ..config
+            },
+            |_| {
+                Ok(Hierarchical::new(
+                    Waypoints::new(2),
+                    RoiTargets(DiskRoi::new(1.0).unwrap()),
+                    |_| PassThrough::default(),
+                ))
+            },
+            serde_json::Value::Null,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn the_critic_sees_each_teammates_sampled_action() {
+        let config = MappoConfig {
+            critic_teammate_actions: true,
+            param_dist: ParamDist::ClippedGaussian,
+            ..MappoConfig::preset(Preset::Fast)
+        };
+        let mut learner = roi_learner(config);
+        let rollout = learner.collect().unwrap();
+        let (n_agents, state_len) = (learner.n_agents, learner.state_len);
+        let k = learner.spec.n_choices.unwrap();
+        let p = learner.spec.n_params;
+        let width = learner.critic_width();
+        assert_eq!(width, state_len + n_agents + (n_agents - 1) * (k + p));
+        let n_samples = rollout.index.len();
+        let mut clipped = 0;
+        for s in 0..n_samples {
+            let (group, a) = (s - s % n_agents, s % n_agents);
+            let row = &rollout.critic_in[s * width..(s + 1) * width];
+            assert_eq!(row[state_len + a], 1.0, "own one-hot index");
+            let teammate = group + (1 - a);
+            let slot = &row[state_len + n_agents..];
+            let mut expected = vec![0.0_f32; k + p];
+            expected[rollout.index[teammate] as usize] = 1.0;
+            for q in 0..p {
+                let raw = f64::from(rollout.params[teammate * p + q]);
+                let unit = ParamDist::ClippedGaussian.to_unit(raw);
+                clipped += usize::from(unit == 0.0 || unit == 1.0);
+                expected[k + q] = unit as f32;
+            }
+            // The one-hot exactly; the parameters up to the f32 rounding of the stored raw sample.
+            assert_eq!(slot[..k], expected[..k], "sample {s}");
+            for q in 0..p {
+                assert!(
+                    (slot[k + q] - expected[k + q]).abs() < 1e-6,
+                    "sample {s}: {slot:?} vs {expected:?}"
+                );
+            }
+        }
+        // The rollout keeps the raw Gaussian samples: some lie past the bounds.
+        assert!(clipped > 0);
+        // Without the setting, the critic sees the state and the one-hot index only.
+        let plain = roi_learner(MappoConfig::preset(Preset::Fast));
+        assert_eq!(plain.critic_width(), state_len + n_agents);
+    }
+
+    #[test]
+    fn the_kl_weight_follows_rllibs_rule() {
+        assert_eq!(adapt_kl_coef(0.2, 0.03, 0.01), 0.2 * 1.5);
+        assert_eq!(adapt_kl_coef(0.2, 0.0201, 0.01), 0.2 * 1.5);
+        assert_eq!(
+            adapt_kl_coef(0.2, 0.02, 0.01),
+            0.2,
+            "exactly twice the target: unchanged"
+        );
+        assert_eq!(adapt_kl_coef(0.2, 0.01, 0.01), 0.2);
+        assert_eq!(
+            adapt_kl_coef(0.2, 0.005, 0.01),
+            0.2,
+            "exactly half: unchanged"
+        );
+        assert_eq!(adapt_kl_coef(0.2, 0.004, 0.01), 0.1);
+        assert_eq!(adapt_kl_coef(0.2, 0.0, 0.01), 0.1);
+    }
 }

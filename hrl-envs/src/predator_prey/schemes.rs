@@ -195,6 +195,10 @@ pub enum RoiIndex {
     /// (an ablation: the policy then learns only the point in the ROI). Chosen once per
     /// decision, so under an action repeat it is the nearest at the decision.
     NearestUncaught,
+    /// The policy's discrete action, except that a prey already caught is replaced by the
+    /// nearest one not yet caught (the environment's counterpart of masking caught prey out
+    /// of the index: a choice of a caught prey is never wasted).
+    PolicyUncaught,
 }
 
 impl RoiIndex {
@@ -203,6 +207,10 @@ impl RoiIndex {
     pub fn reference(self, env: &PredatorPrey, agent_idx: usize, chosen: usize) -> usize {
         match self {
             RoiIndex::Policy => chosen,
+            RoiIndex::PolicyUncaught => match env.caught().get(chosen) {
+                Some(false) => chosen,
+                _ => RoiIndex::NearestUncaught.reference(env, agent_idx, chosen),
+            },
             RoiIndex::NearestUncaught => {
                 let Some(me) = env.predators().get(agent_idx) else {
                     return chosen;
@@ -401,15 +409,27 @@ impl MultiAgentEnv for SchemeEnv {
     fn task_completed(&self) -> Option<bool> {
         dispatch!(self, e => e.task_completed())
     }
+    /// ROI-guided: the nearest prey not yet caught (`None` once every prey is caught); the
+    /// acceleration schemes have no index.
+    fn index_hint(&self, agent_idx: usize) -> Option<usize> {
+        match self {
+            SchemeEnv::Roi(e, _) => {
+                let hint = RoiIndex::NearestUncaught.reference(e.env(), agent_idx, usize::MAX);
+                (hint != usize::MAX).then_some(hint)
+            }
+            _ => None,
+        }
+    }
     fn step(&mut self, actions: &[HybridAction]) -> Result<StepOutcome, CoreError> {
         match self {
-            SchemeEnv::Roi(e, RoiIndex::NearestUncaught) => {
+            SchemeEnv::Roi(e, rule @ (RoiIndex::NearestUncaught | RoiIndex::PolicyUncaught)) => {
+                let rule = *rule;
                 let env = e.env();
                 let chosen: Vec<HybridAction> = actions
                     .iter()
                     .enumerate()
                     .map(|(agent_idx, a)| HybridAction {
-                        index: RoiIndex::NearestUncaught.reference(env, agent_idx, a.index),
+                        index: rule.reference(env, agent_idx, a.index),
                         params: a.params.clone(),
                     })
                     .collect();
@@ -598,6 +618,54 @@ mod tests {
                     .all(|p| p.roi.is_some_and(|(_, r)| r == 6.0))
             );
         }
+    }
+
+    #[test]
+    fn policy_uncaught_index_keeps_the_policys_prey_until_it_is_caught() {
+        use hrl_core::Environment;
+        let config = PredatorPreyConfig::layout(super::super::Layout::One);
+        let settings: SchemeSettings = toml::from_str("roi_index = \"policy_uncaught\"").unwrap();
+        assert_eq!(settings.roi_index, RoiIndex::PolicyUncaught);
+        let mut env = SchemeEnv::new(Scheme::Roi, config, settings).unwrap();
+        let mut refs = Vec::new();
+        let (mut kept, mut redirected) = (0, 0);
+        for seed in 0..10 {
+            env.reset(seed);
+            for _ in 0..400 {
+                let before = env.env().clone();
+                // Always ask for prey 2 at the ROI's centre.
+                let actions = vec![HybridAction::new(2, [0.0, 0.0]); env.n_agents()];
+                before.references(0, &mut refs);
+                let hints: Vec<Option<usize>> =
+                    (0..env.n_agents()).map(|i| env.index_hint(i)).collect();
+                let out = env.step(&actions).unwrap();
+                let SchemeEnv::Roi(e, _) = &env else {
+                    panic!("built as the ROI scheme");
+                };
+                for (i, command) in e.last_commands().iter().enumerate() {
+                    let k = if before.caught()[2] {
+                        redirected += 1;
+                        let k = RoiIndex::NearestUncaught.reference(&before, i, usize::MAX);
+                        assert!(!before.caught()[k], "aimed at caught prey {k}");
+                        k
+                    } else {
+                        kept += 1;
+                        2
+                    };
+                    assert_eq!(*command, hrl_core::Command::Target(refs[k]));
+                    // The hint is the nearest uncaught prey, and there is one while running.
+                    let nearest = RoiIndex::NearestUncaught.reference(&before, i, usize::MAX);
+                    assert_eq!(hints[i], Some(nearest));
+                }
+                if out.done() {
+                    break;
+                }
+            }
+        }
+        assert!(
+            kept > 0 && redirected > 0,
+            "{kept} kept, {redirected} redirected"
+        );
     }
 
     #[test]
