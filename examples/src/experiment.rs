@@ -476,6 +476,19 @@ mod tests {
             }
         }
         assert!(n >= 4, "found {n} configs in {}", dir.display());
+        // The marllib preset's TOML form is the preset, and a file on the preset keeps its
+        // `none` values (the squared value error) instead of the fast preset's defaults.
+        let written = Experiment::from_file(&dir.join("marllib.toml")).unwrap();
+        assert_eq!(written.mappo, MappoConfig::preset(Preset::Marllib));
+        let on_preset = Experiment::from_toml("preset = \"marllib\"\n[mappo]\nseed = 2\n").unwrap();
+        assert_eq!(on_preset.mappo.huber_delta, None);
+        assert_eq!(
+            on_preset.mappo,
+            MappoConfig {
+                seed: 2,
+                ..MappoConfig::preset(Preset::Marllib)
+            }
+        );
         let held = Experiment::from_file(&dir.join("ablation_roi_repeat4.toml")).unwrap();
         assert_eq!(held.scheme_settings.action_repeat.get(), 4);
     }

@@ -78,6 +78,38 @@ pub enum WeightInit {
     Normc,
 }
 
+/// `Option<f64>` fields written as a number or the word `"none"`, so that `None` survives TOML
+/// (which has no null) and an experiment file can turn a preset's value off; JSON's `null`
+/// (checkpoints written before) reads as `None` too.
+mod number_or_none {
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(value: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+        match value {
+            Some(v) => s.serialize_f64(*v),
+            None => s.serialize_str("none"),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Value {
+            Number(f64),
+            Word(String),
+        }
+        match Option::<Value>::deserialize(d)? {
+            None => Ok(None),
+            Some(Value::Number(v)) => Ok(Some(v)),
+            Some(Value::Word(w)) if w == "none" => Ok(None),
+            Some(Value::Word(w)) => Err(D::Error::custom(format!(
+                "`{w}`, expected a number or \"none\""
+            ))),
+        }
+    }
+}
+
 /// A named set of defaults.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -135,9 +167,13 @@ pub struct MappoConfig {
     pub gae_lambda: f64,
     /// PPO clip range ε of the surrogate ratio (official MAPPO: 0.2).
     pub clip_range: f64,
-    /// Clip range of the value update (on normalised values), `None` for no value clipping.
+    /// Clip range of the value update (on normalised values), `None` for no value clipping
+    /// (written `"none"` in TOML and JSON).
+    #[serde(with = "number_or_none")]
     pub value_clip_range: Option<f64>,
-    /// Huber loss δ for the value loss (official MAPPO: 10), `None` for the squared error.
+    /// Huber loss δ for the value loss (official MAPPO: 10), `None` for the squared error
+    /// (written `"none"` in TOML and JSON).
+    #[serde(with = "number_or_none")]
     pub huber_delta: Option<f64>,
     /// Weight of the value loss.
     pub value_loss_coef: f64,
@@ -433,6 +469,22 @@ mod tests {
         // A configuration written before the fields existed reads with the old behaviour.
         let old: MappoConfig = serde_json::from_str(r#"{"seed": 3}"#).unwrap();
         assert_eq!((old.param_dist, old.kl_coef), (ParamDist::Beta, 0.0));
+        // `None` survives TOML and JSON (as "none"; JSON's null reads too), so a file can turn
+        // a preset's value off and the marllib preset round-trips.
+        let toml_text = toml::to_string(&marllib).unwrap();
+        assert!(toml_text.contains("huber_delta = \"none\""), "{toml_text}");
+        assert_eq!(toml::from_str::<MappoConfig>(&toml_text).unwrap(), marllib);
+        let json = serde_json::to_string(&marllib).unwrap();
+        assert_eq!(serde_json::from_str::<MappoConfig>(&json).unwrap(), marllib);
+        let null: MappoConfig = serde_json::from_str(r#"{"huber_delta": null}"#).unwrap();
+        assert_eq!(null.huber_delta, None);
+        let off: MappoConfig =
+            toml::from_str("value_clip_range = \"none\"\nhuber_delta = 5").unwrap();
+        assert_eq!((off.value_clip_range, off.huber_delta), (None, Some(5.0)));
+        let err = toml::from_str::<MappoConfig>("huber_delta = \"off\"")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("none"), "{err}");
     }
 
     #[test]
