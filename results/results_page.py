@@ -378,7 +378,59 @@ def roi_ablations_paper():
     return out
 
 
+# The action-head ablations of issue 20 (fast preset, 600 k steps, seeds 0-2), as
+# results/ablation-heads/VARIANT-layoutL-seedS, in the table's order, with what each changes.
+HEAD_VARIANTS = {
+    "beta": "fast preset (Beta point; the baseline, this code)",
+    "clipped_gaussian": "clipped Gaussian point (RLlib's)",
+    "clipped_gaussian_entropy0": "clipped Gaussian point, no entropy bonus",
+    "marllib": "every MARLlib row (`marllib` preset at the fast sizes)",
+    "marllib_huber": "every MARLlib row, but Huber δ 10 on the value (the overlay bug, fixed since)",
+    "kl": "KL penalty 0.2 toward 0.01",
+    "lambda1": "GAE λ = 1",
+    "teammates": "critic sees the teammate's action",
+    "per_head_clip": "a clipped surrogate per head",
+    "tanh_gaussian": "tanh-squashed Gaussian point",
+    "policy_uncaught": "policy's prey, redirected to the nearest uncaught once caught",
+}
+
+
+def spread(values, fmt):
+    mean = sum(values) / len(values)
+    return f"{fmt.format(mean)} ({fmt.format(min(values))}–{fmt.format(max(values))})"
+
+
+def head_ablations():
+    """Fast preset, 600 k steps, ROI-guided: each variant's seeds, evaluated over 1,000 episodes
+    (mean and range over the seeds), and the last 10 updates' index diagnostics."""
+    out = ["| layout | variant | seeds | full capture [%] | avg. capture time | collision episodes per 1,000 "
+           "| normalised reward | index entropy, last 10 updates | index = nearest uncaught prey, last 10 updates |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    folder = ROOT / "results" / "ablation-heads"
+    for layout in (3, 2):
+        for variant, title in HEAD_VARIANTS.items():
+            runs = [f"{variant}-layout{layout}-seed{seed}" for seed in (0, 1, 2)]
+            runs = [r for r in runs if (folder / r / "eval-1000.json").exists()
+                    and (folder / r / "curve.jsonl").exists()]
+            if not runs:
+                continue
+            ms = [load(f"results/ablation-heads/{r}/eval-1000.json") for r in runs]
+            last = [curve("ablation-heads", r)[-10:] for r in runs]
+            entropy = [sum(x["index_entropy"] for x in rows) / len(rows) for rows in last]
+            agree = [sum(x["index_agreement"] for x in rows) / len(rows) for rows in last]
+            times = [m["avg_capture_time"] for m in ms if m["avg_capture_time"] is not None]
+            out.append(
+                f"| {layout} | {title} | {len(runs)} "
+                f"| {spread([100 * m['full_capture_rate'] for m in ms], '{:.1f}')} "
+                f"| {spread(times, '{:.1f}') if times else '–'} "
+                f"| {spread([m['collision_episodes_per_1000'] for m in ms], '{:.0f}')} "
+                f"| {spread([m['mean_normalized_reward'] for m in ms], '{:.3f}')} "
+                f"| {spread(entropy, '{:.2f}')} | {spread(agree, '{:.2f}')} |")
+    return out
+
+
 BLOCKS = {
+    "head-ablations": head_ablations,
     "roi-ablations": roi_ablations,
     "roi-ablations-paper": roi_ablations_paper,
     "table1-paper": lambda: table1("paper"),

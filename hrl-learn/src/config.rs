@@ -193,6 +193,13 @@ pub struct MappoConfig {
     pub per_head_clip: bool,
     /// Distribution of the continuous action parameters.
     pub param_dist: ParamDist,
+    /// Steps for which a rollout holds the uniform draw that samples each agent's reference
+    /// index (inverse distribution function; drawn anew at each episode start and every this
+    /// many steps): while the logits stay alike, the sampled index then stays too, so
+    /// exploration commits to a reference for a while instead of switching every step. The
+    /// marginal of every step is still the policy's, and the ratio uses it. 1 (the default):
+    /// an independent draw each step.
+    pub index_draw_hold: usize,
     /// The centralised critic also sees the teammates' actions of the step (each one's index
     /// one-hot and parameters; MARLlib's `opp_action_in_cc`); a time-limit bootstrap uses
     /// their most likely actions in the final state.
@@ -257,6 +264,7 @@ impl MappoConfig {
             kl_target: 0.01,
             per_head_clip: false,
             param_dist: ParamDist::Beta,
+            index_draw_hold: 1,
             critic_teammate_actions: false,
             weight_init: WeightInit::Orthogonal,
             epochs: 5,
@@ -386,6 +394,7 @@ impl MappoConfig {
             ("steps_per_update", self.steps_per_update),
             ("epochs", self.epochs),
             ("minibatches", self.minibatches),
+            ("index_draw_hold", self.index_draw_hold),
         ] {
             if v == 0 {
                 return bad(format!("{name} = 0, expected at least 1"));

@@ -232,6 +232,21 @@ impl RowParams<'_> {
         deterministic: bool,
         rng: &mut dyn RngCore,
         action: &mut HybridAction,
+        raw: impl FnMut(usize, f64),
+    ) {
+        self.choose_raw_with(deterministic, None, rng, action, raw);
+    }
+
+    /// [`Self::choose_raw`], the index sampled from the given uniform draw `index_draw` in
+    /// `[0, 1)` by the inverse distribution function when there is one (so that a draw held
+    /// over several steps keeps choosing the same index while the logits stay alike), from
+    /// `rng` otherwise.
+    pub fn choose_raw_with(
+        &self,
+        deterministic: bool,
+        index_draw: Option<f64>,
+        rng: &mut dyn RngCore,
+        action: &mut HybridAction,
         mut raw: impl FnMut(usize, f64),
     ) {
         action.index = if self.logits.is_empty() {
@@ -239,7 +254,10 @@ impl RowParams<'_> {
         } else if deterministic {
             argmax(self.logits)
         } else {
-            sample_categorical(self.logits, rng)
+            match index_draw {
+                Some(u) => categorical_from_uniform(self.logits, u),
+                None => sample_categorical(self.logits, rng),
+            }
         };
         action.params.clear();
         for (p, (&a, &b)) in self.first.iter().zip(self.second).enumerate() {
@@ -294,13 +312,24 @@ fn argmax(values: &[f32]) -> usize {
 }
 
 fn sample_categorical(logits: &[f32], rng: &mut dyn RngCore) -> usize {
+    categorical_index(logits, || rng.random::<f64>())
+}
+
+/// The index whose cumulative probability first exceeds `u` ∈ `[0, 1)`.
+fn categorical_from_uniform(logits: &[f32], u: f64) -> usize {
+    categorical_index(logits, || u)
+}
+
+/// Inverse-CDF sampling; `draw` is called once, after the weights (the order the generator
+/// was always drawn in).
+fn categorical_index(logits: &[f32], draw: impl FnOnce() -> f64) -> usize {
     let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     let weights: Vec<f64> = logits.iter().map(|l| f64::from(l - max).exp()).collect();
     let total: f64 = weights.iter().sum();
     if !(total.is_finite() && total > 0.0) {
         return 0;
     }
-    let mut u = rng.random::<f64>() * total;
+    let mut u = draw() * total;
     for (i, w) in weights.iter().enumerate() {
         if u < *w {
             return i;
@@ -579,5 +608,40 @@ mod tests {
             // Zero against itself.
             assert!(p.kl(&p).double_value(&[0]).abs() < 1e-6);
         }
+    }
+
+    #[test]
+    fn a_held_uniform_draw_picks_by_the_inverse_distribution_function() {
+        let logits = [0.0_f32, 1.0, -1.0];
+        let z: f64 = logits.iter().map(|l| f64::from(*l).exp()).sum();
+        let p: Vec<f64> = logits.iter().map(|l| f64::from(*l).exp() / z).collect();
+        let (first, second) = ([2.0_f32], [2.0_f32]);
+        let row = RowParams {
+            kind: ParamDist::Beta,
+            logits: &logits,
+            first: &first,
+            second: &second,
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut action = HybridAction::default();
+        for (u, expected) in [
+            (0.0, 0),
+            (p[0] - 1e-9, 0),
+            (p[0] + 1e-9, 1),
+            (p[0] + p[1] + 1e-9, 2),
+            (0.999_999, 2),
+        ] {
+            row.choose_raw_with(false, Some(u), &mut rng, &mut action, |_, _| {});
+            assert_eq!(action.index, expected, "u = {u}");
+        }
+        // The same draw gives what the generator's own draw gives.
+        let mut a = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let u = a.random::<f64>();
+        let mut b = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let mut c = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let mut x = HybridAction::default();
+        row.choose(false, &mut b, &mut x);
+        row.choose_raw_with(false, Some(u), &mut c, &mut action, |_, _| {});
+        assert_eq!(x.index, action.index);
     }
 }

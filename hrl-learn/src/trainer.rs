@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use hrl_core::{ActionSpec, CollisionWith, Event, HybridAction, MultiAgentEnv};
-use rand::SeedableRng;
 use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -661,6 +661,18 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                 ))
             })
             .collect();
+        // Held index draws (`index_draw_hold` > 1) come from generators of their own, so the
+        // parameters' samples are those of independent draws.
+        let hold = self.config.index_draw_hold;
+        let mut draw_rngs: Vec<ChaCha8Rng> = (0..if hold > 1 { n_envs } else { 0 })
+            .map(|e| {
+                ChaCha8Rng::seed_from_u64(mix(
+                    self.config.seed,
+                    &[0x1d7, self.counters.updates, e as u64],
+                ))
+            })
+            .collect();
+        let mut index_draws = vec![0.0_f64; rows];
         let mut actions = vec![HybridAction::default(); rows];
         let k = self.spec.n_choices.unwrap_or(0);
         let (kind, head) = (self.config.param_dist, head_width(&self.spec));
@@ -702,6 +714,12 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                 Ok((dist, logits, first, second))
             })?;
             for (e, rng) in rngs.iter_mut().enumerate() {
+                let held = hold > 1;
+                if held && self.slots[e].episode_len % hold == 0 {
+                    for a in 0..n_agents {
+                        index_draws[e * n_agents + a] = draw_rngs[e].random::<f64>();
+                    }
+                }
                 for a in 0..n_agents {
                     let r = e * n_agents + a;
                     let row = RowParams {
@@ -712,7 +730,10 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                     };
                     let s = base + r;
                     let raw = &mut batch.params[s * n_params..(s + 1) * n_params];
-                    row.choose_raw(false, rng, &mut actions[r], |p, x| raw[p] = x as f32);
+                    let draw = held.then_some(index_draws[r]);
+                    row.choose_raw_with(false, draw, rng, &mut actions[r], |p, x| {
+                        raw[p] = x as f32;
+                    });
                     batch.index[s] = actions[r].index as i64;
                     if batch.active[s] > 0.0
                         && let Some(hint) = self.slots[e].env.index_hint(a)
@@ -1262,5 +1283,38 @@ mod tests {
         );
         assert_eq!(adapt_kl_coef(0.2, 0.004, 0.01), 0.1);
         assert_eq!(adapt_kl_coef(0.2, 0.0, 0.01), 0.1);
+    }
+
+    #[test]
+    fn a_held_index_draw_keeps_the_sampled_index_within_its_segments() {
+        // Fraction of consecutive steps of one (env, agent) within an episode segment of
+        // `hold` steps that sample the same index.
+        let same_within_segments = |hold: usize| {
+            let mut learner = roi_learner(MappoConfig {
+                index_draw_hold: hold,
+                steps_per_update: 200,
+                ..MappoConfig::preset(Preset::Fast)
+            });
+            let rollout = learner.collect().unwrap();
+            let rows = learner.config.n_envs * learner.n_agents;
+            let t_len = rollout.index.len() / rows;
+            let (mut same, mut pairs) = (0, 0);
+            for r in 0..rows {
+                for t in 1..t_len {
+                    // Waypoints episodes outlast this rollout: step t is episode step t.
+                    if t % 5 != 0 {
+                        pairs += 1;
+                        same += usize::from(
+                            rollout.index[t * rows + r] == rollout.index[(t - 1) * rows + r],
+                        );
+                    }
+                }
+            }
+            same as f64 / pairs as f64
+        };
+        let held = same_within_segments(5);
+        let independent = same_within_segments(1);
+        assert!(held > 0.9, "held draws: {held}");
+        assert!(independent < 0.7, "independent draws: {independent}");
     }
 }
