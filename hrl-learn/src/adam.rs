@@ -201,5 +201,17 @@ mod tests {
             (v[0] - 0.99).abs() < 1e-4 && (v[1] - 0.99).abs() < 1e-3,
             "{v:?}"
         );
+        // A limit of 0 measures the norm and clips nothing.
+        adam.zero_grad();
+        (&y * Tensor::from_slice(&[1000.0_f32, 0.001]))
+            .sum(Kind::Float)
+            .backward();
+        let norm = adam.clip_grad_norm(0.0);
+        assert!((norm - 1000.0).abs() < 1e-2);
+        let g = Vec::<f32>::try_from(&y.grad()).unwrap();
+        assert!(
+            (g[0] - 1000.0).abs() < 1e-3 && (g[1] - 0.001).abs() < 1e-6,
+            "{g:?}"
+        );
     }
 }

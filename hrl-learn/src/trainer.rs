@@ -1317,4 +1317,32 @@ mod tests {
         assert!(held > 0.9, "held draws: {held}");
         assert!(independent < 0.7, "independent draws: {independent}");
     }
+
+    #[test]
+    fn a_full_batch_epoch_is_one_adam_step_and_the_kl_weight_adapts() {
+        // MARLlib's `sgd_minibatch_size` = the batch: `epochs` Adam steps per update.
+        let mut learner = roi_learner(MappoConfig {
+            minibatches: 1,
+            epochs: 5,
+            max_grad_norm: 0.0,
+            ..MappoConfig::preset(Preset::Marllib)
+        });
+        let row = learner.update().unwrap();
+        assert_eq!(learner.actor_opt.steps(), 5);
+        assert_eq!(learner.critic_opt.steps(), 5);
+        learner.update().unwrap();
+        assert_eq!(learner.actor_opt.steps(), 10);
+        // With the KL penalty on, the row reports the exact KL and the weight it used, and
+        // the weight then follows RLlib's rule (its first update's KL is far below 0.01).
+        assert_eq!(row.kl_coef, Some(0.2));
+        assert!(
+            row.kl.is_some_and(|kl| kl.is_finite() && kl >= 0.0),
+            "{row:?}"
+        );
+        assert!(learner.kl_coef < 0.2, "{}", learner.kl_coef);
+        // The default: 5 epochs × 4 minibatches.
+        let mut fast = roi_learner(MappoConfig::preset(Preset::Fast));
+        fast.update().unwrap();
+        assert_eq!(fast.actor_opt.steps(), 20);
+    }
 }
