@@ -392,12 +392,33 @@ HEAD_VARIANTS = {
     "per_head_clip": "a clipped surrogate per head",
     "tanh_gaussian": "tanh-squashed Gaussian point",
     "policy_uncaught": "policy's prey, redirected to the nearest uncaught once caught",
+    "hold8": "index draw held 8 steps",
+    "policy_uncaught_hold8": "both: redirected once caught, draw held 8 steps",
 }
 
 
 def spread(values, fmt):
     mean = sum(values) / len(values)
     return f"{fmt.format(mean)} ({fmt.format(min(values))}–{fmt.format(max(values))})"
+
+
+def head_mean(variant, layout, field):
+    """Mean over the seeds of one head-ablation variant: `capture` [%], `time` or `agree`."""
+    folder = ROOT / "results" / "ablation-heads"
+    runs = [f"{variant}-layout{layout}-seed{seed}" for seed in (0, 1, 2)]
+    runs = [r for r in runs if (folder / r / "eval-1000.json").exists()]
+    if not runs:
+        raise SystemExit(f"heads-mean/{variant}/{layout}: no evaluated run")
+    if field == "capture":
+        v = [100 * load(f"results/ablation-heads/{r}/eval-1000.json")["full_capture_rate"] for r in runs]
+    elif field == "time":
+        v = [load(f"results/ablation-heads/{r}/eval-1000.json")["avg_capture_time"] for r in runs]
+    elif field == "agree":
+        v = [sum(x["index_agreement"] for x in curve("ablation-heads", r)[-10:]) / 10 for r in runs]
+        return f"{sum(v) / len(v):.2f}"
+    else:
+        raise SystemExit(f"heads-mean/{variant}/{layout}/{field}: expected capture, time or agree")
+    return f"{sum(v) / len(v):.1f}"
 
 
 def head_ablations():
@@ -451,6 +472,8 @@ BLOCKS = {
 # key = FOLDER/RUN/FIELD (a run of results/FOLDER/results.json), or
 #       budgets/FOLDER (each scheme's env steps per layout), or
 #       seeds-mean/NAME (layout 3, fast preset: evaluated full capture, mean of seeds 0-2), or
+#       heads-mean/VARIANT/LAYOUT/FIELD (an action-head ablation's mean over its evaluated seeds:
+#       capture [%], time, or agree, the last 10 updates' index agreement), or
 #       curve/FOLDER/RUN/STEPS/FIELD (a 5-update moving average of the training curve, STEPS in
 #       environment steps, or `last`; FIELD reward, capture, entropy, index-entropy, point-entropy, kl or clip [%]), or
 #       eval/PATH/FIELD (a metrics JSON under results/, without ".json").
@@ -485,6 +508,8 @@ def value(key):
     parts = key.split("/")
     if parts[0] == "budgets":
         return budgets(parts[1])
+    if parts[0] == "heads-mean":
+        return head_mean(parts[1], int(parts[2]), parts[3])
     if parts[0] == "seeds-mean":
         return f"{seeds_mean(parts[1]):.1f}"
     if parts[0] == "curve":
