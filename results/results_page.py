@@ -394,6 +394,7 @@ HEAD_VARIANTS = {
     "policy_uncaught": "policy's prey, redirected to the nearest uncaught once caught",
     "hold8": "index draw held 8 steps",
     "policy_uncaught_hold8": "both: redirected once caught, draw held 8 steps",
+    "policy_uncaught_repeat4": "redirected once caught, each decision held 4 steps",
 }
 
 
