@@ -303,6 +303,21 @@ impl Policy for AnyPolicy {
             Self::Trained(p) => p.act_batch(observations, spec, rng, out),
         }
     }
+
+    fn act_batch_masked(
+        &mut self,
+        observations: &[f32],
+        available: &[bool],
+        spec: &hrl_core::ActionSpec,
+        rng: &mut dyn rand::RngCore,
+        out: &mut [hrl_core::HybridAction],
+    ) {
+        match self {
+            Self::Scripted(p) => p.act_batch_masked(observations, available, spec, rng, out),
+            Self::Random(p) => p.act_batch_masked(observations, available, spec, rng, out),
+            Self::Trained(p) => p.act_batch_masked(observations, available, spec, rng, out),
+        }
+    }
 }
 
 impl Experiment {

@@ -111,6 +111,14 @@ pub trait MultiAgentEnv {
         None
     }
 
+    /// Which reference indices agent `agent_idx` may choose now, one flag per choice of
+    /// [`action_spec`](Self::action_spec) written into `out` (predator–prey: the prey not yet
+    /// caught). A learner that masks indices gives the others probability zero (as the official
+    /// MAPPO's `available_actions`). The default: every index.
+    fn available_indices(&self, _agent_idx: usize, out: &mut [bool]) {
+        out.fill(true);
+    }
+
     /// Applies one action per agent and advances the world by one step.
     ///
     /// # Errors

@@ -32,6 +32,21 @@ pub trait Policy {
             *action = self.act(obs, spec, rng);
         }
     }
+
+    /// [`act_batch`](Self::act_batch) where only some reference indices are available:
+    /// `available` holds `spec.n_choices` flags per action, back to back
+    /// ([`MultiAgentEnv::available_indices`](crate::MultiAgentEnv::available_indices)). Policies
+    /// that learned with such masks override it; the default ignores them.
+    fn act_batch_masked(
+        &mut self,
+        observations: &[f32],
+        _available: &[bool],
+        spec: &ActionSpec,
+        rng: &mut dyn RngCore,
+        out: &mut [HybridAction],
+    ) {
+        self.act_batch(observations, spec, rng, out);
+    }
 }
 
 /// Uniformly random actions: a uniform discrete index and uniform parameters in `[0, 1]`.

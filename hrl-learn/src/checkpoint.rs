@@ -40,6 +40,10 @@ pub struct PolicyMeta {
     /// was a setting).
     #[serde(default)]
     pub param_dist: ParamDist,
+    /// Whether the actor learned with unavailable indices masked out (then inference masks
+    /// them too; false in checkpoints written before it was a setting).
+    #[serde(default)]
+    pub mask_indices: bool,
 }
 
 /// What a resumed run needs besides the tensors.

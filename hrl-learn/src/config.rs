@@ -200,6 +200,11 @@ pub struct MappoConfig {
     /// marginal of every step is still the policy's, and the ratio uses it. 1 (the default):
     /// an independent draw each step.
     pub index_draw_hold: usize,
+    /// Mask the reference indices the environment reports unavailable
+    /// ([`MultiAgentEnv::available_indices`](hrl_core::MultiAgentEnv::available_indices);
+    /// predator–prey: caught prey) out of the index distribution: in rollouts, in the update
+    /// and in the trained policy (as the official MAPPO's `available_actions`).
+    pub mask_indices: bool,
     /// The centralised critic also sees the teammates' actions of the step (each one's index
     /// one-hot and parameters; MARLlib's `opp_action_in_cc`); a time-limit bootstrap uses
     /// their most likely actions in the final state.
@@ -265,6 +270,7 @@ impl MappoConfig {
             per_head_clip: false,
             param_dist: ParamDist::Beta,
             index_draw_hold: 1,
+            mask_indices: false,
             critic_teammate_actions: false,
             weight_init: WeightInit::Orthogonal,
             epochs: 5,

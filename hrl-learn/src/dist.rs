@@ -83,6 +83,15 @@ impl ActionDist {
         }
     }
 
+    /// These distributions with the indices not `available` (`[B, n_choices]`, bool) given
+    /// probability zero (their logits set to −10⁹).
+    pub fn masked(mut self, available: &Tensor) -> Self {
+        if let Some(logits) = &self.logits {
+            self.logits = Some(logits.masked_fill(&available.logical_not(), -1e9));
+        }
+        self
+    }
+
     /// Log-density of the actions: `index` `[B]` (int64; ignored without a discrete part) and
     /// raw `params` `[B, n_params]`. The parts are independent, so the log-densities add.
     pub fn log_prob(&self, index: &Tensor, params: &Tensor) -> Tensor {

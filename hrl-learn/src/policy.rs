@@ -156,6 +156,62 @@ impl TrainedPolicy {
     }
 }
 
+impl TrainedPolicy {
+    /// The batch's actions; `available` (`n_choices` flags per row, or empty) masks indices
+    /// when the actor learned with masks.
+    fn act_rows(
+        &mut self,
+        observations: &[f32],
+        available: &[bool],
+        rng: &mut dyn RngCore,
+        out: &mut [HybridAction],
+    ) {
+        let rows = out.len();
+        let len = self.meta.observation_len;
+        assert_eq!(
+            observations.len(),
+            rows * len,
+            "{rows} observations of length {len} expected"
+        );
+        if rows == 0 {
+            return;
+        }
+        let spec = self.meta.action_spec;
+        let (k, p) = (spec.n_choices.unwrap_or(0), spec.n_params);
+        let mask = self.meta.mask_indices && k > 0 && available.len() == rows * k;
+        let params = tch::no_grad(|| -> Result<_, tch::TchError> {
+            let output = self
+                .actor
+                .forward(&matrix(observations, rows, len, Device::Cpu));
+            let mut dist = ActionDist::from_output(&output, &spec, self.meta.param_dist);
+            if mask {
+                dist = dist.masked(&Tensor::from_slice(available).view([rows as i64, k as i64]));
+            }
+            let logits = match &dist.logits {
+                Some(l) => to_vec(l)?,
+                None => Vec::new(),
+            };
+            Ok((logits, to_vec(&dist.first)?, to_vec(&dist.second)?))
+        });
+        let Ok((logits, first, second)) = params else {
+            // Only reachable if libtorch fails on a CPU float tensor; act safely.
+            for action in out {
+                *action = HybridAction::new(0, vec![0.5; p]);
+            }
+            return;
+        };
+        for (r, action) in out.iter_mut().enumerate() {
+            RowParams {
+                kind: self.meta.param_dist,
+                logits: &logits[r * k..(r + 1) * k],
+                first: &first[r * p..(r + 1) * p],
+                second: &second[r * p..(r + 1) * p],
+            }
+            .choose(self.deterministic, rng, action);
+        }
+    }
+}
+
 impl Policy for TrainedPolicy {
     fn act(
         &mut self,
@@ -179,44 +235,23 @@ impl Policy for TrainedPolicy {
         rng: &mut dyn RngCore,
         out: &mut [HybridAction],
     ) {
-        let rows = out.len();
-        let len = self.meta.observation_len;
-        assert_eq!(
-            observations.len(),
-            rows * len,
-            "{rows} observations of length {len} expected"
-        );
-        if rows == 0 {
-            return;
-        }
-        let spec = self.meta.action_spec;
-        let (k, p) = (spec.n_choices.unwrap_or(0), spec.n_params);
-        let params = tch::no_grad(|| -> Result<_, tch::TchError> {
-            let output = self
-                .actor
-                .forward(&matrix(observations, rows, len, Device::Cpu));
-            let dist = ActionDist::from_output(&output, &spec, self.meta.param_dist);
-            let logits = match &dist.logits {
-                Some(l) => to_vec(l)?,
-                None => Vec::new(),
-            };
-            Ok((logits, to_vec(&dist.first)?, to_vec(&dist.second)?))
-        });
-        let Ok((logits, first, second)) = params else {
-            // Only reachable if libtorch fails on a CPU float tensor; act safely.
-            for action in out {
-                *action = HybridAction::new(0, vec![0.5; p]);
-            }
-            return;
-        };
-        for (r, action) in out.iter_mut().enumerate() {
-            RowParams {
-                kind: self.meta.param_dist,
-                logits: &logits[r * k..(r + 1) * k],
-                first: &first[r * p..(r + 1) * p],
-                second: &second[r * p..(r + 1) * p],
-            }
-            .choose(self.deterministic, rng, action);
-        }
+        self.act_rows(observations, &[], rng, out);
+    }
+
+    /// Masks the unavailable indices when the actor learned with masks
+    /// ([`MappoConfig::mask_indices`](crate::MappoConfig::mask_indices)); the same as
+    /// [`act_batch`](Policy::act_batch) otherwise.
+    ///
+    /// # Panics
+    /// As [`act_batch`](Policy::act_batch).
+    fn act_batch_masked(
+        &mut self,
+        observations: &[f32],
+        available: &[bool],
+        _spec: &ActionSpec,
+        rng: &mut dyn RngCore,
+        out: &mut [HybridAction],
+    ) {
+        self.act_rows(observations, available, rng, out);
     }
 }

@@ -127,6 +127,9 @@ pub struct Rollout {
     index_log_prob: Vec<f32>,
     /// The continuous parameters' part of `log_prob`.
     params_log_prob: Vec<f32>,
+    /// Which indices were available per sample (`n_choices` flags each; empty without
+    /// [`MappoConfig::mask_indices`]).
+    available: Vec<bool>,
     /// The rollout policy's raw head output per sample (for the KL penalty; empty without).
     dist_in: Vec<f32>,
     value_raw: Vec<f32>,
@@ -351,6 +354,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             hidden: self.config.actor_hidden.clone(),
             activation: self.config.activation,
             param_dist: self.config.param_dist,
+            mask_indices: self.config.mask_indices,
         }
     }
 
@@ -592,6 +596,18 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             Ok((logits, to_vec(&dist.first)?, to_vec(&dist.second)?))
         })?;
         let (k, p) = (self.spec.n_choices.unwrap_or(0), self.spec.n_params);
+        let mut logits = logits;
+        if self.config.mask_indices && k > 0 {
+            let mut available = vec![true; k];
+            for (a, row) in logits.chunks_exact_mut(k).enumerate() {
+                env.available_indices(a, &mut available);
+                for (l, ok) in row.iter_mut().zip(&available) {
+                    if !ok {
+                        *l = -1e9;
+                    }
+                }
+            }
+        }
         // The most likely action draws nothing; the generator is only a placeholder.
         let mut unused = ChaCha8Rng::seed_from_u64(0);
         let mut actions = vec![HybridAction::default(); n_agents];
@@ -635,6 +651,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             },
             params_log_prob: vec![0.0; n_samples],
             dist_in: Vec::new(),
+            available: Vec::new(),
             value_raw: vec![0.0; n_samples],
             value: vec![0.0; n_samples],
             reward: vec![0.0; n_samples],
@@ -677,6 +694,10 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         let k = self.spec.n_choices.unwrap_or(0);
         let (kind, head) = (self.config.param_dist, head_width(&self.spec));
         let keep_dist_in = self.config.kl_coef > 0.0;
+        let mask = self.config.mask_indices && k > 0;
+        if mask {
+            batch.available = vec![true; n_samples * k];
+        }
         if keep_dist_in {
             batch.dist_in = vec![0.0; n_samples * head];
         }
@@ -689,6 +710,10 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                     slot.env
                         .observe(a, &mut batch.obs[s * obs_len..(s + 1) * obs_len]);
                     batch.active[s] = if slot.env.agent_done(a) { 0.0 } else { 1.0 };
+                    if mask {
+                        slot.env
+                            .available_indices(a, &mut batch.available[s * k..(s + 1) * k]);
+                    }
                 }
                 let s = base + e * n_agents;
                 self.write_critic_in(
@@ -705,7 +730,14 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                     batch.dist_in[base * head..(base + rows) * head]
                         .copy_from_slice(&to_vec(&out)?);
                 }
-                let dist = ActionDist::from_output(&out, &self.spec, kind);
+                let mut dist = ActionDist::from_output(&out, &self.spec, kind);
+                if mask {
+                    let available =
+                        Tensor::from_slice(&batch.available[base * k..(base + rows) * k])
+                            .view([rows as i64, k as i64])
+                            .to_device(self.device);
+                    dist = dist.masked(&available);
+                }
                 let logits = match &dist.logits {
                     Some(l) => to_vec(l)?,
                     None => Vec::new(),
@@ -978,6 +1010,16 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             .then(|| Tensor::from_slice(&batch.index_log_prob).to_device(dev));
         let old_out = (!batch.dist_in.is_empty())
             .then(|| matrix(&batch.dist_in, n, head_width(&self.spec), dev));
+        let n_choices = self.spec.n_choices.unwrap_or(0) as i64;
+        let available = (!batch.available.is_empty()).then(|| {
+            Tensor::from_slice(&batch.available)
+                .view([n as i64, n_choices])
+                .to_device(dev)
+        });
+        let masked = |dist: ActionDist, idx: &Tensor| match &available {
+            Some(available) => dist.masked(&available.index_select(0, idx)),
+            None => dist,
+        };
         // The mean KL of the last epoch, to adapt the penalty's weight (RLlib's `update_kl`).
         let (mut last_epoch_kl, mut last_epoch_count) = (0.0, 0.0);
         totals.kl_coef = self.kl_coef;
@@ -997,7 +1039,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                 let masked_mean = |x: &Tensor| (x * &mask).sum(Kind::Float) / &denom;
                 // Actor.
                 let out = self.actor.forward(&obs.index_select(0, &idx));
-                let dist = ActionDist::from_output(&out, &self.spec, kind);
+                let dist = masked(ActionDist::from_output(&out, &self.spec, kind), &idx);
                 let params_lp = dist.params_log_prob(&params.index_select(0, &idx));
                 let index_lp = dist.index_log_prob(&index.index_select(0, &idx));
                 let lp = match &index_lp {
@@ -1032,8 +1074,10 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                 let entropy = masked_mean(&entropy);
                 let actor_loss = &policy_loss - &entropy * self.config.entropy_coef;
                 let kl = old_out.as_ref().map(|old_out| {
-                    let old =
-                        ActionDist::from_output(&old_out.index_select(0, &idx), &self.spec, kind);
+                    let old = masked(
+                        ActionDist::from_output(&old_out.index_select(0, &idx), &self.spec, kind),
+                        &idx,
+                    );
                     masked_mean(&old.kl(&dist))
                 });
                 let actor_loss = match &kl {
@@ -1344,5 +1388,115 @@ mod tests {
         let mut fast = roi_learner(MappoConfig::preset(Preset::Fast));
         fast.update().unwrap();
         assert_eq!(fast.actor_opt.steps(), 20);
+    }
+
+    /// The ROI test environment with index 0 never available.
+    struct NoFirstIndex(RoiEnv);
+
+    impl MultiAgentEnv for NoFirstIndex {
+        fn n_agents(&self) -> usize {
+            self.0.n_agents()
+        }
+        fn observation_len(&self) -> usize {
+            self.0.observation_len()
+        }
+        fn global_state_len(&self) -> usize {
+            self.0.global_state_len()
+        }
+        fn action_spec(&self) -> ActionSpec {
+            self.0.action_spec()
+        }
+        fn reset(&mut self, seed: u64) {
+            self.0.reset(seed);
+        }
+        fn observe(&self, agent_idx: usize, out: &mut [f32]) {
+            self.0.observe(agent_idx, out);
+        }
+        fn global_state(&self, out: &mut [f32]) {
+            self.0.global_state(out);
+        }
+        fn available_indices(&self, _agent_idx: usize, out: &mut [bool]) {
+            out.fill(true);
+            out[0] = false;
+        }
+        fn step(
+            &mut self,
+            actions: &[HybridAction],
+        ) -> Result<hrl_core::StepOutcome, hrl_core::CoreError> {
+            self.0.step(actions)
+        }
+    }
+
+    #[test]
+    fn masked_indices_are_never_sampled_nor_chosen_by_the_trained_policy() {
+        let make = |mask_indices: bool| {
+            Mappo::new(
+                MappoConfig {
+                    n_envs: 2,
+                    steps_per_update: 80,
+                    actor_hidden: vec![16],
+                    critic_hidden: vec![16],
+                    device: DeviceChoice::Cpu,
+                    mask_indices,
+                    kl_coef: 0.2,
+                    ..MappoConfig::preset(Preset::Fast)
+                },
+                |_| {
+                    Ok(NoFirstIndex(Hierarchical::new(
+                        Waypoints::new(2),
+                        RoiTargets(DiskRoi::new(1.0).unwrap()),
+                        |_| PassThrough::default(),
+                    )))
+                },
+                serde_json::Value::Null,
+            )
+            .unwrap()
+        };
+        let mut learner = make(true);
+        let rollout = learner.collect().unwrap();
+        assert!(
+            rollout.index.iter().all(|i| *i != 0),
+            "a masked index was sampled"
+        );
+        assert!(rollout.log_prob.iter().all(|lp| lp.is_finite()));
+        let row = learner.update().unwrap();
+        assert!(
+            row.policy_loss.is_finite() && row.kl.is_some_and(f64::is_finite),
+            "{row:?}"
+        );
+        // Without the mask, index 0 is sampled about as often as the others.
+        let mut plain = make(false);
+        let rollout = plain.collect().unwrap();
+        assert!(rollout.index.contains(&0));
+        // The trained policy masks too (and only when it learned with masks).
+        let snapshot = learner.snapshot().unwrap();
+        assert!(snapshot.policy.mask_indices);
+        let k = learner.spec.n_choices.unwrap();
+        let obs_len = learner.obs_len;
+        let mut obs = vec![0.0_f32; 2 * obs_len];
+        let env = &learner.slots[0].env;
+        env.observe(0, &mut obs[..obs_len]);
+        env.observe(1, &mut obs[obs_len..]);
+        let mut available = vec![true; 2 * k];
+        available[0] = false;
+        available[k] = false;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut out = vec![HybridAction::default(); 2];
+        for deterministic in [true, false] {
+            let mut policy = crate::TrainedPolicy::new(&snapshot, deterministic).unwrap();
+            for _ in 0..50 {
+                hrl_core::Policy::act_batch_masked(
+                    &mut policy,
+                    &obs,
+                    &available,
+                    &learner.spec,
+                    &mut rng,
+                    &mut out,
+                );
+                assert!(out.iter().all(|a| a.index != 0), "{out:?}");
+            }
+        }
+        let unmasked = crate::TrainedPolicy::new(&plain.snapshot().unwrap(), false).unwrap();
+        assert!(!unmasked.meta().mask_indices);
     }
 }

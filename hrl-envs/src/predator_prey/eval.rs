@@ -124,6 +124,8 @@ pub fn run_episode<P: Policy>(
     let n = env.n_agents();
     let mut obs = vec![0.0_f32; env.observation_len() * n];
     let mut actions = vec![HybridAction::default(); n];
+    let choices = spec.n_choices.unwrap_or(0);
+    let mut available = vec![true; n * choices];
     let config = env.env().config().clone();
     let fallbacks_before = env.controller_fallbacks();
     let mut reward = 0.0;
@@ -133,7 +135,16 @@ pub fn run_episode<P: Policy>(
         for i in 0..n {
             env.observe(i, &mut obs[i * len..(i + 1) * len]);
         }
-        policy.act_batch(&obs, &spec, &mut rng, &mut actions);
+        for (i, flags) in available
+            .chunks_exact_mut(choices.max(1))
+            .enumerate()
+            .take(n)
+        {
+            if choices > 0 {
+                env.available_indices(i, flags);
+            }
+        }
+        policy.act_batch_masked(&obs, &available, &spec, &mut rng, &mut actions);
         let outcome = env.step(&actions)?;
         reward += outcome.rewards.first().copied().unwrap_or(0.0);
         for event in &outcome.events {

@@ -420,6 +420,19 @@ impl MultiAgentEnv for SchemeEnv {
             _ => None,
         }
     }
+    /// ROI-guided: the prey not yet caught (every prey once all are caught).
+    fn available_indices(&self, _agent_idx: usize, out: &mut [bool]) {
+        match self {
+            SchemeEnv::Roi(e, _) => {
+                let caught = e.env().caught();
+                let all = caught.iter().all(|c| *c);
+                for (flag, c) in out.iter_mut().zip(caught) {
+                    *flag = all || !*c;
+                }
+            }
+            _ => out.fill(true),
+        }
+    }
     fn step(&mut self, actions: &[HybridAction]) -> Result<StepOutcome, CoreError> {
         match self {
             SchemeEnv::Roi(e, rule @ (RoiIndex::NearestUncaught | RoiIndex::PolicyUncaught)) => {
@@ -653,6 +666,15 @@ mod tests {
                         2
                     };
                     assert_eq!(*command, hrl_core::Command::Target(refs[k]));
+                    // Caught prey are unavailable to the index.
+                    let mut available = [true; 3];
+                    SchemeEnv::available_indices(&env, i, &mut available);
+                    let caught_now = env.env().caught();
+                    if !caught_now.iter().all(|c| *c) {
+                        for (flag, c) in available.iter().zip(caught_now) {
+                            assert_eq!(*flag, !*c);
+                        }
+                    }
                     // The hint is the nearest uncaught prey, and there is one while running.
                     let nearest = RoiIndex::NearestUncaught.reference(&before, i, usize::MAX);
                     assert_eq!(hints[i], Some(nearest));
