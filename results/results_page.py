@@ -395,6 +395,8 @@ HEAD_VARIANTS = {
     "hold8": "index draw held 8 steps",
     "policy_uncaught_hold8": "both: redirected once caught, draw held 8 steps",
     "policy_uncaught_repeat4": "redirected once caught, each decision held 4 steps",
+    "mask": "caught prey masked out of the index (`mask_indices`)",
+    "mask_repeat4": "caught prey masked out, each decision held 4 steps",
 }
 
 
