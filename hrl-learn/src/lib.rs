@@ -9,8 +9,12 @@
 //! Episodes cut by the time limit bootstrap from the critic; terminated ones do not; agents
 //! that are done are masked out of the losses.
 //!
-//! Action heads: a categorical index × independent Beta distributions for the continuous
-//! parameters in `[0, 1]` ([`ActionDist`]); without a discrete part, the Beta part alone.
+//! Action heads: a categorical index × independent distributions for the continuous
+//! parameters in `[0, 1]` ([`ActionDist`]; Beta by default, or RLlib's clipped or a
+//! tanh-squashed Gaussian, [`ParamDist`]); without a discrete part, the continuous part alone.
+//! Indices the environment reports unavailable can be masked out
+//! ([`MappoConfig::mask_indices`]). [`Preset::Marllib`] is MARLlib's MAPPO, the learner the
+//! paper ran, on the paper's sizes.
 //!
 //! Runs are reproducible: every random stream (initialisation, episodes, sampling,
 //! minibatches) derives from the seed and the update counter, so a run resumed from a
