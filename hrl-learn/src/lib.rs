@@ -59,7 +59,7 @@ pub use adam::Adam;
 pub use checkpoint::{Checkpoint, PolicyMeta, TrainingState};
 pub use config::{Activation, DeviceChoice, MappoConfig, ParamDist, Preset, WeightInit};
 pub use curve::CurveRow;
-pub use dist::{ActionDist, RowParams, beta_mode};
+pub use dist::{ActionDist, LOG_STD_RANGE, RowParams, beta_mode};
 pub use error::LearnError;
 pub use gae::{StepEnd, gae};
 pub use policy::{PolicySnapshot, TrainedPolicy};
