@@ -16,7 +16,9 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 use hrl_envs::predator_prey::Scheme;
-use hrl_examples::experiment::{Experiment, PolicyChoice, parse_layout, parse_scheme};
+use hrl_examples::experiment::{
+    Experiment, FileOverrides, PolicyChoice, parse_layout, parse_scheme,
+};
 use hrl_learn::Preset;
 
 /// The predator–prey benchmark: ROI-guided, end-to-end and shielding MAPPO on three layouts.
@@ -64,8 +66,10 @@ struct ExperimentArgs {
     /// Layout: 1 (no obstacles), 2 (obstacles), 3 (obstacles, collisions end the episode).
     #[arg(long)]
     layout: Option<u8>,
-    /// Learner preset: fast (small nets, learns in minutes), paper (the paper's settings) or marllib
-    /// (the paper's settings with MARLlib's MAPPO algorithm, the learner the paper ran).
+    /// Learner preset: fast (small nets, learns in minutes), paper (the paper's settings),
+    /// marllib (the paper's settings with MARLlib's MAPPO algorithm, the learner the paper ran)
+    /// or hrl (hrl's default: the fast learner with caught prey masked out of the index and,
+    /// for ROI-guided, each decision held 4 environment steps).
     #[arg(long)]
     preset: Option<String>,
     /// A TOML experiment file (see examples/configs/); --scheme, --layout and --preset
@@ -76,33 +80,23 @@ struct ExperimentArgs {
 
 impl ExperimentArgs {
     fn experiment(&self) -> Result<Experiment, String> {
-        let mut exp = match &self.config {
-            Some(path) => Experiment::from_file(path)?,
-            None => Experiment::new(Scheme::Roi, parse_layout(1)?, Preset::Fast),
+        let overrides = FileOverrides {
+            scheme: self.scheme.as_deref().map(parse_scheme).transpose()?,
+            layout: self.layout.map(parse_layout).transpose()?,
+            preset: self
+                .preset
+                .as_deref()
+                .map(|p| p.parse().map_err(|e: hrl_learn::LearnError| e.to_string()))
+                .transpose()?,
         };
-        let scheme = self.scheme.as_deref().map(parse_scheme).transpose()?;
-        let layout = self.layout.map(parse_layout).transpose()?;
-        let preset: Option<Preset> = self
-            .preset
-            .as_deref()
-            .map(|p| p.parse().map_err(|e: hrl_learn::LearnError| e.to_string()))
-            .transpose()?;
-        if let Some(layout) = layout {
-            let fresh = Experiment::new(exp.scheme, layout, Preset::Fast);
-            exp.layout = layout;
-            exp.env = fresh.env;
+        match &self.config {
+            Some(path) => Experiment::from_file_with(path, overrides),
+            None => Ok(Experiment::new(
+                overrides.scheme.unwrap_or(Scheme::Roi),
+                overrides.layout.unwrap_or(parse_layout(1)?),
+                overrides.preset.unwrap_or(Preset::Fast),
+            )),
         }
-        if let Some(scheme) = scheme {
-            exp.scheme = scheme;
-        }
-        if let Some(preset) = preset {
-            let seed = exp.mappo.seed;
-            exp.mappo = hrl_learn::MappoConfig {
-                seed,
-                ..hrl_learn::MappoConfig::preset(preset)
-            };
-        }
-        Ok(exp)
     }
 }
 
@@ -111,6 +105,7 @@ struct TrainArgs {
     #[command(flatten)]
     experiment: ExperimentArgs,
     /// Environment steps to train for (default: the preset's; with --resume, the new total).
+    /// With decisions held k steps (`action_repeat`) the learner takes steps / k decisions.
     #[arg(long)]
     steps: Option<u64>,
     /// Seed of the run.
@@ -233,10 +228,19 @@ fn train(args: TrainArgs) -> Result<(), String> {
             .map_err(|e| format!("--resume: {e}"))?;
         exp = Experiment::from_meta(&ckpt.meta)?;
     }
+    let hold = exp.decision_hold();
+    let decisions = args
+        .steps
+        .map_or(exp.mappo.total_steps, |s| exp.decisions_for(s));
     println!(
-        "training {} (preset steps {}, {} envs, {} steps per update) into {}",
+        "training {} ({} env steps{}, {} envs, {} per update) into {}",
         exp.label(),
-        args.steps.unwrap_or(exp.mappo.total_steps),
+        decisions * hold,
+        if hold > 1 {
+            format!(" = {decisions} decisions held {hold} steps")
+        } else {
+            String::new()
+        },
         exp.mappo.n_envs,
         exp.mappo.steps_per_update,
         out.display()
@@ -250,7 +254,7 @@ fn train(args: TrainArgs) -> Result<(), String> {
         outcome.run.checkpoint().display()
     );
     if let Some(steps) = hrl_learn::curve::steps_to_fraction_of_final(&outcome.curve, 0.8, 5) {
-        println!("steps to 80 % of the final reward: {steps}");
+        println!("env steps to 80 % of the final reward: {}", steps * hold);
     }
     if args.eval_episodes > 0 {
         let policy = PolicyChoice::parse(&outcome.run.checkpoint().to_string_lossy())?;

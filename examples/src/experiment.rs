@@ -7,7 +7,8 @@
 //! ```toml
 //! scheme = "roi"        # roi | e2e | shield
 //! layout = 2            # 1 | 2 | 3
-//! preset = "fast"       # fast | paper | marllib: the learner defaults the [mappo] table overrides
+//! preset = "fast"       # fast | paper | marllib | hrl: the defaults the tables below override
+//!                       # (hrl: also each ROI-guided decision held HRL_DECISION_HOLD steps)
 //! [env]                 # PredatorPreyConfig fields overriding the layout's values
 //! [scheme_settings]     # SchemeSettings: roi (a typetag ROI design), mpc, backend, starts,
 //!                       # share_plans, action_repeat, roi_index
@@ -73,8 +74,25 @@ struct ExperimentFile {
     layout: Option<u8>,
     preset: Option<String>,
     env: Option<toml::Table>,
-    scheme_settings: Option<toml::Value>,
+    scheme_settings: Option<toml::Table>,
     mappo: Option<toml::Table>,
+}
+
+/// Environment steps each ROI-guided decision is held for under the `hrl` preset
+/// ([`SchemeSettings::action_repeat`]): the best of issue 20's ablations, with caught prey
+/// masked out of the index (docs/results.md, "Action heads").
+pub const HRL_DECISION_HOLD: usize = 4;
+
+/// What the command line says over an experiment file: the file's tables then override the
+/// defaults of this scheme, layout and preset in place of the file's own.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FileOverrides {
+    /// The scheme in place of the file's `scheme`.
+    pub scheme: Option<Scheme>,
+    /// The layout in place of the file's `layout`.
+    pub layout: Option<Layout>,
+    /// The preset in place of the file's `preset`.
+    pub preset: Option<Preset>,
 }
 
 /// `base` with the fields of `overrides` replaced, deserialised back with the offending
@@ -101,14 +119,25 @@ fn overlay<T: Serialize + serde::de::DeserializeOwned>(
 }
 
 impl Experiment {
-    /// The defaults for `scheme` on `layout` with the learner `preset`.
+    /// The defaults for `scheme` on `layout` with the learner `preset`. Under
+    /// [`Preset::Hrl`], ROI-guided also holds each decision for [`HRL_DECISION_HOLD`]
+    /// environment steps, its learner counting decisions
+    /// ([`MappoConfig::with_held_decisions`]: the same discount, batch and budget in
+    /// environment steps).
     pub fn new(scheme: Scheme, layout: Layout, preset: Preset) -> Self {
+        let mut scheme_settings = SchemeSettings::default();
+        let mut mappo = MappoConfig::preset(preset);
+        if preset == Preset::Hrl && scheme == Scheme::Roi {
+            scheme_settings.action_repeat =
+                std::num::NonZeroUsize::new(HRL_DECISION_HOLD).expect("a nonzero constant");
+            mappo = mappo.with_held_decisions(HRL_DECISION_HOLD);
+        }
         Self {
             scheme,
             layout,
             env: PredatorPreyConfig::layout(layout),
-            scheme_settings: SchemeSettings::default(),
-            mappo: MappoConfig::preset(preset),
+            scheme_settings,
+            mappo,
         }
     }
 
@@ -117,9 +146,19 @@ impl Experiment {
     /// # Errors
     /// A file that cannot be read, is not TOML, or has an unknown or ill-typed field (named).
     pub fn from_file(path: &Path) -> Result<Self, String> {
+        Self::from_file_with(path, FileOverrides::default())
+    }
+
+    /// Reads a TOML experiment file with the scheme, layout or preset replaced (the command
+    /// line's `--scheme`, `--layout`, `--preset`): the file's `[env]`, `[scheme_settings]` and
+    /// `[mappo]` tables override the defaults of those.
+    ///
+    /// # Errors
+    /// As [`from_file`](Self::from_file).
+    pub fn from_file_with(path: &Path, overrides: FileOverrides) -> Result<Self, String> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| format!("cannot read experiment file {}: {e}", path.display()))?;
-        Self::from_toml(&text).map_err(|e| format!("{}: {e}", path.display()))
+        Self::from_toml_with(&text, overrides).map_err(|e| format!("{}: {e}", path.display()))
     }
 
     /// Parses a TOML experiment.
@@ -127,25 +166,41 @@ impl Experiment {
     /// # Errors
     /// Not TOML, or an unknown or ill-typed field (named), or settings that do not validate.
     pub fn from_toml(text: &str) -> Result<Self, String> {
+        Self::from_toml_with(text, FileOverrides::default())
+    }
+
+    /// Parses a TOML experiment with the scheme, layout or preset replaced
+    /// ([`from_file_with`](Self::from_file_with)).
+    ///
+    /// # Errors
+    /// As [`from_toml`](Self::from_toml).
+    pub fn from_toml_with(text: &str, overrides: FileOverrides) -> Result<Self, String> {
         let file: ExperimentFile = toml::from_str(text).map_err(|e| e.message().to_string())?;
-        let scheme = parse_scheme(file.scheme.as_deref().unwrap_or("roi"))?;
-        let layout = parse_layout(file.layout.unwrap_or(1))?;
-        let preset: Preset = file
-            .preset
-            .as_deref()
-            .unwrap_or("fast")
-            .parse()
-            .map_err(|e: hrl_learn::LearnError| e.to_string())?;
+        let scheme = match overrides.scheme {
+            Some(scheme) => scheme,
+            None => parse_scheme(file.scheme.as_deref().unwrap_or("roi"))?,
+        };
+        let layout = match overrides.layout {
+            Some(layout) => layout,
+            None => parse_layout(file.layout.unwrap_or(1))?,
+        };
+        let preset: Preset = match overrides.preset {
+            Some(preset) => preset,
+            None => file
+                .preset
+                .as_deref()
+                .unwrap_or("fast")
+                .parse()
+                .map_err(|e: hrl_learn::LearnError| e.to_string())?,
+        };
         let base = Self::new(scheme, layout, preset);
         let env = overlay(&base.env, file.env, "env")?;
         env.validate().map_err(|e| format!("[env]: {e}"))?;
-        let scheme_settings = match file.scheme_settings {
-            Some(v) => serde_path_to_error::deserialize(v).map_err(|e| {
-                let field = e.path().to_string();
-                format!("scheme_settings.{field}: {}", e.into_inner().message())
-            })?,
-            None => SchemeSettings::default(),
-        };
+        let scheme_settings = overlay(
+            &base.scheme_settings,
+            file.scheme_settings,
+            "scheme_settings",
+        )?;
         let mappo = overlay(&base.mappo, file.mappo, "mappo")?;
         mappo.validate().map_err(|e| format!("[mappo]: {e}"))?;
         Ok(Self {
@@ -509,6 +564,70 @@ mod tests {
     }
 
     #[test]
+    fn the_hrl_preset_holds_roi_decisions_and_is_its_toml_form() {
+        let as_toml = |exp: &Experiment| toml::to_string(exp).unwrap();
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let preset = Experiment::new(Scheme::Roi, Layout::Three, Preset::Hrl);
+        assert_eq!(preset.decision_hold(), HRL_DECISION_HOLD as u64);
+        assert!(preset.mappo.mask_indices);
+        assert_eq!(
+            preset.mappo,
+            MappoConfig::preset(Preset::Hrl).with_held_decisions(HRL_DECISION_HOLD)
+        );
+        // 20 M environment steps are 5 M decisions; a `--steps` in environment steps converts.
+        assert_eq!(
+            preset.mappo.total_steps * preset.decision_hold(),
+            20_000_000
+        );
+        assert_eq!(preset.decisions_for(1_000_001), 250_001);
+        // Its TOML form (the file the committed runs were started from) is the preset.
+        let written = Experiment::from_file_with(
+            &dir.join("hrl.toml"),
+            FileOverrides {
+                layout: Some(Layout::Three),
+                ..FileOverrides::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(as_toml(&written), as_toml(&preset));
+        // A file on the preset overrides single fields and keeps the held decisions.
+        let on_preset =
+            Experiment::from_toml("preset = \"hrl\"\nlayout = 3\n[mappo]\nseed = 5\n").unwrap();
+        assert_eq!(on_preset.decision_hold(), 4);
+        assert_eq!(on_preset.mappo.seed, 5);
+        // The baselines take the learner, not the repeat.
+        let shield = Experiment::new(Scheme::Shielding, Layout::Three, Preset::Hrl);
+        assert_eq!(shield.decision_hold(), 1);
+        assert_eq!(shield.mappo, MappoConfig::preset(Preset::Hrl));
+        // The command line's scheme, layout and preset replace the file's, and the file's
+        // tables then apply on top of them.
+        let text = "scheme = \"roi\"\nlayout = 1\npreset = \"fast\"\n[mappo]\nseed = 9\n[env]\nmax_steps = 50\n";
+        let overridden = Experiment::from_toml_with(
+            text,
+            FileOverrides {
+                scheme: Some(Scheme::Shielding),
+                layout: Some(Layout::Two),
+                preset: Some(Preset::Paper),
+            },
+        )
+        .unwrap();
+        assert_eq!(overridden.scheme, Scheme::Shielding);
+        assert_eq!(overridden.layout, Layout::Two);
+        assert_eq!(overridden.env.max_steps, 50);
+        assert_eq!(
+            overridden.env.n_obstacles,
+            PredatorPreyConfig::layout(Layout::Two).n_obstacles
+        );
+        assert_eq!(
+            overridden.mappo,
+            MappoConfig {
+                seed: 9,
+                ..MappoConfig::preset(Preset::Paper)
+            }
+        );
+    }
+
+    #[test]
     fn settings_files_override_single_fields_and_name_bad_ones() {
         let mut exp = Experiment::from_toml(
             "[scheme_settings.roi]\ntype = \"random_radius_disk\"\nmin_radius = 6.0\nmax_radius = 6.0\n[scheme_settings.mpc]\nw_sep = 7.0\n",
@@ -586,8 +705,21 @@ pub struct TrainOutcome {
 }
 
 impl Experiment {
-    /// Trains (or with `resume`, continues the run in `out` up to `total_steps` when given),
-    /// with a progress bar, writing curve, plot and checkpoints into `out`.
+    /// Environment steps per learner step: each decision is held this long
+    /// ([`SchemeSettings::action_repeat`]; 1 unless set), so the learner's counts, its curve's
+    /// `env_steps` and [`MappoConfig::total_steps`] count decisions.
+    pub fn decision_hold(&self) -> u64 {
+        self.scheme_settings.action_repeat.get() as u64
+    }
+
+    /// The learner steps (decisions) that make `env_steps` environment steps, rounded up.
+    pub fn decisions_for(&self, env_steps: u64) -> u64 {
+        env_steps.div_ceil(self.decision_hold())
+    }
+
+    /// Trains (or with `resume`, continues the run in `out` up to `total_env_steps`
+    /// environment steps when given, else to the learner's `total_steps` decisions), with a
+    /// progress bar, writing curve, plot and checkpoints into `out`.
     ///
     /// # Errors
     /// An `out` that already holds a run (without `resume`), a missing or mismatched
@@ -596,8 +728,9 @@ impl Experiment {
         &self,
         out: &Path,
         resume: bool,
-        total_steps: Option<u64>,
+        total_env_steps: Option<u64>,
     ) -> Result<TrainOutcome, String> {
+        let total_steps = total_env_steps.map(|steps| self.decisions_for(steps));
         let run = hrl_learn::RunDir::new(out);
         let make_env = |_| {
             self.make_env()

@@ -101,7 +101,7 @@ pub fn run(options: &Options) -> Result<(), String> {
         for &scheme in &schemes {
             let mut exp = Experiment::new(scheme, layout, preset);
             exp.mappo.seed = options.seed;
-            exp.mappo.total_steps = options.steps;
+            exp.mappo.total_steps = exp.decisions_for(options.steps);
             let dir = options.out.join(exp.label());
             let ckpt = dir.join("checkpoint");
             let existing = hrl_learn::Checkpoint::load(&ckpt).ok();
@@ -120,25 +120,32 @@ pub fn run(options: &Options) -> Result<(), String> {
                     ));
                 }
             }
+            // Learner steps (decisions) done, as the budget below.
             let done_steps = existing.and_then(|c| c.training.map(|t| t.counters.env_steps));
+            let env_steps_of = |decisions: u64| decisions * exp.decision_hold();
             let outcome = match done_steps {
                 None if options.evaluate_only => {
                     println!("{}: no run in {}, skipped", exp.label(), dir.display());
                     continue;
                 }
                 Some(done) if options.evaluate_only => {
-                    println!("{}: evaluating as trained ({done} steps)", exp.label());
+                    println!(
+                        "{}: evaluating as trained ({} steps)",
+                        exp.label(),
+                        env_steps_of(done)
+                    );
                     None
                 }
-                Some(done) if done >= options.steps => {
+                Some(done) if done >= exp.decisions_for(options.steps) => {
                     println!(
-                        "{}: trained already ({done} steps), evaluating",
-                        exp.label()
+                        "{}: trained already ({} steps), evaluating",
+                        exp.label(),
+                        env_steps_of(done)
                     );
                     None
                 }
                 Some(done) => {
-                    println!("{}: resuming at {done} steps", exp.label());
+                    println!("{}: resuming at {} steps", exp.label(), env_steps_of(done));
                     Some(exp.train(&dir, true, Some(options.steps))?)
                 }
                 None => {
@@ -152,7 +159,9 @@ pub fn run(options: &Options) -> Result<(), String> {
                 .map(|o| o.wall_time_s)
                 .or_else(|| curve.last().map(|r| r.wall_time_s))
                 .unwrap_or(0.0);
-            let env_steps = curve.last().map_or(0, |r| r.env_steps);
+            // The curve counts decisions; a decision held k steps is k environment steps.
+            let hold = exp.decision_hold();
+            let env_steps = curve.last().map_or(0, |r| r.env_steps * hold);
             let policy = PolicyChoice::parse(&ckpt.to_string_lossy())?;
             let (metrics, _) = exp.evaluate(&policy, options.episodes, EVAL_SEED, false)?;
             let json_path = dir.join(format!("eval-{}.json", options.episodes));
@@ -168,7 +177,8 @@ pub fn run(options: &Options) -> Result<(), String> {
             );
             results.push(RunResult {
                 exp,
-                steps_to_80: hrl_learn::curve::steps_to_fraction_of_final(&curve, 0.8, 5),
+                steps_to_80: hrl_learn::curve::steps_to_fraction_of_final(&curve, 0.8, 5)
+                    .map(|decisions| decisions * hold),
                 curve,
                 metrics,
                 wall_time_s,

@@ -125,6 +125,14 @@ pub enum Preset {
     /// λ = 1, one full-batch step per epoch, plain returns with the value clipped at 10, no
     /// gradient clipping, tanh and normc initialisation (docs/learning.md).
     Marllib,
+    /// hrl's own default, from issue 20's ablations (docs/results.md, "Action heads"): the
+    /// fast preset's learner (small nets and batches, which learn more per environment step
+    /// than the paper's sizes) with unavailable reference indices masked out
+    /// ([`MappoConfig::mask_indices`]) and the paper's budget of 20 M steps. The
+    /// predator–prey experiment also holds each ROI-guided decision for 4 environment steps
+    /// with this preset, counting the learner's steps in decisions
+    /// ([`MappoConfig::with_held_decisions`]).
+    Hrl,
 }
 
 impl std::str::FromStr for Preset {
@@ -134,8 +142,9 @@ impl std::str::FromStr for Preset {
             "paper" => Ok(Preset::Paper),
             "fast" => Ok(Preset::Fast),
             "marllib" => Ok(Preset::Marllib),
+            "hrl" => Ok(Preset::Hrl),
             other => Err(LearnError::InvalidConfig(format!(
-                "unknown preset `{other}`, expected `paper`, `fast` or `marllib`"
+                "unknown preset `{other}`, expected `hrl`, `paper`, `fast` or `marllib`"
             ))),
         }
     }
@@ -301,6 +310,31 @@ impl MappoConfig {
             Preset::Fast => fast,
             Preset::Marllib => paper.with_marllib_algorithm(),
             Preset::Paper => paper,
+            Preset::Hrl => Self {
+                mask_indices: true,
+                total_steps: 20_000_000,
+                ..fast
+            },
+        }
+    }
+
+    /// These settings for an environment whose every step is a decision held for `k`
+    /// underlying steps (an action repeat, as `hrl_core::Hierarchical::with_action_repeat`):
+    /// the same discount and GAE weighting per underlying step (γ and λ to the `k`-th power)
+    /// and the same underlying steps per update and in all (`steps_per_update` and
+    /// `total_steps` divided by `k`, rounded up). `k` of 0 or 1 changes nothing.
+    #[must_use]
+    pub fn with_held_decisions(self, k: usize) -> Self {
+        if k <= 1 {
+            return self;
+        }
+        let power = i32::try_from(k).unwrap_or(i32::MAX);
+        Self {
+            gamma: self.gamma.powi(power),
+            gae_lambda: self.gae_lambda.powi(power),
+            steps_per_update: self.steps_per_update.div_ceil(k),
+            total_steps: self.total_steps.div_ceil(k as u64),
+            ..self
         }
     }
 
@@ -447,6 +481,45 @@ mod tests {
         assert_eq!(paper.total_steps, 20_000_000);
         assert_eq!(paper.actor_hidden, vec![512, 512, 256, 256]);
         assert_eq!(paper.critic_hidden, vec![512, 512, 256, 256]);
+    }
+
+    #[test]
+    fn the_hrl_preset_masks_indices_and_held_decisions_keep_the_discount_per_step() {
+        let hrl = MappoConfig::preset(Preset::Hrl);
+        hrl.validate().unwrap();
+        assert!(hrl.mask_indices);
+        assert_eq!(hrl.total_steps, 20_000_000);
+        let fast = MappoConfig::preset(Preset::Fast);
+        assert!(!fast.mask_indices);
+        assert_eq!(
+            MappoConfig {
+                mask_indices: false,
+                total_steps: fast.total_steps,
+                ..hrl.clone()
+            },
+            fast
+        );
+        assert_eq!("hrl".parse::<Preset>().unwrap(), Preset::Hrl);
+        // Held 4 steps: the values of examples/configs/hrl_candidate.toml (and of the action
+        // repeat ablations), to the bit.
+        let held = hrl.clone().with_held_decisions(4);
+        held.validate().unwrap();
+        assert_eq!(held.gamma, 0.96059601);
+        assert_eq!(held.gae_lambda, 0.81450625);
+        assert_eq!(held.steps_per_update, 1_000);
+        assert_eq!(held.total_steps, 5_000_000);
+        assert_eq!(held.rollout_len(), 125);
+        // Per underlying step the discount is the same.
+        assert!((held.gamma.powf(0.25) - hrl.gamma).abs() < 1e-12);
+        // Budgets round up, so a run never trains fewer underlying steps than asked.
+        let odd = MappoConfig {
+            total_steps: 10,
+            ..hrl.clone()
+        }
+        .with_held_decisions(3);
+        assert_eq!(odd.total_steps, 4);
+        assert_eq!(hrl.clone().with_held_decisions(1), hrl);
+        assert_eq!(hrl.clone().with_held_decisions(0), hrl);
     }
 
     #[test]

@@ -14,7 +14,9 @@
 //! tanh-squashed Gaussian, [`ParamDist`]); without a discrete part, the continuous part alone.
 //! Indices the environment reports unavailable can be masked out
 //! ([`MappoConfig::mask_indices`]). [`Preset::Marllib`] is MARLlib's MAPPO, the learner the
-//! paper ran, on the paper's sizes.
+//! paper ran, on the paper's sizes; [`Preset::Hrl`] is hrl's default (the fast learner with
+//! masked indices), and [`MappoConfig::with_held_decisions`] scales any settings to decisions
+//! held several environment steps.
 //!
 //! Runs are reproducible: every random stream (initialisation, episodes, sampling,
 //! minibatches) derives from the seed and the update counter, so a run resumed from a

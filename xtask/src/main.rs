@@ -164,9 +164,10 @@ const RELEASE_TESTS: &[&[&str]] = &[
 const CLI: &[&str] = &["run", "--release", "--example", "predator_prey", "--"];
 
 /// The CLI end to end, after [`RELEASE_TESTS`], on tiny budgets into [`SMOKE_DIR`]: train with
-/// an experiment file, eval, export, eval of the export and of a committed checkpoint of
-/// `results/checkpoints` (with a settings override), render, reproduce (training, then
-/// evaluating only).
+/// an experiment file, eval, train with the `hrl` preset (decisions held 4 steps), export,
+/// eval of the export and of a committed checkpoint of `results/checkpoints` (with a settings
+/// override), render, reproduce (training, then evaluating only, then training ROI-guided
+/// under the `hrl` preset).
 const CLI_CHECKS: &[&[&str]] = &[
     &[
         "train",
@@ -187,6 +188,21 @@ const CLI_CHECKS: &[&[&str]] = &[
         "8",
         "--json",
         "target/xtask-smoke/annulus/eval.json",
+    ],
+    &[
+        "train",
+        "--preset",
+        "hrl",
+        "--scheme",
+        "roi",
+        "--layout",
+        "3",
+        "--steps",
+        "8000",
+        "--out",
+        "target/xtask-smoke/hrl",
+        "--eval-episodes",
+        "8",
     ],
     &[
         "export",
@@ -237,6 +253,21 @@ const CLI_CHECKS: &[&[&str]] = &[
         "8",
         "--out",
         "target/xtask-smoke/reproduce",
+    ],
+    &[
+        "reproduce",
+        "--preset",
+        "hrl",
+        "--schemes",
+        "roi",
+        "--layouts",
+        "2",
+        "--steps",
+        "8000",
+        "--episodes",
+        "8",
+        "--out",
+        "target/xtask-smoke/reproduce-hrl",
     ],
 ];
 
