@@ -1,7 +1,7 @@
 //! Training curves: one row per update, written as JSON lines, read back, summarised
 //! (steps to 80 % of the final reward) and plotted (SVG).
 
-use std::io::{BufRead, Write};
+use std::io::Write;
 use std::path::Path;
 
 use plotters::prelude::*;
@@ -93,8 +93,12 @@ pub fn append_row(path: &Path, row: &CurveRow) -> Result<(), LearnError> {
         .append(true)
         .open(path)
         .map_err(|e| LearnError::io(path, e))?;
-    let line = serde_json::to_string(row).map_err(|e| LearnError::io(path, e.into()))?;
-    writeln!(file, "{line}").map_err(|e| LearnError::io(path, e))?;
+    let mut line = serde_json::to_string(row).map_err(|e| LearnError::io(path, e.into()))?;
+    line.push('\n');
+    // One write of the whole line: a crash or a full disk cuts at most this row's tail, which
+    // `truncate_curve` (on resume) drops.
+    file.write_all(line.as_bytes())
+        .map_err(|e| LearnError::io(path, e))?;
     file.flush().map_err(|e| LearnError::io(path, e))
 }
 
@@ -103,10 +107,14 @@ pub fn append_row(path: &Path, row: &CurveRow) -> Result<(), LearnError> {
 /// # Errors
 /// The file cannot be read, or a line is not a curve row (its line number is given).
 pub fn read_curve(path: &Path) -> Result<Vec<CurveRow>, LearnError> {
-    let file = std::fs::File::open(path).map_err(|e| LearnError::io(path, e))?;
+    let text = std::fs::read_to_string(path).map_err(|e| LearnError::io(path, e))?;
+    parse_rows(&text, path)
+}
+
+/// The rows of a curve file's text (`path` names it in errors).
+fn parse_rows(text: &str, path: &Path) -> Result<Vec<CurveRow>, LearnError> {
     let mut rows = Vec::new();
-    for (i, line) in std::io::BufReader::new(file).lines().enumerate() {
-        let line = line.map_err(|e| LearnError::io(path, e))?;
+    for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
             continue;
         }
@@ -125,15 +133,18 @@ pub fn read_curve(path: &Path) -> Result<Vec<CurveRow>, LearnError> {
 }
 
 /// Keeps the rows of `path` up to update `last_update` (for a resumed run, which rewrites the
-/// updates after its checkpoint). A missing file is left missing.
+/// updates after its checkpoint). A missing file is left missing; a last line without its
+/// newline (a row cut by a crash or a full disk while it was appended) is dropped.
 ///
 /// # Errors
-/// The file cannot be read or rewritten.
+/// The file cannot be read or rewritten, or a complete line is not a curve row.
 pub fn truncate_curve(path: &Path, last_update: u64) -> Result<(), LearnError> {
     if !path.exists() {
         return Ok(());
     }
-    let rows: Vec<CurveRow> = read_curve(path)?
+    let text = std::fs::read_to_string(path).map_err(|e| LearnError::io(path, e))?;
+    let complete = text.rfind('\n').map_or("", |end| &text[..=end]);
+    let rows: Vec<CurveRow> = parse_rows(complete, path)?
         .into_iter()
         .filter(|r| r.update <= last_update)
         .collect();
@@ -315,9 +326,18 @@ mod tests {
             rows,
             (1..=3).map(|u| row(u, 0.1 * u as f64)).collect::<Vec<_>>()
         );
+        // A row cut while it was appended (no newline yet) is dropped on truncation, as a
+        // resumed run does after a crash; a complete line that is not a row is an error.
+        let mut torn = std::fs::read_to_string(&path).unwrap();
+        torn.push_str(&serde_json::to_string(&row(4, 0.4)).unwrap()[..20]);
+        std::fs::write(&path, &torn).unwrap();
+        assert!(read_curve(&path).is_err(), "the torn tail is not a row");
+        truncate_curve(&path, 10).unwrap();
+        assert_eq!(read_curve(&path).unwrap(), rows);
         std::fs::write(&path, "{\"update\": 1}\n").unwrap();
         let err = read_curve(&path).unwrap_err().to_string();
         assert!(err.contains("line 1"), "{err}");
+        assert!(truncate_curve(&path, 10).is_err());
         plot_curves(&dir.join("c.svg"), "test", &[("a".into(), rows)]).unwrap();
         assert!(
             std::fs::read_to_string(dir.join("c.svg"))
