@@ -23,8 +23,8 @@ use hrl_learn::Preset;
 
 /// The predator–prey benchmark: ROI-guided, end-to-end and shielding MAPPO on three layouts.
 ///
-/// Without a command, runs a short demo: a few minutes of ROI-guided training on layout 1
-/// (preset `fast`), an evaluation against the random policy, and a rendered episode.
+/// Without a command, runs a short demo: about a minute of ROI-guided training on layout 1
+/// (preset `hrl`), an evaluation against the random policy, and a rendered episode.
 #[derive(Debug, Parser)]
 #[command(about, long_about)]
 struct Cli {
@@ -66,10 +66,11 @@ struct ExperimentArgs {
     /// Layout: 1 (no obstacles), 2 (obstacles), 3 (obstacles, collisions end the episode).
     #[arg(long)]
     layout: Option<u8>,
-    /// Learner preset: fast (small nets, learns in minutes), paper (the paper's settings),
-    /// marllib (the paper's settings with MARLlib's MAPPO algorithm, the learner the paper ran)
-    /// or hrl (hrl's default: the fast learner with caught prey masked out of the index and,
-    /// for ROI-guided, each decision held 4 environment steps).
+    /// Learner preset: hrl (the default: the fast learner with caught prey masked out of the
+    /// index and, for ROI-guided, each decision held 4 environment steps), fast (small nets,
+    /// learns in minutes), paper (the paper's settings) or marllib (the paper's settings with
+    /// MARLlib's MAPPO algorithm, the learner the paper ran). An experiment file without a
+    /// `preset` key is on `fast`.
     #[arg(long)]
     preset: Option<String>,
     /// A TOML experiment file (see examples/configs/); --scheme, --layout and --preset
@@ -94,7 +95,7 @@ impl ExperimentArgs {
             None => Ok(Experiment::new(
                 overrides.scheme.unwrap_or(Scheme::Roi),
                 overrides.layout.unwrap_or(parse_layout(1)?),
-                overrides.preset.unwrap_or(Preset::Fast),
+                overrides.preset.unwrap_or(Preset::Hrl),
             )),
         }
     }
@@ -180,8 +181,8 @@ struct ReproduceArgs {
     /// Environment steps per training run (the paper: 20,000,000).
     #[arg(long, default_value_t = 300_000)]
     steps: u64,
-    /// Learner preset.
-    #[arg(long, default_value = "fast")]
+    /// Learner preset (hrl, fast, paper or marllib; see `train --help`).
+    #[arg(long, default_value = "hrl")]
     preset: String,
     /// Evaluation episodes per run (the paper: 1,000).
     #[arg(long, default_value_t = 1000)]
@@ -300,6 +301,16 @@ fn eval(args: EvalArgs) -> Result<(), String> {
     if let Some(path) = &args.settings {
         exp.scheme_settings = exp.scheme_settings_overridden_by(path)?;
     }
+    // A --json that cannot be written fails now, not after the whole evaluation.
+    if let Some(dir) = args.json.as_deref().and_then(Path::parent)
+        && !dir.as_os_str().is_empty()
+        && !dir.is_dir()
+    {
+        return Err(format!(
+            "--json: the folder {} does not exist (create it first)",
+            dir.display()
+        ));
+    }
     let start = std::time::Instant::now();
     let (metrics, episodes) = exp.evaluate(&policy, args.episodes, args.seed, args.random_roi)?;
     let steps: usize = episodes.iter().map(|e| e.steps).sum();
@@ -369,12 +380,15 @@ fn export(args: ExportArgs) -> Result<(), String> {
 
 fn demo() -> Result<(), String> {
     let out = Path::new("runs/demo");
-    let mut exp = Experiment::new(Scheme::Roi, parse_layout(1)?, Preset::Fast);
-    exp.mappo.total_steps = 400_000;
+    let mut exp = Experiment::new(Scheme::Roi, parse_layout(1)?, Preset::Hrl);
+    let env_steps = 400_000;
+    exp.mappo.total_steps = exp.decisions_for(env_steps);
     println!(
-        "hrl predator–prey demo: ROI-guided MAPPO on layout 1, {} env steps (preset fast), then \
-         evaluation and a rendered episode. Outputs go to {}. (`--help` lists the commands.)\n",
+        "hrl predator–prey demo: ROI-guided MAPPO on layout 1, {env_steps} env steps (preset hrl: \
+         {} decisions, each held {} steps), then evaluation and a rendered episode. Outputs go to \
+         {}. (`--help` lists the commands.)\n",
         exp.mappo.total_steps,
+        exp.decision_hold(),
         out.display()
     );
     if out.join("checkpoint").exists() {

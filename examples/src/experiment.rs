@@ -418,6 +418,9 @@ impl Experiment {
         seed: u64,
         random_roi: bool,
     ) -> Result<(EvalMetrics, Vec<EpisodeSummary>), String> {
+        if episodes == 0 {
+            return Err("0 evaluation episodes: expected at least 1 (nothing to measure)".into());
+        }
         let mut exp = self.clone();
         if random_roi {
             exp.scheme_settings.roi =
@@ -672,6 +675,11 @@ mod tests {
         exp.mappo.minibatches = 2;
         exp.mappo.actor_hidden = vec![8];
         exp.mappo.critic_hidden = vec![8];
+        // `--steps 0` is refused before anything is written (it used to leave a checkpoint
+        // behind and fail on the missing curve).
+        let err = exp.train(&out, false, Some(0)).unwrap_err();
+        assert!(err.contains("0 training steps"), "{err}");
+        assert!(!out.exists(), "nothing written for a refused budget");
         // The experiment says 1,000,000; this invocation trains 128 (a `--steps 128`).
         exp.mappo.total_steps = 1_000_000;
         let outcome = exp.train(&out, false, Some(128)).unwrap();
@@ -680,6 +688,10 @@ mod tests {
         let written = Experiment::from_toml(&text).unwrap();
         assert_eq!(written.mappo.total_steps, 128);
         assert_eq!(written.mappo.seed, exp.mappo.seed);
+        // Zero evaluation episodes would report 0 % capture as if measured.
+        let policy = PolicyChoice::parse(&out.join("checkpoint").to_string_lossy()).unwrap();
+        let err = exp.evaluate(&policy, 0, 0, false).unwrap_err();
+        assert!(err.contains("0 evaluation episodes"), "{err}");
         std::fs::remove_dir_all(&out).unwrap();
     }
 
@@ -730,6 +742,9 @@ impl Experiment {
         resume: bool,
         total_env_steps: Option<u64>,
     ) -> Result<TrainOutcome, String> {
+        if total_env_steps == Some(0) {
+            return Err("0 training steps: expected at least 1 environment step".into());
+        }
         let total_steps = total_env_steps.map(|steps| self.decisions_for(steps));
         let run = hrl_learn::RunDir::new(out);
         let make_env = |_| {

@@ -23,7 +23,7 @@ pub struct Options {
     /// Train nothing: evaluate every run already in `out` as far as it is trained, and skip
     /// the scheme × layout pairs that have no run there.
     pub evaluate_only: bool,
-    /// Learner preset (`fast` or `paper`).
+    /// Learner preset (`hrl`, `fast`, `paper` or `marllib`).
     pub preset: String,
     /// Evaluation episodes per run.
     pub episodes: usize,
