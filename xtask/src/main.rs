@@ -166,8 +166,8 @@ const CLI: &[&str] = &["run", "--release", "--example", "predator_prey", "--"];
 /// The CLI end to end, after [`RELEASE_TESTS`], on tiny budgets into [`SMOKE_DIR`]: train with
 /// an experiment file, eval, train with the `hrl` preset (decisions held 4 steps), export,
 /// eval of the export and of a committed checkpoint of `results/checkpoints` (with a settings
-/// override), render, reproduce (training, then evaluating only, then training ROI-guided
-/// under the `hrl` preset).
+/// override), render, reproduce (training under the default `hrl` preset, then evaluating
+/// only, then training ROI-guided under the `fast` preset).
 const CLI_CHECKS: &[&[&str]] = &[
     &[
         "train",
@@ -257,7 +257,7 @@ const CLI_CHECKS: &[&[&str]] = &[
     &[
         "reproduce",
         "--preset",
-        "hrl",
+        "fast",
         "--schemes",
         "roi",
         "--layouts",
@@ -267,7 +267,7 @@ const CLI_CHECKS: &[&[&str]] = &[
         "--episodes",
         "8",
         "--out",
-        "target/xtask-smoke/reproduce-hrl",
+        "target/xtask-smoke/reproduce-fast",
     ],
 ];
 
