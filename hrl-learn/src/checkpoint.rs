@@ -202,10 +202,62 @@ pub(crate) fn load_vars(
 /// The file cannot be written.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), LearnError> {
     let tmp = tmp_path(path);
-    let mut file = std::fs::File::create(&tmp).map_err(|e| LearnError::io(&tmp, e))?;
-    file.write_all(bytes).map_err(|e| LearnError::io(&tmp, e))?;
-    file.sync_all().map_err(|e| LearnError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| LearnError::io(path, e))
+    let written = std::fs::File::create(&tmp)
+        .and_then(|mut file| {
+            file.write_all(bytes)?;
+            file.sync_all()
+        })
+        .map_err(|e| LearnError::io(&tmp, e))
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| LearnError::io(path, e)));
+    if written.is_err() {
+        // A half-written temporary (a full disk) must not stay behind and keep the disk full.
+        let _ = std::fs::remove_file(&tmp);
+    } else {
+        sync_parent(path);
+    }
+    written
+}
+
+/// Makes a rename in `path`'s folder durable (Unix: the folder synced; elsewhere, and where
+/// the folder cannot be opened, nothing).
+fn sync_parent(path: &Path) {
+    #[cfg(unix)]
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty())
+        && let Ok(dir) = std::fs::File::open(dir)
+    {
+        let _ = dir.sync_all();
+    }
+    #[cfg(not(unix))]
+    let _ = path;
+}
+
+/// Whether `file` is a temporary of [`tmp_path`] (`NAME.tmpPID`) for `NAME` starting with
+/// `prefix`.
+fn is_temporary(file: &str, prefix: &str) -> bool {
+    file.starts_with(prefix)
+        && file
+            .rsplit_once(".tmp")
+            .is_some_and(|(_, pid)| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// Removes from `dir` the tensor files other than `keep` and the temporaries that an
+/// interrupted write (a kill, a full disk) of tensors, checkpoint JSON or curve left behind.
+pub(crate) fn remove_stale(dir: &Path, keep: &str) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let file = entry.file_name();
+        let file = file.to_string_lossy();
+        let old_tensors =
+            file.starts_with("tensors-") && file.ends_with(".safetensors") && file != keep;
+        let temporary = ["tensors-", JSON_NAME, "curve.jsonl"]
+            .iter()
+            .any(|prefix| is_temporary(&file, prefix));
+        if old_tensors || temporary {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
 }
 
 fn tmp_path(path: &Path) -> PathBuf {
@@ -230,12 +282,23 @@ pub(crate) fn save(
     let name = format!("tensors-{update:09}.safetensors");
     let path = dir.join(&name);
     let tmp = tmp_path(&path);
-    Tensor::write_safetensors(tensors, &tmp)?;
-    let bytes = std::fs::read(&tmp).map_err(|e| LearnError::io(&tmp, e))?;
-    std::fs::File::open(&tmp)
-        .and_then(|f| f.sync_all())
-        .map_err(|e| LearnError::io(&tmp, e))?;
-    std::fs::rename(&tmp, &path).map_err(|e| LearnError::io(&path, e))?;
+    let written = Tensor::write_safetensors(tensors, &tmp)
+        .map_err(LearnError::from)
+        .and_then(|()| std::fs::read(&tmp).map_err(|e| LearnError::io(&tmp, e)))
+        .and_then(|bytes| {
+            std::fs::File::open(&tmp)
+                .and_then(|f| f.sync_all())
+                .map_err(|e| LearnError::io(&tmp, e))?;
+            std::fs::rename(&tmp, &path).map_err(|e| LearnError::io(&path, e))?;
+            Ok(bytes)
+        });
+    let bytes = match written {
+        Ok(bytes) => bytes,
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e);
+        }
+    };
     let ckpt = Checkpoint {
         format: FORMAT.into(),
         version: VERSION,
@@ -248,17 +311,25 @@ pub(crate) fn save(
     };
     let json = serde_json::to_vec_pretty(&ckpt).map_err(|e| LearnError::io(dir, e.into()))?;
     write_atomically(&dir.join(JSON_NAME), &json)?;
-    // Older tensor files are no longer referenced.
-    if let Ok(entries) = std::fs::read_dir(dir) {
-        for entry in entries.flatten() {
-            let file = entry.file_name();
-            let file = file.to_string_lossy();
-            if file.starts_with("tensors-") && file.ends_with(".safetensors") && file != name {
-                let _ = std::fs::remove_file(entry.path());
-            }
-        }
+    // Older tensor files are no longer referenced; temporaries of interrupted writes are dead.
+    remove_stale(dir, &name);
+    if let Some(run_dir) = dir.parent() {
+        remove_stale_curve_temporaries(run_dir);
     }
     Ok(())
+}
+
+/// Removes the temporaries of interrupted curve rewrites (`curve.jsonl.tmpPID`) from a run
+/// folder.
+fn remove_stale_curve_temporaries(run_dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(run_dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        if is_temporary(&entry.file_name().to_string_lossy(), "curve.jsonl") {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
 }
 
 /// Writes a policy-only checkpoint of the actor `prefix.*` tensors found in `tensors`.
@@ -269,4 +340,62 @@ pub(crate) fn save_policy(
     tensors: &[(String, Tensor)],
 ) -> Result<(), LearnError> {
     save(dir, policy, None, meta, tensors, 0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn interrupted_writes_leave_no_temporaries() {
+        let dir = std::env::temp_dir().join(format!("hrl-ckpt-tmp-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("checkpoint")).unwrap();
+        // A write that fails at the rename (the target is a folder) removes its temporary.
+        let target = dir.join("checkpoint").join(JSON_NAME);
+        std::fs::create_dir_all(&target).unwrap();
+        assert!(write_atomically(&target, b"{}").is_err());
+        assert!(!tmp_path(&target).exists(), "the temporary stayed behind");
+        std::fs::remove_dir_all(&target).unwrap();
+        write_atomically(&target, b"{}").unwrap();
+        assert_eq!(std::fs::read(&target).unwrap(), b"{}");
+        // Leftovers of killed writes (other process ids) go at the next checkpoint; what is
+        // referenced, and files that only look alike, stay.
+        let ckpt = dir.join("checkpoint");
+        for stale in [
+            "tensors-000000010.safetensors.tmp4242",
+            "checkpoint.json.tmp17",
+            "tensors-000000005.safetensors",
+        ] {
+            std::fs::write(ckpt.join(stale), b"x").unwrap();
+        }
+        for kept in [
+            "tensors-000000010.safetensors",
+            "notes.tmp",
+            "checkpoint.json.tmpx",
+        ] {
+            std::fs::write(ckpt.join(kept), b"x").unwrap();
+        }
+        std::fs::write(dir.join("curve.jsonl.tmp99"), b"x").unwrap();
+        std::fs::write(dir.join("curve.jsonl"), b"").unwrap();
+        remove_stale(&ckpt, "tensors-000000010.safetensors");
+        remove_stale_curve_temporaries(&dir);
+        let mut left: Vec<String> = std::fs::read_dir(&ckpt)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(
+            left,
+            [
+                "checkpoint.json",
+                "checkpoint.json.tmpx",
+                "notes.tmp",
+                "tensors-000000010.safetensors"
+            ]
+        );
+        assert!(!dir.join("curve.jsonl.tmp99").exists());
+        assert!(dir.join("curve.jsonl").exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
