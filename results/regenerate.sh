@@ -22,14 +22,17 @@ eval_runs() {
 pp reproduce --steps 600000 --preset fast --episodes 1000 --seed 0 --out results/fast-600k
 
 # The paper-preset runs, every scheme x layout as far as each is trained (Tables 1 and 2, the
-# curve figures, the random-radius test; each run's metrics as eval-1000.json beside it), and
-# the committed ROI-guided policies (the same numbers as their runs).
+# curve figures, the random-radius test; each run's metrics as eval-1000.json beside it).
 pp reproduce --evaluate-only --episodes 1000 --out results/paper
+pp eval --policy results/paper/roi-layout3/checkpoint --episodes 1000 --random-roi \
+  --json results/paper/roi-layout3/eval-1000-random-roi.json
+
+# The hrl preset's ROI-guided runs (results/hrl: its Tables 1 and 2 and the random-radius test),
+# and the committed ROI-guided policies, their exports (the same numbers as their runs).
+pp reproduce --evaluate-only --episodes 1000 --out results/hrl
 for layout in 1 2 3; do
   pp eval --policy "results/checkpoints/roi-layout$layout" --episodes 1000
 done
-pp eval --policy results/checkpoints/roi-layout3 --episodes 1000 --random-roi \
-  --json results/paper/roi-layout3/eval-1000-random-roi.json
 
 # Predator-predator collisions: the paper-preset MPC schemes with the neighbours' shifted plans
 # instead of their current positions (examples/configs/share_plans.toml).

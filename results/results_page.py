@@ -453,8 +453,92 @@ def head_ablations():
     return out
 
 
+def steps_to_80(rows, window):
+    """Env steps at which the reward averaged over `window` updates first reaches 80 % of the
+    final one (the mean of the last `window`): hrl_learn::curve::steps_to_fraction_of_final."""
+    ys = [r["mean_normalized_reward"] for r in rows]
+    w = max(1, min(window, len(ys)))
+    smooth = [sum(ys[max(0, i + 1 - w):i + 1]) / len(ys[max(0, i + 1 - w):i + 1]) for i in range(len(ys))]
+    final = smooth[-1]
+    return next(r["env_steps"] for r, y in zip(rows, smooth) if (y >= 0.8 * final if final >= 0 else y <= 0.8 * final))
+
+
+HRL_LAYOUTS = (1, 2, 3)
+
+
+def hrl_runs():
+    """The `hrl` preset's ROI-guided runs (results/hrl/roi-layoutL): rollout curve at some env
+    steps (means over 400 k env steps, as the equal-steps table), steps to 80 % of the final reward, and the
+    1,000-episode evaluation of the policy at the run's last update."""
+    runs = {layout: env_curve("hrl", f"roi-layout{layout}") for layout in HRL_LAYOUTS}
+    points = [400_000, 1_000_000, 2_000_000, 4_000_000, 8_000_000]
+    out = ["| | " + " | ".join(f"layout {layout}" for layout in HRL_LAYOUTS) + " |",
+           "| --- | " + " | ".join("---" for _ in HRL_LAYOUTS) + " |"]
+    for steps in points:
+        cells = []
+        for layout in HRL_LAYOUTS:
+            rows = runs[layout]
+            r = span_mean(rows, steps, "mean_normalized_reward")
+            c = span_mean(rows, steps, "success_rate")
+            cells.append("" if r is None else f"{r:.3f}, {100 * c:.1f} %")
+        if any(cells):
+            out.append(f"| rollouts over the 400 k env steps to {millions(steps)} M | " + " | ".join(cells) + " |")
+    out.append("| env steps trained [M] | " + " | ".join(millions(runs[l][-1]["env_steps"]) for l in HRL_LAYOUTS) + " |")
+    out.append("| rollouts, last 50 updates | " + " | ".join(
+        f"{sum(r['mean_normalized_reward'] for r in runs[l][-50:]) / 50:.3f}, "
+        f"{100 * sum(r['success_rate'] for r in runs[l][-50:]) / 50:.1f} %" for l in HRL_LAYOUTS) + " |")
+    out.append("| steps to 80 % of the final reward [M] (5-update window, Table 1's rule) | " + " | ".join(
+        f"{steps_to_80(runs[l], MA) / 1e6:.2f}" for l in HRL_LAYOUTS) + " |")
+    out.append("| the same, 100-update window (400 k env steps, the paper preset's 5 updates) | " + " | ".join(
+        f"{steps_to_80(runs[l], 100) / 1e6:.2f}" for l in HRL_LAYOUTS) + " |")
+    evals = {l: load(f"results/hrl/roi-layout{l}/eval-1000.json") for l in HRL_LAYOUTS}
+    out.append("| full capture [%], 1,000 episodes | " + " | ".join(f"{100 * evals[l]['full_capture_rate']:.1f}" for l in HRL_LAYOUTS) + " |")
+    out.append("| avg. capture time [steps] | " + " | ".join(opt(evals[l]["avg_capture_time"], 1) for l in HRL_LAYOUTS) + " |")
+    out.append("| collision episodes per 1,000 | " + " | ".join(f"{evals[l]['collision_episodes_per_1000']:.0f}" for l in HRL_LAYOUTS) + " |")
+    out.append("| collision events per 1,000: predator–predator / predator–obstacle | " + " | ".join(events(evals[l]) for l in HRL_LAYOUTS) + " |")
+    out.append("| normalised reward | " + " | ".join(f"{evals[l]['mean_normalized_reward']:.3f}" for l in HRL_LAYOUTS) + " |")
+    out.append("| training wall time [s] | " + " | ".join(thousands(runs[l][-1]["wall_time_s"]) for l in HRL_LAYOUTS) + " |")
+    return out
+
+
+def span_mean(rows, steps, key, span=400_000):
+    """Mean of `key` over the updates in the `span` env steps ending at `steps` (None when no
+    update ends there): 5 updates of the paper preset, 100 of the `hrl` preset's."""
+    if not any(r["env_steps"] == steps for r in rows):
+        return None
+    window = [r[key] for r in rows if steps - span < r["env_steps"] <= steps]
+    return sum(window) / len(window)
+
+
+def hrl_equal_steps():
+    """ROI-guided under the `hrl` preset against the paper-preset runs of every scheme and the
+    fast-preset baselines (the `hrl` preset's learner for them, trained to 600 k) at equal
+    environment steps (training rollouts over the last 400 k env steps: normalised reward, full
+    capture)."""
+    out = ["| layout | env steps | ROI-guided, `hrl` | ROI-guided, paper | end-to-end, paper | shielding, paper "
+           "| end-to-end, fast | shielding, fast |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for layout in HRL_LAYOUTS:
+        curves = [env_curve("hrl", f"roi-layout{layout}")] + [
+            curve("paper", f"{scheme}-layout{layout}") for scheme in SCHEMES] + [
+            curve("fast-600k", f"{scheme}-layout{layout}") for scheme in ("e2e", "shield")]
+        for steps in (400_000, 600_000, 800_000, 1_200_000, 1_600_000, 2_000_000, 2_400_000):
+            cells = []
+            for c in curves:
+                r = span_mean(c, steps, "mean_normalized_reward")
+                k = span_mean(c, steps, "success_rate")
+                cells.append("" if r is None else f"{r:.3f}, {100 * k:.1f} %")
+            if cells[0] and any(cells[1:]):
+                out.append(f"| {layout} | {millions(steps)} M | " + " | ".join(cells) + " |")
+    return out
+
+
 BLOCKS = {
     "head-ablations": head_ablations,
+    "hrl-runs": hrl_runs,
+    "hrl-equal-steps": hrl_equal_steps,
+    "table1-hrl": lambda: table1("hrl"),
+    "table2-hrl": lambda: table2("hrl"),
     "roi-ablations": roi_ablations,
     "roi-ablations-paper": roi_ablations_paper,
     "table1-paper": lambda: table1("paper"),
@@ -511,6 +595,10 @@ def value(key):
     parts = key.split("/")
     if parts[0] == "budgets":
         return budgets(parts[1])
+    if parts[0] == "hrl-budgets":
+        return " / ".join(millions(env_curve("hrl", f"roi-layout{l}")[-1]["env_steps"]) for l in HRL_LAYOUTS)
+    if parts[0] == "random-roi":
+        return metric_field(summary(parts[1])["random_roi_layout3"], parts[2])
     if parts[0] == "heads-mean":
         return head_mean(parts[1], int(parts[2]), parts[3])
     if parts[0] == "seeds-mean":
