@@ -118,7 +118,7 @@ fn parse_rows(text: &str, path: &Path) -> Result<Vec<CurveRow>, LearnError> {
         if line.trim().is_empty() {
             continue;
         }
-        let row = serde_json::from_str(&line).map_err(|e| {
+        let row = serde_json::from_str(line).map_err(|e| {
             LearnError::io(
                 path,
                 std::io::Error::new(
