@@ -128,7 +128,56 @@ impl Checkpoint {
                 ),
             ));
         }
+        ckpt.check_sizes()
+            .map_err(|why| LearnError::checkpoint(&path, why))?;
         Ok(ckpt)
+    }
+
+    /// Checks the network sizes a checkpoint states before anything is built from them: the
+    /// same bounds as a training config, and no more parameters than its tensor file can hold
+    /// (4 bytes each), so that an edited `checkpoint.json` cannot make a loader allocate more
+    /// memory than the checkpoint's own files take.
+    fn check_sizes(&self) -> Result<(), String> {
+        let policy = &self.policy;
+        if policy.observation_len == 0 {
+            return Err("field `policy.observation_len`: 0, expected at least 1".into());
+        }
+        check_widths("policy.hidden", &policy.hidden)?;
+        let head = (policy.action_spec.n_params as u64)
+            .checked_mul(2)
+            .and_then(|p| p.checked_add(policy.action_spec.n_choices.unwrap_or(0) as u64))
+            .filter(|&w| w >= 1)
+            .ok_or("field `policy.action_spec`: no choices and no parameters, or too many")?;
+        let mut params = mlp_params(policy.observation_len as u64, &policy.hidden, head);
+        if let Some(training) = &self.training {
+            training
+                .config
+                .validate()
+                .map_err(|e| format!("field `training.config`: {e}"))?;
+            if training.config.actor_hidden != policy.hidden {
+                return Err(format!(
+                    "field `training.config.actor_hidden`: {:?}, but the policy's hidden layers are {:?}",
+                    training.config.actor_hidden, policy.hidden
+                ));
+            }
+            // The critic sees at least the global state.
+            params = params.and_then(|p| {
+                p.checked_add(mlp_params(
+                    training.global_state_len as u64,
+                    &training.config.critic_hidden,
+                    1,
+                )?)
+            });
+        }
+        match params {
+            Some(p) if p.saturating_mul(4) <= self.tensors_len => Ok(()),
+            _ => Err(format!(
+                "states networks of {} parameters, more than its tensor file of {} bytes holds \
+                 (edited sizes?)",
+                params.map_or("too many".to_string(), |p| p.to_string()),
+                self.tensors_len
+            )),
+        }
     }
 
     /// Reads and verifies the tensor file.
@@ -159,6 +208,31 @@ impl Checkpoint {
         })?;
         Ok(tensors.into_iter().collect())
     }
+}
+
+/// Hidden widths as a training config bounds them.
+fn check_widths(name: &str, widths: &[usize]) -> Result<(), String> {
+    if widths.is_empty() || widths.len() > 64 || widths.iter().any(|w| *w == 0 || *w > 1 << 16) {
+        return Err(format!(
+            "field `{name}`: {widths:?}, expected 1 to 64 layers, each 1..=65536 wide"
+        ));
+    }
+    Ok(())
+}
+
+/// Weights and biases of a fully connected network, `None` on overflow.
+fn mlp_params(input: u64, hidden: &[usize], output: u64) -> Option<u64> {
+    let mut total = 0u64;
+    let mut width = input;
+    for next in hidden
+        .iter()
+        .map(|&h| h as u64)
+        .chain(std::iter::once(output))
+    {
+        total = total.checked_add(width.checked_add(1)?.checked_mul(next)?)?;
+        width = next;
+    }
+    Some(total)
 }
 
 /// The variables of `vs` as `prefix.NAME` tensors on the CPU.

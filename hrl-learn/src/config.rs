@@ -5,6 +5,16 @@ use serde::{Deserialize, Serialize};
 
 use crate::LearnError;
 
+/// The most environment copies a config may step ([`MappoConfig::n_envs`]): each holds an
+/// environment and its controllers, so a number read from a file is bounded before they are
+/// built.
+pub const MAX_N_ENVS: usize = 4_096;
+/// The largest batch ([`MappoConfig::steps_per_update`]): the rollout buffer holds every step's
+/// observations, state, actions and returns (the paper: 80,000).
+pub const MAX_STEPS_PER_UPDATE: usize = 4_000_000;
+/// The most passes over one batch ([`MappoConfig::epochs`]).
+pub const MAX_EPOCHS: usize = 1_000;
+
 /// Where tensors live.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -440,6 +450,21 @@ impl MappoConfig {
                 return bad(format!("{name} = 0, expected at least 1"));
             }
         }
+        for (name, v, max) in [
+            ("n_envs", self.n_envs, MAX_N_ENVS),
+            (
+                "steps_per_update",
+                self.steps_per_update,
+                MAX_STEPS_PER_UPDATE,
+            ),
+            ("epochs", self.epochs, MAX_EPOCHS),
+        ] {
+            if v > max {
+                return bad(format!(
+                    "{name} = {v}, expected at most {max} (a bound on the memory and time one update takes)"
+                ));
+            }
+        }
         if self.steps_per_update % self.n_envs != 0 {
             return bad(format!(
                 "steps_per_update = {} is not a multiple of n_envs = {}, expected it to divide evenly",
@@ -605,6 +630,29 @@ mod tests {
                     ..Default::default()
                 },
                 "steps_per_update",
+            ),
+            // Issue 23: n_envs = 100,000 aborted on allocation instead of being refused.
+            (
+                MappoConfig {
+                    n_envs: 100_000,
+                    steps_per_update: 100_000,
+                    ..Default::default()
+                },
+                "n_envs = 100000, expected at most 4096",
+            ),
+            (
+                MappoConfig {
+                    steps_per_update: 8_000_000,
+                    ..Default::default()
+                },
+                "steps_per_update = 8000000, expected at most",
+            ),
+            (
+                MappoConfig {
+                    epochs: 1_000_000,
+                    ..Default::default()
+                },
+                "epochs = 1000000",
             ),
             (
                 MappoConfig {

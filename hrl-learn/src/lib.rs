@@ -59,7 +59,10 @@ mod value_norm;
 
 pub use adam::Adam;
 pub use checkpoint::{Checkpoint, PolicyMeta, TrainingState};
-pub use config::{Activation, DeviceChoice, MappoConfig, ParamDist, Preset, WeightInit};
+pub use config::{
+    Activation, DeviceChoice, MAX_EPOCHS, MAX_N_ENVS, MAX_STEPS_PER_UPDATE, MappoConfig, ParamDist,
+    Preset, WeightInit,
+};
 pub use curve::CurveRow;
 pub use dist::{ActionDist, LOG_STD_RANGE, RowParams, beta_mode};
 pub use error::LearnError;

@@ -183,6 +183,67 @@ fn a_saved_policy_acts_like_the_learner_and_bad_checkpoints_are_clear_errors() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("corrupt"), "{err}");
+    // Issue 23: sizes edited in checkpoint.json are refused before a network is built from
+    // them (hidden [1000000, 1000000] made eval panic in tch on a 4 TB allocation); widths the
+    // training configs allow but that the tensor file cannot hold are refused too.
+    let edit = |dir: &std::path::Path, pointer: &str, value: serde_json::Value| {
+        let path = dir.join("checkpoint.json");
+        let mut json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        *json.pointer_mut(pointer).unwrap() = value;
+        std::fs::write(&path, json.to_string()).unwrap();
+    };
+    for (name, pointer, value, expected) in [
+        (
+            "huge",
+            "/policy/hidden",
+            serde_json::json!([1_000_000, 1_000_000]),
+            "1..=65536",
+        ),
+        (
+            "wide",
+            "/policy/hidden",
+            serde_json::json!([65_536, 65_536]),
+            "parameters",
+        ),
+        (
+            "empty",
+            "/policy/action_spec/n_params",
+            serde_json::json!(0),
+            "parameters",
+        ),
+        (
+            "obs",
+            "/policy/observation_len",
+            serde_json::json!(1u64 << 40),
+            "parameters",
+        ),
+    ] {
+        let copy = dir.join(name);
+        snapshot.save(&copy).unwrap();
+        edit(&copy, pointer, value);
+        let err = PolicySnapshot::load(&copy).unwrap_err().to_string();
+        assert!(err.contains(expected), "{name}: {err}");
+    }
+    learner.save(&dir.join("critic")).unwrap();
+    edit(
+        &dir.join("critic"),
+        "/training/config/critic_hidden",
+        serde_json::json!([65_536, 65_536]),
+    );
+    let err = Mappo::resume(&dir.join("critic"), make_env, None)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("parameters"), "{err}");
+    edit(
+        &dir.join("critic"),
+        "/training/config/n_envs",
+        serde_json::json!(100_000),
+    );
+    let err = Mappo::resume(&dir.join("critic"), make_env, None)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("n_envs"), "{err}");
     // A JSON that is not a checkpoint.
     std::fs::write(full.join("checkpoint.json"), "{\"format\": \"other\"}").unwrap();
     let err = PolicySnapshot::load(&full).unwrap_err().to_string();

@@ -64,6 +64,6 @@ pub use problem::{
     SubproblemStatus, WarmStart,
 };
 pub use spec::{
-    Fallback, HardConstraint, KeepOutClass, LinearDynamics, MpcSpec, Objective, PenaltyEncoding,
-    ScpSettings, SlackPenalty, SolverProfile, Starts,
+    Fallback, HardConstraint, KeepOutClass, LinearDynamics, MAX_HORIZON, MpcSpec, Objective,
+    PenaltyEncoding, ScpSettings, SlackPenalty, SolverProfile, Starts,
 };

@@ -371,7 +371,7 @@ impl ScpSettings {
 pub struct MpcSpec {
     /// The dynamics.
     pub dynamics: LinearDynamics,
-    /// Number of steps `N ≥ 1`.
+    /// Number of steps, `1 ≤ N ≤` [`MAX_HORIZON`].
     pub horizon: usize,
     /// What to minimise.
     pub objective: Objective,
@@ -433,6 +433,12 @@ fn check_box(what: &str, lower: &[f64], upper: &[f64], n: usize) -> Result<(), M
     Ok(())
 }
 
+/// The longest horizon a spec may have. The fast path's condensed problem holds dense
+/// matrices of `(horizon · n_inputs)²` numbers (about 100 MB per solver at this bound with two
+/// inputs), so an unbounded horizon read from a file could exhaust memory before any solve;
+/// the paper's is 5.
+pub const MAX_HORIZON: usize = 1_000;
+
 impl MpcSpec {
     /// Checks every field; [`ClarabelMpc::new`](crate::ClarabelMpc::new) calls it.
     ///
@@ -441,11 +447,11 @@ impl MpcSpec {
     pub fn validate(&self) -> Result<(), MpcError> {
         let nx = self.dynamics.n_states();
         let nu = self.dynamics.n_inputs();
-        if self.horizon == 0 {
+        if !(1..=MAX_HORIZON).contains(&self.horizon) {
             return Err(MpcError::InvalidParameter {
                 name: "horizon".into(),
-                value: 0.0,
-                expected: "an integer ≥ 1".into(),
+                value: self.horizon as f64,
+                expected: format!("an integer in 1..={MAX_HORIZON}"),
             });
         }
         match &self.objective {

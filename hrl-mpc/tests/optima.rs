@@ -4,10 +4,10 @@
 
 use hrl_core::{AgentState, Command, ControlLimits, LowLevelController, Obstacle, Scene, Vec2};
 use hrl_mpc::{
-    Backend, ClarabelMpc, DoubleIntegratorParams, Fallback, HardConstraint, KeepOut, KeepOutClass,
-    KeepOutGeometry, LinearDynamics, Mpc, MpcController, MpcError, MpcInput, MpcKind, MpcSolution,
-    MpcSpec, MpcStatus, OBSTACLE_CLASS, Objective, SEPARATION_CLASS, ScpSettings, SlackPenalty,
-    SolveFailure, WarmStart,
+    Backend, ClarabelMpc, DoubleIntegratorParams, Fallback, FastMpc, HardConstraint, KeepOut,
+    KeepOutClass, KeepOutGeometry, LinearDynamics, MAX_HORIZON, Mpc, MpcController, MpcError,
+    MpcInput, MpcKind, MpcSolution, MpcSpec, MpcStatus, OBSTACLE_CLASS, Objective,
+    SEPARATION_CLASS, ScpSettings, SlackPenalty, SolveFailure, WarmStart,
 };
 use nalgebra::{DMatrix, DVector};
 
@@ -1029,6 +1029,26 @@ fn invalid_specs_are_errors_naming_the_field() {
             ..base.clone()
         })),
         &["horizon"],
+    );
+    // Issue 23: a horizon read from a file is bounded before anything is allocated by it
+    // (usize::MAX drove the fast path's dense matrices to the OOM killer).
+    for horizon in [MAX_HORIZON + 1, 100_000, usize::MAX] {
+        let spec = MpcSpec {
+            horizon,
+            ..base.clone()
+        };
+        assert_mentions(
+            &err_text(FastMpc::new(spec.clone())),
+            &["horizon", "1..=1000"],
+        );
+        assert_mentions(&err_text(ClarabelMpc::new(spec)), &["horizon", "1..=1000"]);
+    }
+    assert!(
+        FastMpc::new(MpcSpec {
+            horizon: 40,
+            ..base.clone()
+        })
+        .is_ok()
     );
     let mut spec = base.clone();
     spec.hard.push(HardConstraint::StateNorm {
