@@ -8,7 +8,7 @@ use thiserror::Error;
 #[non_exhaustive]
 pub enum MpcError {
     /// A numeric parameter out of range or not finite.
-    #[error("invalid {name}: got {value}, expected {expected}")]
+    #[error("invalid {name}: got {}, expected {expected}", Shown(*.value))]
     InvalidParameter {
         /// Which parameter.
         name: String,
@@ -38,15 +38,47 @@ pub enum MpcError {
     Core(#[from] hrl_core::CoreError),
 }
 
+/// Largest magnitude accepted in specs and solve data: beyond it the problem is numerically
+/// meaningless, and products of such numbers (a weight times a squared distance) overflow.
+pub(crate) const MAX_MAGNITUDE: f64 = 1e12;
+
+/// A number as messages show it: in exponent form when very large or small (`1e308`, not
+/// 309 digits).
+struct Shown(f64);
+
+impl std::fmt::Display for Shown {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let v = self.0;
+        if v.is_finite() && v != 0.0 && !(1e-4..1e15).contains(&v.abs()) {
+            write!(f, "{v:e}")
+        } else {
+            write!(f, "{v}")
+        }
+    }
+}
+
 pub(crate) fn positive(name: &str, value: f64) -> Result<f64, MpcError> {
-    if value.is_finite() && value > 0.0 {
+    if value.is_finite() && value > 0.0 && value <= MAX_MAGNITUDE {
         Ok(value)
     } else {
         Err(MpcError::InvalidParameter {
             name: name.to_string(),
             value,
-            expected: "a finite number > 0".into(),
+            expected: format!("a finite number > 0 and ≤ {MAX_MAGNITUDE:e}"),
         })
+    }
+}
+
+/// Every value finite and of magnitude ≤ [`MAX_MAGNITUDE`].
+pub(crate) fn bounded(what: &str, values: &[f64]) -> Result<(), MpcError> {
+    all_finite(what, values)?;
+    match values.iter().position(|v| v.abs() > MAX_MAGNITUDE) {
+        None => Ok(()),
+        Some(i) => Err(MpcError::InvalidParameter {
+            name: format!("{what}[{i}]"),
+            value: values[i],
+            expected: format!("a magnitude ≤ {MAX_MAGNITUDE:e}"),
+        }),
     }
 }
 

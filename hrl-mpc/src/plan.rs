@@ -2,24 +2,9 @@
 //! input constraints, exact simulation, hard-constraint checks, the true objective and the
 //! fallback plan.
 
-use crate::error::{MpcError, all_finite, size};
+use crate::error::{MAX_MAGNITUDE, MpcError, bounded, size};
 use crate::problem::{MpcInput, WarmStart};
 use crate::spec::{Fallback, HardConstraint, MpcSpec, Objective};
-
-/// Largest magnitude accepted in solve data: beyond it the problem is numerically meaningless.
-pub(crate) const MAX_MAGNITUDE: f64 = 1e12;
-
-fn bounded(what: &str, values: &[f64]) -> Result<(), MpcError> {
-    all_finite(what, values)?;
-    match values.iter().position(|v| v.abs() > MAX_MAGNITUDE) {
-        None => Ok(()),
-        Some(i) => Err(MpcError::InvalidParameter {
-            name: format!("{what}[{i}]"),
-            value: values[i],
-            expected: format!("a magnitude ≤ {MAX_MAGNITUDE:e}"),
-        }),
-    }
-}
 
 /// Euclidean norm without overflow for huge components.
 pub(crate) fn stable_norm(v: &[f64]) -> f64 {

@@ -5,8 +5,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{MpcError, positive};
 use crate::spec::{
-    Fallback, HardConstraint, KeepOutClass, LinearDynamics, MpcSpec, Objective, ScpSettings,
-    SlackPenalty,
+    Fallback, HardConstraint, KeepOutClass, LinearDynamics, MAX_PENALTY_POWER, MpcSpec, Objective,
+    ScpSettings, SlackPenalty,
 };
 
 /// Index of the separation (agent–agent) keep-out class in the preset specs.
@@ -118,11 +118,11 @@ impl DoubleIntegratorParams {
         positive("w_obs", self.w_obs)?;
         positive("eps_sep", self.eps_sep)?;
         positive("eps_obs", self.eps_obs)?;
-        if !(self.q_power.is_finite() && self.q_power >= 1.0) {
+        if !(1.0..=MAX_PENALTY_POWER).contains(&self.q_power) {
             return Err(MpcError::InvalidParameter {
                 name: "q_power".into(),
                 value: self.q_power,
-                expected: "a finite number ≥ 1".into(),
+                expected: format!("a number in [1, {MAX_PENALTY_POWER}]"),
             });
         }
         let spec = MpcSpec {

@@ -10,7 +10,7 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{MpcError, all_finite, positive, size};
+use crate::error::{MpcError, bounded, positive, size};
 
 /// Discrete-time linear dynamics `x⁺ = A x + B u`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -39,8 +39,8 @@ impl LinearDynamics {
                 got: format!("{}×{}", b.nrows(), b.ncols()),
             });
         }
-        all_finite("A", a.as_slice())?;
-        all_finite("B", b.as_slice())?;
+        bounded("A", a.as_slice())?;
+        bounded("B", b.as_slice())?;
         Ok(Self {
             state_matrix: a,
             input_matrix: b,
@@ -176,6 +176,12 @@ pub struct SlackPenalty {
     pub power: f64,
 }
 
+/// The largest penalty power `q` a spec may have (higher powers overflow `(ξ/ε)^q` for
+/// ordinary violations; the paper's is 4).
+pub const MAX_PENALTY_POWER: f64 = 16.0;
+/// The smallest penalty scale `ε` a spec may have.
+pub const MIN_PENALTY_SCALE: f64 = 1e-6;
+
 impl SlackPenalty {
     /// The paper's choice with the defaults we document: `W = 1000`, `ε = 1`, `q = 4`.
     pub const PAPER: SlackPenalty = SlackPenalty {
@@ -196,11 +202,18 @@ impl SlackPenalty {
     pub(crate) fn validate(&self, what: &str) -> Result<(), MpcError> {
         positive(&format!("{what} weight"), self.weight)?;
         positive(&format!("{what} scale"), self.scale)?;
-        if !(self.power.is_finite() && self.power >= 1.0) {
+        if self.scale < MIN_PENALTY_SCALE {
+            return Err(MpcError::InvalidParameter {
+                name: format!("{what} scale"),
+                value: self.scale,
+                expected: format!("≥ {MIN_PENALTY_SCALE:e} (smaller ones overflow the penalty)"),
+            });
+        }
+        if !(1.0..=MAX_PENALTY_POWER).contains(&self.power) {
             return Err(MpcError::InvalidParameter {
                 name: format!("{what} power"),
                 value: self.power,
-                expected: "a finite number ≥ 1".into(),
+                expected: format!("a number in [1, {MAX_PENALTY_POWER}]"),
             });
         }
         Ok(())
@@ -395,7 +408,7 @@ fn check_psd(what: &str, m: &DMatrix<f64>, n: usize) -> Result<(), MpcError> {
             got: format!("{}×{}", m.nrows(), m.ncols()),
         });
     }
-    all_finite(what, m.as_slice())?;
+    bounded(what, m.as_slice())?;
     let asym = (m - m.transpose()).abs().max();
     if asym > 1e-12 * (1.0 + m.abs().max()) {
         return Err(MpcError::InvalidSpec(format!("{what} must be symmetric")));
@@ -468,7 +481,7 @@ impl MpcSpec {
                         got: format!("{}×{}", output.nrows(), output.ncols()),
                     });
                 }
-                all_finite("C", output.as_slice())?;
+                bounded("C", output.as_slice())?;
                 check_psd("Q (output weight)", output_weight, output.nrows())?;
                 check_psd("R (input weight)", input_weight, nu)?;
                 if let Some(t) = terminal_weight {
@@ -500,7 +513,7 @@ impl MpcSpec {
                         ));
                     }
                     size("state norm centre", indices.len(), center.len())?;
-                    all_finite("state norm centre", center)?;
+                    bounded("state norm centre", center)?;
                     positive("state norm radius", *radius)?;
                 }
                 HardConstraint::InputBox { lower, upper } => {

@@ -920,6 +920,46 @@ fn invalid_specs_are_errors_naming_the_field() {
         &err_text(tracking(DoubleIntegratorParams { r_obs: -1.0, ..p })),
         &["r_obs"],
     );
+    // Issue 23: finite magnitudes that overflow the objective are refused (they solved with
+    // `"objective": null`), and shown in exponent form rather than as 309 digits.
+    let shielding = |params: DoubleIntegratorParams| params.shielding_spec(1, 1);
+    assert_mentions(
+        &err_text(tracking(DoubleIntegratorParams {
+            q: [1e308, 1.0],
+            ..p
+        })),
+        &["Q", "1e308", "1e12"],
+    );
+    assert_mentions(
+        &err_text(tracking(DoubleIntegratorParams { w_obs: 1e308, ..p })),
+        &["w_obs", "1e308"],
+    );
+    assert_mentions(
+        &err_text(shielding(DoubleIntegratorParams {
+            r0: [1e308, 1e308],
+            ..p
+        })),
+        &["R0", "1e308"],
+    );
+    assert_mentions(
+        &err_text(tracking(DoubleIntegratorParams {
+            q_power: 1000.0,
+            ..p
+        })),
+        &["q_power", "1000", "[1, 16]"],
+    );
+    assert_mentions(
+        &err_text(tracking(DoubleIntegratorParams { eps_obs: 1e-9, ..p })),
+        &["scale", "1e-9"],
+    );
+    assert!(
+        tracking(DoubleIntegratorParams {
+            q_power: 16.0,
+            w_obs: 1e12,
+            ..p
+        })
+        .is_ok()
+    );
     assert_mentions(
         &err_text(tracking(DoubleIntegratorParams { d_safe: 0.0, ..p })),
         &["d_safe"],
