@@ -790,19 +790,31 @@ impl Experiment {
     }
 }
 
-/// Rasterises an SVG document to PNG bytes (resvg; text in the system's fonts, when it has any).
+/// The fonts every rasterised picture uses (`examples/assets/fonts`, DejaVu, its licence beside
+/// them): bundled, so that a PNG has the same text on every machine, with fonts installed or
+/// without.
+const FONTS: [&[u8]; 2] = [
+    include_bytes!("../assets/fonts/DejaVuSans.ttf"),
+    include_bytes!("../assets/fonts/DejaVuSansMono.ttf"),
+];
+
+/// Rasterises an SVG document onto a white pixmap, its text in the bundled fonts (every
+/// generic family, `sans-serif`, `serif`, `monospace`, maps to DejaVu; system fonts are not
+/// consulted, so the picture does not depend on the machine).
 ///
 /// # Errors
 /// A document resvg cannot parse, or an empty image.
-pub fn svg_to_png(svg: &str) -> Result<Vec<u8>, String> {
+pub fn svg_to_pixmap(svg: &str) -> Result<resvg::tiny_skia::Pixmap, String> {
     let mut options = resvg::usvg::Options::default();
-    options.fontdb_mut().load_system_fonts();
-    if options.fontdb.is_empty() && svg.contains("<text") {
-        eprintln!(
-            "note: no system fonts found, so the PNG has no text (the SVG has it); \
-             install one (e.g. the Debian package fonts-dejavu-core) for labelled PNGs"
-        );
+    let fonts = options.fontdb_mut();
+    for font in FONTS {
+        fonts.load_font_data(font.to_vec());
     }
+    fonts.set_sans_serif_family("DejaVu Sans");
+    fonts.set_serif_family("DejaVu Sans");
+    fonts.set_cursive_family("DejaVu Sans");
+    fonts.set_fantasy_family("DejaVu Sans");
+    fonts.set_monospace_family("DejaVu Sans Mono");
     let tree =
         resvg::usvg::Tree::from_str(svg, &options).map_err(|e| format!("SVG to PNG: {e}"))?;
     let size = tree.size().to_int_size();
@@ -814,7 +826,17 @@ pub fn svg_to_png(svg: &str) -> Result<Vec<u8>, String> {
         resvg::tiny_skia::Transform::default(),
         &mut pixmap.as_mut(),
     );
-    pixmap.encode_png().map_err(|e| format!("SVG to PNG: {e}"))
+    Ok(pixmap)
+}
+
+/// Rasterises an SVG document to PNG bytes ([`svg_to_pixmap`]).
+///
+/// # Errors
+/// A document resvg cannot parse, or an empty image.
+pub fn svg_to_png(svg: &str) -> Result<Vec<u8>, String> {
+    svg_to_pixmap(svg)?
+        .encode_png()
+        .map_err(|e| format!("SVG to PNG: {e}"))
 }
 
 #[cfg(test)]
@@ -830,5 +852,24 @@ mod png_tests {
         assert_eq!(u32::from_be_bytes([png[16], png[17], png[18], png[19]]), 40);
         assert_eq!(u32::from_be_bytes([png[20], png[21], png[22], png[23]]), 30);
         assert!(super::svg_to_png("<svg").is_err());
+    }
+
+    /// Issue 24: text is drawn with the bundled font whatever the machine has (the generic
+    /// families used to map to Arial, absent here, and the PNGs had no text at all).
+    #[test]
+    fn text_in_every_generic_family_is_drawn() {
+        let dark = |family: &str, text: &str| {
+            let svg = format!(
+                "<svg xmlns='http://www.w3.org/2000/svg' width='200' height='40'>\
+                 <text x='10' y='28' font-family='{family}' font-size='20'>{text}</text></svg>"
+            );
+            let pixmap = super::svg_to_pixmap(&svg).unwrap();
+            pixmap.pixels().iter().filter(|p| p.red() < 128).count()
+        };
+        for family in ["sans-serif", "monospace", "serif", "Arial"] {
+            let ink = dark(family, "Layout 3");
+            assert!(ink > 50, "{family}: {ink} dark pixels, expected drawn text");
+        }
+        assert_eq!(dark("sans-serif", ""), 0);
     }
 }
