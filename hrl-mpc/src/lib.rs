@@ -18,7 +18,8 @@
 //!
 //! [`DoubleIntegratorParams`] holds the paper's parameters (N = 5, Q = 100 I, R = 0.1 I,
 //! R0 = 100 I, R_S = I, d_safe = 3.5 m, r_obs = 2.5 m, r_world = 20 m, predator and prey bounds,
-//! and our documented defaults W = 1000, ε = 1, q = 4). [`MpcController`] plugs the MPCs into
+//! and our documented defaults W_sep = 1000 between agents, W_obs = 100,000 for obstacles, ε = 1,
+//! q = 4; docs/mpc.md says why W_obs is higher). [`MpcController`] plugs the MPCs into
 //! `hrl-core` as a [`LowLevelController`](hrl_core::LowLevelController) (on `Backend::Auto`).
 //! The problem, the conventions the paper leaves open and measured figures are in `docs/mpc.md`.
 //!
