@@ -12,6 +12,9 @@
 //!
 //! Failures are persisted to `examples/proptest-regressions/fuzz_experiments.txt`.
 
+// The harness builds its fixtures outside `#[test]` functions, where a failure is a bug of the
+// harness itself: unwrapping is the clearest report.
+#![allow(clippy::unwrap_used)]
 use hrl_core::MultiAgentEnv;
 use hrl_examples::experiment::Experiment;
 use proptest::prelude::*;

@@ -14,6 +14,9 @@
 //!
 //! Failures are persisted to `hrl-learn/proptest-regressions/fuzz_checkpoints.txt`.
 
+// The harness builds its fixtures outside `#[test]` functions, where a failure is a bug of the
+// harness itself: unwrapping is the clearest report.
+#![allow(clippy::unwrap_used)]
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 

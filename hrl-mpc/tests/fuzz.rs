@@ -22,6 +22,9 @@
 //! (docs/reliability.md records the long runs). Failures are persisted to
 //! `hrl-mpc/proptest-regressions/fuzz.txt` (committed) and replayed first.
 
+// The harness builds its fixtures outside `#[test]` functions, where a failure is a bug of the
+// harness itself: unwrapping is the clearest report.
+#![allow(clippy::unwrap_used)]
 use hrl_mpc::problem_file::{
     ProblemKind, SolutionFile, check_solution, parse, random_problems, solve_all,
 };
