@@ -210,6 +210,29 @@ impl Checkpoint {
     }
 }
 
+/// The crash-safety test's hook: with `HRL_FAULT_INJECT=NAME:K` in the environment, the
+/// process aborts (as a kill would stop it, no destructor or flush running) the `K`-th time
+/// it reaches the point `NAME` of a checkpoint write (`tensors_written`: the tensor file's
+/// temporary is complete but not renamed; `tensors_renamed`: the new tensor file is in place,
+/// the JSON still names the old one; `json_renamed`: the JSON names the new file, the old one
+/// is not yet removed). Without the variable it costs one lookup per checkpoint.
+fn fault_point(name: &str) {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static REACHED: AtomicU64 = AtomicU64::new(0);
+    let Ok(spec) = std::env::var("HRL_FAULT_INJECT") else {
+        return;
+    };
+    let Some((point, nth)) = spec.split_once(':') else {
+        return;
+    };
+    if point == name
+        && let Ok(nth) = nth.parse::<u64>()
+        && REACHED.fetch_add(1, Ordering::SeqCst) + 1 == nth
+    {
+        std::process::abort();
+    }
+}
+
 /// Hidden widths as a training config bounds them.
 fn check_widths(name: &str, widths: &[usize]) -> Result<(), String> {
     if widths.is_empty() || widths.len() > 64 || widths.iter().any(|w| *w == 0 || *w > 1 << 16) {
@@ -363,7 +386,9 @@ pub(crate) fn save(
             std::fs::File::open(&tmp)
                 .and_then(|f| f.sync_all())
                 .map_err(|e| LearnError::io(&tmp, e))?;
+            fault_point("tensors_written");
             std::fs::rename(&tmp, &path).map_err(|e| LearnError::io(&path, e))?;
+            fault_point("tensors_renamed");
             Ok(bytes)
         });
     let bytes = match written {
@@ -385,6 +410,7 @@ pub(crate) fn save(
     };
     let json = serde_json::to_vec_pretty(&ckpt).map_err(|e| LearnError::io(dir, e.into()))?;
     write_atomically(&dir.join(JSON_NAME), &json)?;
+    fault_point("json_renamed");
     // Older tensor files are no longer referenced; temporaries of interrupted writes are dead.
     remove_stale(dir, &name);
     if let Some(run_dir) = dir.parent() {
