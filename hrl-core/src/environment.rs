@@ -29,7 +29,13 @@ pub trait Environment {
     /// Writes the global state into `out` (length [`global_state_len`](Self::global_state_len)).
     fn global_state(&self, out: &mut [f32]);
 
-    /// Fills `scene` with what agent `agent_idx`'s low-level controller needs.
+    /// Fills `scene` with what agent `agent_idx`'s low-level controller needs. Every field is
+    /// the environment's to write, each call: `agent_idx`, the agent's state, its `limits` (as
+    /// [`control_limits`](Self::control_limits)), `dt`, the neighbours, the obstacles and the
+    /// world (`None` when there is no boundary). The scene is reused between calls and agents,
+    /// so a field left alone keeps another agent's value ([`check_environment`] catches it).
+    ///
+    /// [`check_environment`]: crate::conformance::check_environment
     fn scene(&self, agent_idx: usize, scene: &mut Scene);
 
     /// Writes the reference points an ROI may be built around for agent `agent_idx`

@@ -490,7 +490,15 @@ impl Environment for PredatorPrey {
                     with: CollisionWith::Boundary,
                 });
             }
-            self.last_commands[i] = commands.get(i).copied();
+            // What the observation shows of the command: a non-finite one as what it did (no
+            // target; a zero acceleration, as applied above), never a NaN.
+            self.last_commands[i] = commands.get(i).and_then(|c| match *c {
+                Command::Target(t) if !(t.x.is_finite() && t.y.is_finite()) => None,
+                Command::Acceleration(a) if !(a.x.is_finite() && a.y.is_finite()) => {
+                    Some(Command::Acceleration(Vec2::zeros()))
+                }
+                c => Some(c),
+            });
         }
         let prey_limits = ControlLimits {
             max_acceleration: c.prey_max_acceleration,
