@@ -29,6 +29,14 @@ pub enum MpcKind {
 /// (the paper's `‖p − p_obs‖ ≥ r_obs`), any other shape by its surface. Beyond a class's
 /// capacity the nearest are kept. A command of the wrong kind, bad scene data or a failed
 /// solve gives the braking fallback, counted in [`stats`](LowLevelController::stats).
+///
+/// **The scene's model wins over the parameters it was built with.** Each call plans with the
+/// scene's `dt`, the agent's `limits` and the radius of the scene's world: when one differs
+/// from the controller's, the solver is rebuilt for it (a cost of one construction, then
+/// the same speed), so one controller serves agents and worlds of any of these. A world whose
+/// centre is not the origin is planned in a frame centred on it (positions, target and
+/// keep-outs shifted, the plan shifted back); without a world the parameters' `r_world` around
+/// the origin bounds the positions.
 #[derive(Debug)]
 pub struct MpcController {
     kind: MpcKind,
@@ -119,8 +127,8 @@ impl MpcController {
     }
 
     /// Rebuilds the solver if the scene's time step, limits or world radius differ from the ones
-    /// it was built for (the plan must use the scene's model). The world disk is taken as centred
-    /// at the origin, as in the paper.
+    /// it was built for (the plan must use the scene's model); the world's centre is handled by
+    /// the shift in `control`.
     fn adapt_to(&mut self, scene: &Scene) -> Result<(), MpcError> {
         let p = &self.params;
         let same = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(1.0);
@@ -224,7 +232,22 @@ impl LowLevelController for MpcController {
             return self.brake(scene);
         }
         self.fill_keep_outs(scene);
-        let x0 = scene.agent.to_array();
+        let mut x0 = scene.agent.to_array();
+        // The spec's world is a disk around the origin: plan in a frame centred on the
+        // scene's world (no shift at all for a world centred at the origin, the paper's).
+        let center = scene.world.map_or(Vec2::zeros(), |w| w.center);
+        let shift = center != Vec2::zeros();
+        let mut reference = reference;
+        if shift {
+            x0[0] -= center.x;
+            x0[1] -= center.y;
+            if self.kind == MpcKind::Tracking {
+                reference -= center;
+            }
+            for ko in &mut self.keep_outs {
+                ko.geometry.translate([-center.x, -center.y]);
+            }
+        }
         let result = self.mpc.solve(&MpcInput {
             initial_state: &x0,
             reference: &[reference.x, reference.y],
@@ -243,6 +266,9 @@ impl LowLevelController for MpcController {
         self.planned.extend(
             (0..=solution.horizon).map(|k| Vec2::new(solution.state(k)[0], solution.state(k)[1])),
         );
+        if shift {
+            self.planned.iter_mut().for_each(|q| *q += center);
+        }
         let u = solution.input(0);
         ControlOutcome {
             acceleration: scene.limits.clamp_acceleration(Vec2::new(u[0], u[1])),
@@ -355,6 +381,44 @@ mod tests {
             planned.iter().any(|p| p.norm() > 4.9),
             "the plan should press on the wall"
         );
+    }
+
+    /// Issue 24: a world centred away from the origin is planned around its own centre (it was
+    /// taken as centred at the origin, so an agent inside it looked outside and braked), and
+    /// the plan is the origin-centred one, shifted.
+    #[test]
+    fn a_world_off_the_origin_plans_as_the_same_world_at_the_origin() {
+        let params = DoubleIntegratorParams::predator();
+        let plan = |center: Vec2| {
+            let mut controller = MpcController::new(MpcKind::Tracking, &params, 1, 1).unwrap();
+            let mut scene = Scene::new(
+                0,
+                AgentState::new(center + Vec2::new(4.0, 0.0), Vec2::new(1.0, 0.0)),
+                ControlLimits {
+                    max_acceleration: params.u_max,
+                    max_speed: params.v_max,
+                },
+                params.dt,
+            );
+            scene.world = Some(WorldDisk {
+                center,
+                radius: 5.0,
+            });
+            scene
+                .obstacles
+                .push(hrl_core::Obstacle::disk(center + Vec2::new(5.0, 3.0), 0.5));
+            let out = controller.control(&scene, &Command::Target(center + Vec2::new(12.0, 1.0)));
+            (out, controller.planned_positions().to_vec())
+        };
+        let (at_origin, planned_origin) = plan(Vec2::zeros());
+        let center = Vec2::new(100.0, -50.0);
+        let (shifted, planned) = plan(center);
+        assert!(!at_origin.fell_back && !shifted.fell_back);
+        assert!((at_origin.acceleration - shifted.acceleration).norm() < 1e-6);
+        for (a, b) in planned_origin.iter().zip(&planned) {
+            assert!((a + center - b).norm() < 1e-6, "{a} + {center} vs {b}");
+            assert!((b - center).norm() <= 5.0 + 1e-6);
+        }
     }
 
     #[test]

@@ -23,6 +23,22 @@ pub enum KeepOutGeometry {
 }
 
 impl KeepOutGeometry {
+    /// Moves the geometry by `offset` (every point of it, or the shape's pose).
+    pub fn translate(&mut self, offset: [f64; 2]) {
+        let shift = |q: &mut [f64; 2]| {
+            q[0] += offset[0];
+            q[1] += offset[1];
+        };
+        match self {
+            KeepOutGeometry::Point(q) => shift(q),
+            KeepOutGeometry::Trajectory(points) => points.iter_mut().for_each(shift),
+            KeepOutGeometry::Shape { pose, .. } => {
+                pose.translation.x += offset[0];
+                pose.translation.y += offset[1];
+            }
+        }
+    }
+
     /// The signed squared distance `f(p)` from `p` at step `k`, and its gradient in `p`.
     /// For points, `f = ‖p − o‖²`; for shapes, `f = sd·|sd|` with `sd` the signed distance.
     pub(crate) fn value_and_gradient(&self, k: usize, p: [f64; 2]) -> (f64, [f64; 2]) {
