@@ -222,7 +222,7 @@ fn shielding_mpc_filters_random_accelerations_within_the_limits() {
         let actions: Vec<_> = (0..2)
             .map(|i| {
                 env.observe(i, &mut obs);
-                RandomPolicy.act(&obs, &spec, &mut rng)
+                RandomPolicy.act(i, &obs, &spec, &mut rng)
             })
             .collect();
         let outcome = env.step(&actions).unwrap();

@@ -658,6 +658,7 @@ impl NearestWaypoint {
 impl Policy for NearestWaypoint {
     fn act(
         &mut self,
+        _agent_idx: usize,
         observation: &[f32],
         spec: &ActionSpec,
         _rng: &mut dyn RngCore,

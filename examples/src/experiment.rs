@@ -334,14 +334,15 @@ pub enum AnyPolicy {
 impl Policy for AnyPolicy {
     fn act(
         &mut self,
+        agent_idx: usize,
         observation: &[f32],
         spec: &hrl_core::ActionSpec,
         rng: &mut dyn rand::RngCore,
     ) -> hrl_core::HybridAction {
         match self {
-            Self::Scripted(p) => p.act(observation, spec, rng),
-            Self::Random(p) => p.act(observation, spec, rng),
-            Self::Trained(p) => p.act(observation, spec, rng),
+            Self::Scripted(p) => p.act(agent_idx, observation, spec, rng),
+            Self::Random(p) => p.act(agent_idx, observation, spec, rng),
+            Self::Trained(p) => p.act(agent_idx, observation, spec, rng),
         }
     }
 

@@ -39,7 +39,7 @@
 //!     actions.clear();
 //!     for agent_idx in 0..env.n_agents() {
 //!         env.observe(agent_idx, &mut obs);
-//!         actions.push(RandomPolicy.act(&obs, &spec, &mut rng));
+//!         actions.push(RandomPolicy.act(agent_idx, &obs, &spec, &mut rng));
 //!     }
 //!     let outcome = env.step(&actions)?;
 //!     assert_eq!(outcome.rewards.len(), 2);

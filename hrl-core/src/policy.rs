@@ -7,16 +7,21 @@ use crate::{ActionSpec, HybridAction};
 /// Chooses an action from an observation. A minimal impl is [`act`](Self::act); learners
 /// override [`act_batch`](Self::act_batch) to run one batched forward pass.
 pub trait Policy {
-    /// One agent's action for `observation`, fitting `spec`.
+    /// Agent `agent_idx`'s action for `observation`, fitting `spec`. The index says which agent
+    /// of the environment acts, so that a policy with roles (a scripted leader and follower,
+    /// per-agent parameters) need not decode it from the observation; a shared policy ignores
+    /// it.
     fn act(
         &mut self,
+        agent_idx: usize,
         observation: &[f32],
         spec: &ActionSpec,
         rng: &mut dyn RngCore,
     ) -> HybridAction;
 
     /// Actions for a batch: `observations` holds `out.len()` observations of equal length, back
-    /// to back. The default calls [`act`](Self::act) for each.
+    /// to back, the `i`-th of agent `i` (one environment's agents in order). The default calls
+    /// [`act`](Self::act) for each.
     fn act_batch(
         &mut self,
         observations: &[f32],
@@ -28,8 +33,12 @@ pub trait Policy {
             return;
         }
         let len = observations.len() / out.len();
-        for (obs, action) in observations.chunks_exact(len.max(1)).zip(out.iter_mut()) {
-            *action = self.act(obs, spec, rng);
+        for (agent_idx, (obs, action)) in observations
+            .chunks_exact(len.max(1))
+            .zip(out.iter_mut())
+            .enumerate()
+        {
+            *action = self.act(agent_idx, obs, spec, rng);
         }
     }
 
@@ -56,6 +65,7 @@ pub struct RandomPolicy;
 impl Policy for RandomPolicy {
     fn act(
         &mut self,
+        _agent_idx: usize,
         _observation: &[f32],
         spec: &ActionSpec,
         rng: &mut dyn RngCore,
@@ -71,6 +81,35 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
 
+    /// Issue 24: a policy learns which agent it acts for, also through the batched call.
+    #[test]
+    fn the_default_batch_names_each_agent() {
+        struct Roles;
+        impl Policy for Roles {
+            fn act(
+                &mut self,
+                agent_idx: usize,
+                observation: &[f32],
+                _spec: &ActionSpec,
+                _rng: &mut dyn RngCore,
+            ) -> HybridAction {
+                HybridAction {
+                    index: agent_idx,
+                    params: vec![f64::from(observation[0])],
+                }
+            }
+        }
+        let spec = ActionSpec {
+            n_choices: Some(3),
+            n_params: 1,
+        };
+        let mut out = vec![HybridAction::default(); 3];
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        Roles.act_batch(&[0.5, 0.0, 0.25, 0.0, 1.0, 0.0], &spec, &mut rng, &mut out);
+        let got: Vec<(usize, f64)> = out.iter().map(|a| (a.index, a.params[0])).collect();
+        assert_eq!(got, [(0, 0.5), (1, 0.25), (2, 1.0)]);
+    }
+
     #[test]
     fn random_policy_fits_the_spec_and_is_seeded() {
         let spec = ActionSpec {
@@ -81,8 +120,8 @@ mod tests {
         let mut b = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let mut seen = [false; 3];
         for _ in 0..200 {
-            let x = RandomPolicy.act(&[], &spec, &mut a);
-            assert_eq!(x, RandomPolicy.act(&[], &spec, &mut b));
+            let x = RandomPolicy.act(0, &[], &spec, &mut a);
+            assert_eq!(x, RandomPolicy.act(0, &[], &spec, &mut b));
             spec.check(0, &x).unwrap();
             seen[x.index] = true;
         }

@@ -24,9 +24,9 @@ fn bench_scheme(c: &mut Criterion, scheme: Scheme) {
             for (i, a) in actions.iter_mut().enumerate() {
                 env.observe(i, &mut obs);
                 *a = if scheme == Scheme::Roi {
-                    scripted.act(&obs, &spec, &mut rng)
+                    scripted.act(i, &obs, &spec, &mut rng)
                 } else {
-                    RandomPolicy.act(&obs, &spec, &mut rng)
+                    RandomPolicy.act(i, &obs, &spec, &mut rng)
                 };
             }
             let out = env.step(&actions).expect("valid actions");

@@ -30,7 +30,7 @@
 //!     actions.clear();
 //!     for i in 0..env.n_agents() {
 //!         env.observe(i, &mut obs);
-//!         actions.push(policy.act(&obs, &spec, &mut rng));
+//!         actions.push(policy.act(i, &obs, &spec, &mut rng));
 //!     }
 //!     let outcome = env.step(&actions)?;
 //!     assert_eq!(outcome.rewards, vec![-0.1, -0.1]);

@@ -215,6 +215,7 @@ impl TrainedPolicy {
 impl Policy for TrainedPolicy {
     fn act(
         &mut self,
+        _agent_idx: usize,
         observation: &[f32],
         spec: &ActionSpec,
         rng: &mut dyn RngCore,

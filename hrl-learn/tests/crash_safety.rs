@@ -6,7 +6,6 @@
 //! `HRL_FAULT_INJECT=POINT:2`, which makes hrl-learn abort (no destructor, no flush) the second
 //! time it reaches `POINT` of a checkpoint write.
 
-
 // Helpers outside `#[test]` functions unwrap too: a failure there is a bug of the test.
 #![allow(clippy::unwrap_used)]
 use std::path::{Path, PathBuf};

@@ -230,7 +230,7 @@ proptest! {
             if snapshot.check_compatible(env.observation_len(), &env.action_spec()).is_ok() {
                 let obs = vec![0.5_f32; env.observation_len()];
                 let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
-                let _ = policy.act(&obs, &env.action_spec(), &mut rng);
+                let _ = policy.act(0, &obs, &env.action_spec(), &mut rng);
             }
         }
         let _ = Mappo::resume(&dir, make_env, None);

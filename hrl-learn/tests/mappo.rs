@@ -150,10 +150,10 @@ fn a_saved_policy_acts_like_the_learner_and_bad_checkpoints_are_clear_errors() {
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
     let a = TrainedPolicy::new(&snapshot, true)
         .unwrap()
-        .act(&obs, &spec, &mut rng);
+        .act(0, &obs, &spec, &mut rng);
     let b = TrainedPolicy::new(&loaded, true)
         .unwrap()
-        .act(&obs, &spec, &mut rng);
+        .act(0, &obs, &spec, &mut rng);
     assert_eq!(a, b);
     assert!(
         snapshot

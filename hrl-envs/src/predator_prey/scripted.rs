@@ -54,6 +54,7 @@ fn cross(a: Vec2, b: Vec2) -> f64 {
 impl Policy for ScriptedPincer {
     fn act(
         &mut self,
+        _agent_idx: usize,
         observation: &[f32],
         spec: &ActionSpec,
         _rng: &mut dyn RngCore,
