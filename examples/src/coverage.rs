@@ -620,15 +620,10 @@ pub fn hierarchical(
     let env = Coverage::new(config)?;
     let c = env.config();
     let params = c.mpc_params();
-    let mut controllers = (0..c.n_robots)
-        .map(|_| MpcController::new(MpcKind::Tracking, &params, c.n_robots - 1, c.n_obstacles))
-        .collect::<Result<Vec<_>, _>>()?
-        .into_iter();
-    Ok(Hierarchical::new(env, RoiTargets(roi), |_| {
-        controllers
-            .next()
-            .expect("one controller per robot, built above")
-    }))
+    let (n_others, n_obstacles) = (c.n_robots - 1, c.n_obstacles);
+    Ok(Hierarchical::try_new(env, RoiTargets(roi), |_| {
+        MpcController::new(MpcKind::Tracking, &params, n_others, n_obstacles)
+    })?)
 }
 
 /// A scripted ROI policy: go to the nearest unvisited waypoint that no other robot is nearer

@@ -107,16 +107,36 @@ pub struct Hierarchical<E, M, C> {
 
 impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C> {
     /// Composes `env` with `command_map` and one controller per agent, made by
-    /// `make_controller(agent_idx)`.
-    pub fn new(env: E, command_map: M, make_controller: impl FnMut(usize) -> C) -> Self {
+    /// `make_controller(agent_idx)`. For controllers whose construction can fail (an MPC
+    /// validating its parameters), [`try_new`](Self::try_new).
+    pub fn new(env: E, command_map: M, mut make_controller: impl FnMut(usize) -> C) -> Self {
+        match Self::try_new(env, command_map, |i| {
+            Ok::<C, std::convert::Infallible>(make_controller(i))
+        }) {
+            Ok(composed) => composed,
+            Err(never) => match never {},
+        }
+    }
+
+    /// As [`new`](Self::new), with a controller maker that can fail: the first error is
+    /// returned (and nothing composed), so bad controller settings are an error at
+    /// construction rather than a fallback at run time.
+    ///
+    /// # Errors
+    /// The first error of `make_controller`.
+    pub fn try_new<Err>(
+        env: E,
+        command_map: M,
+        make_controller: impl FnMut(usize) -> Result<C, Err>,
+    ) -> Result<Self, Err> {
         let n = env.n_agents();
         // A placeholder: every step sets the agent's own limits before `Environment::scene`.
         let limits = ControlLimits {
             max_acceleration: 0.0,
             max_speed: 0.0,
         };
-        Self {
-            controllers: (0..n).map(make_controller).collect(),
+        Ok(Self {
+            controllers: (0..n).map(make_controller).collect::<Result<_, _>>()?,
             scene: Scene::new(0, Default::default(), limits, 1.0),
             references: Vec::with_capacity(env.n_references()),
             controls: vec![Vec2::zeros(); n],
@@ -126,7 +146,7 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C>
             action_repeat: NonZeroUsize::MIN,
             env,
             command_map,
-        }
+        })
     }
 
     /// With `share = true`, every agent's controller sees each neighbour's plan from the previous
@@ -334,6 +354,25 @@ mod tests {
     use super::*;
     use crate::testing::Waypoints;
     use crate::{DiskRoi, PassThrough};
+
+    /// Issue 24: a controller maker that can fail composes with `try_new`, which returns its
+    /// first error.
+    #[test]
+    fn try_new_returns_the_first_controller_error() {
+        let made = Hierarchical::try_new(Waypoints::new(3), AccelerationBox, |i| {
+            if i >= 1 {
+                Err(format!("agent {i}: bad settings"))
+            } else {
+                Ok(PassThrough::default())
+            }
+        });
+        assert_eq!(made.err(), Some("agent 1: bad settings".to_string()));
+        let made = Hierarchical::try_new(Waypoints::new(3), AccelerationBox, |_| {
+            Ok::<_, String>(PassThrough::default())
+        })
+        .unwrap();
+        assert_eq!(made.n_agents(), 3);
+    }
 
     #[test]
     fn waypoints_pass_the_conformance_check() {

@@ -300,40 +300,25 @@ impl SchemeEnv {
                 starts => controller.with_starts(starts),
             }
         };
-        // Build (and so validate) the controllers before composing.
-        let mut controllers = Vec::with_capacity(c.n_predators);
+        // The controllers are built (and so validated) as the schemes are composed.
         Ok(match scheme {
-            Scheme::Roi => {
-                for _ in 0..c.n_predators {
-                    controllers.push(make_mpc(MpcKind::Tracking)?);
-                }
-                let mut it = controllers.into_iter();
-                SchemeEnv::Roi(
-                    Hierarchical::new(env, RoiTargets(settings.roi), |_| {
-                        it.next().expect("one controller per predator")
-                    })
-                    .with_shared_plans(share_plans)
-                    .with_action_repeat(repeat),
-                    roi_index,
-                )
-            }
+            Scheme::Roi => SchemeEnv::Roi(
+                Hierarchical::try_new(env, RoiTargets(settings.roi), |_| {
+                    make_mpc(MpcKind::Tracking)
+                })?
+                .with_shared_plans(share_plans)
+                .with_action_repeat(repeat),
+                roi_index,
+            ),
             Scheme::EndToEnd => SchemeEnv::EndToEnd(
                 Hierarchical::new(env, AccelerationBox, |_| PassThrough::default())
                     .with_action_repeat(repeat),
             ),
-            Scheme::Shielding => {
-                for _ in 0..c.n_predators {
-                    controllers.push(make_mpc(MpcKind::Shielding)?);
-                }
-                let mut it = controllers.into_iter();
-                SchemeEnv::Shielding(
-                    Hierarchical::new(env, AccelerationBox, |_| {
-                        it.next().expect("one controller per predator")
-                    })
+            Scheme::Shielding => SchemeEnv::Shielding(
+                Hierarchical::try_new(env, AccelerationBox, |_| make_mpc(MpcKind::Shielding))?
                     .with_shared_plans(share_plans)
                     .with_action_repeat(repeat),
-                )
-            }
+            ),
         })
     }
 
