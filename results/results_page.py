@@ -511,30 +511,87 @@ def span_mean(rows, steps, key, span=400_000):
 
 
 def hrl_equal_steps():
-    """ROI-guided under the `hrl` preset against the paper-preset runs of every scheme and the
-    fast-preset baselines (the `hrl` preset's learner for them, trained to 600 k) at equal
-    environment steps (training rollouts over the last 400 k env steps: normalised reward, full
-    capture)."""
-    out = ["| layout | env steps | ROI-guided, `hrl` | ROI-guided, paper | end-to-end, paper | shielding, paper "
-           "| end-to-end, fast | shielding, fast |",
+    """Every scheme under the `hrl` preset (results/hrl: ROI-guided with its decisions held, the
+    baselines with the same learner) and under the paper preset, at equal environment steps
+    (training rollouts over the last 400 k env steps: normalised reward, full capture; the
+    first row over the 200 k to 0.2 M)."""
+    out = ["| layout | env steps | ROI-guided, `hrl` | end-to-end, `hrl` | shielding, `hrl` "
+           "| ROI-guided, paper | end-to-end, paper | shielding, paper |",
            "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for layout in HRL_LAYOUTS:
-        curves = [env_curve("hrl", f"roi-layout{layout}")] + [
-            curve("paper", f"{scheme}-layout{layout}") for scheme in SCHEMES] + [
-            curve("fast-600k", f"{scheme}-layout{layout}") for scheme in ("e2e", "shield")]
-        for steps in (400_000, 600_000, 800_000, 1_200_000, 1_600_000, 2_000_000, 2_400_000):
+        curves = [env_curve("hrl", f"{scheme}-layout{layout}")
+                  if (ROOT / "results" / "hrl" / f"{scheme}-layout{layout}" / "curve.jsonl").exists()
+                  else [] for scheme in ("roi", "e2e", "shield")] + [
+            curve("paper", f"{scheme}-layout{layout}") for scheme in SCHEMES]
+        for steps in (200_000, 400_000, 600_000, 800_000, 1_200_000, 1_600_000, 2_000_000, 2_400_000):
             cells = []
             for c in curves:
-                r = span_mean(c, steps, "mean_normalized_reward")
-                k = span_mean(c, steps, "success_rate")
-                cells.append("" if r is None else f"{r:.3f}, {100 * k:.1f} %")
+                span = 200_000 if steps == 200_000 else 400_000
+                if not any(r["env_steps"] == steps for r in c):
+                    cells.append("")
+                    continue
+                r = span_mean(c, steps, "mean_normalized_reward", span)
+                k = span_mean(c, steps, "success_rate", span)
+                cells.append(f"{r:.3f}, {100 * k:.1f} %")
             if cells[0] and any(cells[1:]):
                 out.append(f"| {layout} | {millions(steps)} M | " + " | ".join(cells) + " |")
     return out
 
 
+HRL_VARIANTS = {
+    "mask_repeat4": "the `hrl` preset (each decision held 4 steps)",
+    "hrl_hold8": "each decision held 8 steps",
+    "hrl_hold16": "each decision held 16 steps",
+    "hrl_relative": "ROI angle from the predator–prey bearing",
+    "hrl_hold8_relative": "held 8 steps, angle from the bearing",
+}
+HRL_POINTS = (200_000, 400_000, 600_000)
+
+
+def window_mean(rows, end, key="mean_normalized_reward", span=100_000):
+    """Mean of `key` over the updates in the `span` env steps ending at `end`."""
+    window = [r[key] for r in rows if end - span < r["env_steps"] <= end]
+    return sum(window) / len(window) if window else None
+
+
+def hrl_ablations():
+    """The `hrl` preset's ROI-guided with one change each (600 k env steps, seeds 0-2): training
+    reward over the 100 k env steps to each point (mean and range over the seeds), then the
+    1,000-episode evaluation; the fast-preset baselines of the same seeds for comparison."""
+    out = ["| layout | variant | seeds | " + " | ".join(f"reward to {millions(p)} M" for p in HRL_POINTS)
+           + " | full capture [%] | avg. capture time | collision episodes per 1,000 |",
+           "| --- | --- | --- | " + " | ".join("---" for _ in HRL_POINTS) + " | --- | --- | --- |"]
+    folder = ROOT / "results" / "ablation-heads"
+    for layout in (3, 2):
+        for variant, title in HRL_VARIANTS.items():
+            runs = [f"{variant}-layout{layout}-seed{seed}" for seed in (0, 1, 2)]
+            runs = [r for r in runs if (folder / r / "eval-1000.json").exists()]
+            if not runs:
+                continue
+            curves = [env_curve("ablation-heads", r) for r in runs]
+            ms = [load(f"results/ablation-heads/{r}/eval-1000.json") for r in runs]
+            cells = [spread([window_mean(c, p) for c in curves], "{:.3f}") for p in HRL_POINTS]
+            out.append(f"| {layout} | {title} | {len(runs)} | " + " | ".join(cells)
+                       + f" | {spread([100 * m['full_capture_rate'] for m in ms], '{:.1f}')}"
+                       + f" | {spread([m['avg_capture_time'] for m in ms], '{:.1f}')}"
+                       + f" | {spread([m['collision_episodes_per_1000'] for m in ms], '{:.0f}')} |")
+        baselines = {"shielding, fast preset (older code)": [("fast-600k", f"shield-layout{layout}")]
+                     + ([("fast-600k-seeds", f"shield-layout{layout}-seed{s}") for s in (1, 2)] if layout == 3 else []),
+                     "end-to-end, fast preset (older code)": [("fast-600k", f"e2e-layout{layout}")]}
+        for title, runs in baselines.items():
+            curves = [env_curve(f, r) for f, r in runs]
+            ms = [load(f"results/{f}/{r}/eval-1000.json") for f, r in runs]
+            cells = [spread([window_mean(c, p) for c in curves], "{:.3f}") for p in HRL_POINTS]
+            out.append(f"| {layout} | {title} | {len(runs)} | " + " | ".join(cells)
+                       + f" | {spread([100 * m['full_capture_rate'] for m in ms], '{:.1f}')}"
+                       + f" | {spread([m['avg_capture_time'] for m in ms], '{:.1f}')}"
+                       + f" | {spread([m['collision_episodes_per_1000'] for m in ms], '{:.0f}')} |")
+    return out
+
+
 BLOCKS = {
     "head-ablations": head_ablations,
+    "hrl-ablations": hrl_ablations,
     "hrl-runs": hrl_runs,
     "hrl-equal-steps": hrl_equal_steps,
     "table1-hrl": lambda: table1("hrl"),
