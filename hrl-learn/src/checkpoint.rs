@@ -15,7 +15,6 @@ use hrl_core::ActionSpec;
 use serde::{Deserialize, Serialize};
 use tch::{Tensor, nn};
 
-use crate::trainer::Counters;
 use crate::{Activation, LearnError, MappoConfig, ParamDist, ValueNorm};
 
 /// The format name written into every checkpoint.
@@ -23,6 +22,19 @@ pub const FORMAT: &str = "hrl-learn checkpoint";
 /// The format version this crate writes and reads.
 pub const VERSION: u32 = 1;
 const JSON_NAME: &str = "checkpoint.json";
+
+/// Counters of a training run (saved in checkpoints).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Counters {
+    /// Updates done.
+    pub updates: u64,
+    /// Environment steps done.
+    pub env_steps: u64,
+    /// Episodes ended.
+    pub episodes: u64,
+    /// Seconds spent training (summed over resumed runs).
+    pub wall_time_s: f64,
+}
 
 /// What inference needs to know about an actor.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -58,7 +58,7 @@ mod trainer;
 mod value_norm;
 
 pub use adam::Adam;
-pub use checkpoint::{Checkpoint, PolicyMeta, TrainingState};
+pub use checkpoint::{Checkpoint, Counters, PolicyMeta, TrainingState};
 pub use config::{
     Activation, DeviceChoice, MAX_EPOCHS, MAX_N_ENVS, MAX_STEPS_PER_UPDATE, MappoConfig, ParamDist,
     Preset, WeightInit,
@@ -69,5 +69,5 @@ pub use error::LearnError;
 pub use gae::{StepEnd, gae};
 pub use policy::{PolicySnapshot, TrainedPolicy};
 pub use progress::ProgressObserver;
-pub use trainer::{Counters, Mappo, Quiet, Rollout, RunDir, TrainObserver};
+pub use trainer::{Mappo, Quiet, Rollout, RunDir, TrainObserver};
 pub use value_norm::ValueNorm;

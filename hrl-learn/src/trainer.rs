@@ -9,30 +9,16 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
 use crate::adam::Adam;
-use crate::checkpoint::{self, Checkpoint, PolicyMeta, TrainingState};
+use crate::checkpoint::{self, Checkpoint, Counters, PolicyMeta, TrainingState};
 use crate::curve::{self, CurveRow};
 use crate::dist::{ActionDist, RowParams, head_width};
 use crate::gae::{StepEnd, gae};
 use crate::nets::{Init, Mlp, TorchThreads, matrix, to_vec};
 use crate::{LearnError, MappoConfig, ValueNorm, WeightInit};
-
-/// Counters of a training run (saved in checkpoints).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct Counters {
-    /// Updates done.
-    pub updates: u64,
-    /// Environment steps done.
-    pub env_steps: u64,
-    /// Episodes ended.
-    pub episodes: u64,
-    /// Seconds spent training (summed over resumed runs).
-    pub wall_time_s: f64,
-}
 
 /// Called after every update (progress bars, loggers): a cold, configurable edge, so `dyn`.
 pub trait TrainObserver {
