@@ -568,25 +568,24 @@ def hrl_ablations():
             runs = [r for r in runs if (folder / r / "eval-1000.json").exists()]
             if not runs:
                 continue
-            curves = [env_curve("ablation-heads", r) for r in runs]
-            ms = [load(f"results/ablation-heads/{r}/eval-1000.json") for r in runs]
-            cells = [spread([window_mean(c, p) for c in curves], "{:.3f}") for p in HRL_POINTS]
-            out.append(f"| {layout} | {title} | {len(runs)} | " + " | ".join(cells)
-                       + f" | {spread([100 * m['full_capture_rate'] for m in ms], '{:.1f}')}"
-                       + f" | {spread([m['avg_capture_time'] for m in ms], '{:.1f}')}"
-                       + f" | {spread([m['collision_episodes_per_1000'] for m in ms], '{:.0f}')} |")
+            out.append(seeds_row(layout, title, [("ablation-heads", r) for r in runs]))
         baselines = {"shielding, fast preset (older code)": [("fast-600k", f"shield-layout{layout}")]
                      + ([("fast-600k-seeds", f"shield-layout{layout}-seed{s}") for s in (1, 2)] if layout == 3 else []),
                      "end-to-end, fast preset (older code)": [("fast-600k", f"e2e-layout{layout}")]}
         for title, runs in baselines.items():
-            curves = [env_curve(f, r) for f, r in runs]
-            ms = [load(f"results/{f}/{r}/eval-1000.json") for f, r in runs]
-            cells = [spread([window_mean(c, p) for c in curves], "{:.3f}") for p in HRL_POINTS]
-            out.append(f"| {layout} | {title} | {len(runs)} | " + " | ".join(cells)
-                       + f" | {spread([100 * m['full_capture_rate'] for m in ms], '{:.1f}')}"
-                       + f" | {spread([m['avg_capture_time'] for m in ms], '{:.1f}')}"
-                       + f" | {spread([m['collision_episodes_per_1000'] for m in ms], '{:.0f}')} |")
+            out.append(seeds_row(layout, title, runs))
     return out
+
+
+def seeds_row(layout, title, runs):
+    """One row of `hrl_ablations`: the (folder, run) seeds' reward windows and evaluations."""
+    curves = [env_curve(f, r) for f, r in runs]
+    ms = [load(f"results/{f}/{r}/eval-1000.json") for f, r in runs]
+    cells = [spread([window_mean(c, p) for c in curves], "{:.3f}") for p in HRL_POINTS]
+    return (f"| {layout} | {title} | {len(runs)} | " + " | ".join(cells)
+            + f" | {spread([100 * m['full_capture_rate'] for m in ms], '{:.1f}')}"
+            + f" | {spread([m['avg_capture_time'] for m in ms], '{:.1f}')}"
+            + f" | {spread([m['collision_episodes_per_1000'] for m in ms], '{:.0f}')} |")
 
 
 BLOCKS = {
