@@ -8,27 +8,16 @@
 
 // Helpers outside `#[test]` functions unwrap too: a failure there is a bug of the test.
 #![allow(clippy::unwrap_used)]
-use std::path::{Path, PathBuf};
+mod common;
 
-use hrl_core::testing::Waypoints;
-use hrl_core::{AccelerationBox, Hierarchical, PassThrough};
-use hrl_learn::{
-    Checkpoint, CurveRow, LearnError, Mappo, MappoConfig, Preset, Quiet, RunDir, curve,
-};
+use std::path::Path;
 
-type Env = Hierarchical<Waypoints, AccelerationBox, PassThrough>;
+use common::{comparable, make_env, temp_dir};
+use hrl_learn::{Checkpoint, CurveRow, Mappo, MappoConfig, Preset, Quiet, RunDir, curve};
 
 /// Set in the child process: the run directory it trains into.
 const CHILD: &str = "HRL_CRASH_TEST_RUN_DIR";
 const TEST_NAME: &str = "a_run_killed_during_a_checkpoint_write_resumes_to_identical_tensors";
-
-fn make_env(_: usize) -> Result<Env, LearnError> {
-    Ok(Hierarchical::new(
-        Waypoints::new(2),
-        AccelerationBox,
-        |_| PassThrough::default(),
-    ))
-}
 
 /// Four updates, a checkpoint after each.
 fn config() -> MappoConfig {
@@ -56,22 +45,10 @@ fn outcome(dir: &Path) -> (Vec<u8>, Vec<CurveRow>) {
     let run = RunDir::new(dir.to_path_buf());
     let ckpt = Checkpoint::load(&run.checkpoint()).unwrap();
     let tensors = std::fs::read(run.checkpoint().join(&ckpt.tensors_file)).unwrap();
-    let rows = curve::read_curve(&run.curve())
-        .unwrap()
-        .into_iter()
-        .map(|r| CurveRow {
-            wall_time_s: 0.0,
-            steps_per_s: 0.0,
-            ..r
-        })
-        .collect();
-    (tensors, rows)
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("hrl-crash-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    (
+        tensors,
+        comparable(&curve::read_curve(&run.curve()).unwrap()),
+    )
 }
 
 #[test]

@@ -20,22 +20,14 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use hrl_core::testing::Waypoints;
-use hrl_core::{AccelerationBox, Hierarchical, MultiAgentEnv, PassThrough, Policy};
-use hrl_learn::{LearnError, Mappo, MappoConfig, PolicySnapshot, Preset, TrainedPolicy};
+mod common;
+
+use common::make_env;
+use hrl_core::{MultiAgentEnv, Policy};
+use hrl_learn::{Mappo, MappoConfig, PolicySnapshot, Preset, TrainedPolicy};
 use proptest::prelude::*;
 use proptest::test_runner::FileFailurePersistence;
 use serde_json::{Value, json};
-
-type Env = Hierarchical<Waypoints, AccelerationBox, PassThrough>;
-
-fn make_env(_: usize) -> Result<Env, LearnError> {
-    Ok(Hierarchical::new(
-        Waypoints::new(2),
-        AccelerationBox,
-        |_| PassThrough::default(),
-    ))
-}
 
 /// The pristine checkpoint: its JSON and its tensor file's name and bytes.
 struct Pristine {

@@ -2,27 +2,18 @@
 //! sees ratio 1, checkpoints round-trip, a resumed run continues exactly, bad checkpoints are
 //! clear errors.
 
-use std::path::PathBuf;
+mod common;
 
+use common::{Env, comparable, make_env, temp_dir};
 use hrl_core::testing::Waypoints;
 use hrl_core::{
     AccelerationBox, ActionSpec, CoreError, Hierarchical, HybridAction, MultiAgentEnv, PassThrough,
     Policy, StepOutcome,
 };
 use hrl_learn::{
-    Checkpoint, CurveRow, LearnError, Mappo, MappoConfig, PolicySnapshot, Preset, Quiet, RunDir,
+    Checkpoint, LearnError, Mappo, MappoConfig, PolicySnapshot, Preset, Quiet, RunDir,
     TrainedPolicy, curve,
 };
-
-type Env = Hierarchical<Waypoints, AccelerationBox, PassThrough>;
-
-fn make_env(_: usize) -> Result<Env, LearnError> {
-    Ok(Hierarchical::new(
-        Waypoints::new(2),
-        AccelerationBox,
-        |_| PassThrough::default(),
-    ))
-}
 
 fn config() -> MappoConfig {
     MappoConfig {
@@ -36,23 +27,6 @@ fn config() -> MappoConfig {
         device: hrl_learn::DeviceChoice::Cpu,
         ..MappoConfig::preset(Preset::Fast)
     }
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("hrl-learn-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
-
-/// The rows without the wall-clock fields.
-fn comparable(rows: &[CurveRow]) -> Vec<CurveRow> {
-    rows.iter()
-        .map(|r| CurveRow {
-            wall_time_s: 0.0,
-            steps_per_s: 0.0,
-            ..r.clone()
-        })
-        .collect()
 }
 
 #[test]
