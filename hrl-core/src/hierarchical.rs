@@ -103,6 +103,8 @@ pub struct Hierarchical<E, M, C> {
     shared_plans: Vec<Vec<Vec2>>,
     /// Environment steps per [`step`](MultiAgentEnv::step) with the same actions.
     action_repeat: NonZeroUsize,
+    /// Whether each agent's own position is one more reference, after the environment's.
+    own_reference: bool,
 }
 
 impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C> {
@@ -138,12 +140,13 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C>
         Ok(Self {
             controllers: (0..n).map(make_controller).collect::<Result<_, _>>()?,
             scene: Scene::new(0, Default::default(), limits, 1.0),
-            references: Vec::with_capacity(env.n_references()),
+            references: Vec::with_capacity(env.n_references() + 1),
             controls: vec![Vec2::zeros(); n],
             commands: vec![Command::Acceleration(Vec2::zeros()); n],
             share_plans: false,
             shared_plans: vec![Vec::new(); n],
             action_repeat: NonZeroUsize::MIN,
+            own_reference: false,
             env,
             command_map,
         })
@@ -175,6 +178,25 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C>
     pub fn with_action_repeat(mut self, repeat: NonZeroUsize) -> Self {
         self.action_repeat = repeat;
         self
+    }
+
+    /// With `own = true`, each agent's own position is one more reference point, after the
+    /// environment's [`references`](Environment::references): the command map's discrete
+    /// choice gains one option, the last, whose ROI is centred on the agent itself (a move
+    /// within the ROI's reach of where the agent is; under an
+    /// [`action_repeat`](Self::with_action_repeat) the target moves with the agent, so a zero
+    /// offset holds the agent where it is). Lets an ROI-guided agent wait or reposition away
+    /// from every task reference. Off by default.
+    #[must_use]
+    pub fn with_own_reference(mut self, own: bool) -> Self {
+        self.own_reference = own;
+        self
+    }
+
+    /// Whether agents have their own position as a reference
+    /// ([`with_own_reference`](Self::with_own_reference)).
+    pub fn has_own_reference(&self) -> bool {
+        self.own_reference
     }
 
     /// Environment steps per step ([`with_action_repeat`](Self::with_action_repeat)).
@@ -258,7 +280,8 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> MultiAgentEnv for Hie
     }
 
     fn action_spec(&self) -> ActionSpec {
-        self.command_map.action_spec(self.env.n_references())
+        self.command_map
+            .action_spec(self.env.n_references() + usize::from(self.own_reference))
     }
 
     fn reset(&mut self, seed: u64) {
@@ -333,6 +356,9 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C>
                 self.fill_neighbour_plans();
             }
             self.env.references(agent_idx, &mut self.references);
+            if self.own_reference {
+                self.references.push(self.scene.agent.position);
+            }
             let command = self
                 .command_map
                 .command(action, &self.references, &self.scene);
@@ -377,6 +403,51 @@ mod tests {
     #[test]
     fn waypoints_pass_the_conformance_check() {
         crate::conformance::check_environment(|| Waypoints::new(3), 60).unwrap();
+    }
+
+    /// Issue 20: with the own reference, the choices gain one, the last, whose target is the
+    /// agent's own position plus the ROI offset; a zero offset holds the agent still.
+    #[test]
+    fn own_reference_adds_a_choice_centred_on_the_agent() {
+        let make = |own| {
+            Hierarchical::new(
+                Waypoints::new(2),
+                RoiTargets(DiskRoi::new(1.0).unwrap()),
+                |_| PassThrough::default(),
+            )
+            .with_own_reference(own)
+        };
+        let plain = make(false);
+        let mut own = make(true);
+        assert!(!plain.has_own_reference() && own.has_own_reference());
+        assert_eq!(plain.action_spec().n_choices, Some(3));
+        assert_eq!(own.action_spec().n_choices, Some(4));
+        own.reset(5);
+        let start = own.env().agents[1].position;
+        // Agent 1 picks its own position with r' = 0 (the disk's centre): it stays put, at rest.
+        let actions = [
+            HybridAction::new(0, [0.0, 0.0]),
+            HybridAction::new(3, [0.0, 0.0]),
+        ];
+        for _ in 0..5 {
+            own.step(&actions).unwrap();
+            assert_eq!(own.last_commands()[1], Command::Target(start));
+        }
+        assert!((own.env().agents[1].position - start).norm() < 1e-12);
+        // r' = 1: one ROI radius from where the agent is now.
+        own.step(&[
+            HybridAction::new(0, [0.0, 0.0]),
+            HybridAction::new(3, [1.0, 0.5]),
+        ])
+        .unwrap();
+        let Command::Target(t) = own.last_commands()[1] else {
+            panic!("not a target: {:?}", own.last_commands()[1]);
+        };
+        assert!((t - start).norm() > 0.5, "{t} vs {start}");
+        // The index past the environment's references is out of range without it.
+        let mut plain = plain;
+        plain.reset(5);
+        assert!(plain.step(&actions).is_err());
     }
 
     #[test]

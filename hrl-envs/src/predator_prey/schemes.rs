@@ -182,6 +182,12 @@ pub struct SchemeSettings {
     pub action_repeat: NonZeroUsize,
     /// Who picks the ROI-guided scheme's reference prey (ignored by the other schemes).
     pub roi_index: RoiIndex,
+    /// Whether an ROI-guided predator may also aim into an ROI around itself: its own position
+    /// becomes a fourth reference, after the prey ([`Hierarchical::with_own_reference`]), so it
+    /// can wait or reposition away from every prey, as the acceleration schemes can. Never
+    /// masked, and kept by [`RoiIndex::PolicyUncaught`]. Off by default (the paper: the
+    /// prey only).
+    pub own_reference: bool,
 }
 
 /// Who picks the prey whose ROI an ROI-guided predator aims into.
@@ -208,8 +214,8 @@ impl RoiIndex {
         match self {
             RoiIndex::Policy => chosen,
             RoiIndex::PolicyUncaught => match env.caught().get(chosen) {
-                Some(false) => chosen,
-                _ => RoiIndex::NearestUncaught.reference(env, agent_idx, chosen),
+                Some(true) => RoiIndex::NearestUncaught.reference(env, agent_idx, chosen),
+                _ => chosen,
             },
             RoiIndex::NearestUncaught => {
                 let Some(me) = env.predators().get(agent_idx) else {
@@ -238,6 +244,7 @@ impl Default for SchemeSettings {
             share_plans: false,
             action_repeat: NonZeroUsize::MIN,
             roi_index: RoiIndex::Policy,
+            own_reference: false,
         }
     }
 }
@@ -307,7 +314,8 @@ impl SchemeEnv {
                     make_mpc(MpcKind::Tracking)
                 })?
                 .with_shared_plans(share_plans)
-                .with_action_repeat(repeat),
+                .with_action_repeat(repeat)
+                .with_own_reference(settings.own_reference),
                 roi_index,
             ),
             Scheme::EndToEnd => SchemeEnv::EndToEnd(
@@ -349,8 +357,15 @@ impl SchemeEnv {
                     .enumerate()
                     .map(|(agent_idx, a)| {
                         let index = rule.reference(env, agent_idx, a.index);
-                        let p = env.prey().get(index)?;
-                        Some(([p.position.x, p.position.y], radius?))
+                        // Past the prey: the predator's own reference, when it has one.
+                        let centre = match env.prey().get(index) {
+                            Some(p) => p.position,
+                            None if e.has_own_reference() => {
+                                env.predators().get(agent_idx)?.position
+                            }
+                            None => return None,
+                        };
+                        Some(([centre.x, centre.y], radius?))
                     })
                     .collect();
                 env.frame(&rois)
@@ -411,6 +426,8 @@ impl MultiAgentEnv for SchemeEnv {
             SchemeEnv::Roi(e, _) => {
                 let caught = e.env().caught();
                 let all = caught.iter().all(|c| *c);
+                // The own reference, after the prey, when there is one, is always available.
+                out.fill(true);
                 for (flag, c) in out.iter_mut().zip(caught) {
                     *flag = all || !*c;
                 }
@@ -615,6 +632,50 @@ mod tests {
                     .iter()
                     .all(|p| p.roi.is_some_and(|(_, r)| r == 6.0))
             );
+        }
+    }
+
+    /// Issue 20: `own_reference` gives the ROI-guided predators a fourth choice, never masked
+    /// and kept by the `policy_uncaught` rule, whose ROI is centred on the predator itself.
+    #[test]
+    fn own_reference_is_a_fourth_choice_around_the_predator() {
+        let config = PredatorPreyConfig::layout(super::super::Layout::Two);
+        let settings: SchemeSettings =
+            toml::from_str("own_reference = true\nroi_index = \"policy_uncaught\"").unwrap();
+        assert!(settings.own_reference);
+        let mut env = SchemeEnv::new(Scheme::Roi, config.clone(), settings).unwrap();
+        let plain = SchemeEnv::new(Scheme::Roi, config, SchemeSettings::default()).unwrap();
+        assert_eq!(plain.action_spec().n_choices, Some(3));
+        assert_eq!(env.action_spec().n_choices, Some(4));
+        env.reset(11);
+        let mut available = [false; 4];
+        env.available_indices(0, &mut available);
+        assert_eq!(available, [true; 4]);
+        // Predator 0 aims at its own position (r' = 0), predator 1 at prey 0's.
+        let actions = [
+            HybridAction::new(3, [0.0, 0.0]),
+            HybridAction::new(0, [0.0, 0.0]),
+        ];
+        for _ in 0..20 {
+            let before = env.env().clone();
+            let out = env.step(&actions).unwrap();
+            let SchemeEnv::Roi(e, _) = &env else {
+                panic!("built as the ROI scheme");
+            };
+            let own = before.predators()[0].position;
+            assert_eq!(e.last_commands()[0], hrl_core::Command::Target(own));
+            if !before.caught()[0] {
+                let prey = before.prey()[0].position;
+                assert_eq!(e.last_commands()[1], hrl_core::Command::Target(prey));
+            }
+            // The renderer centres predator 0's ROI on itself.
+            let frame = env.frame(&actions);
+            let (centre, _) = frame.predators[0].roi.expect("a disk ROI");
+            let now = env.env().predators()[0].position;
+            assert_eq!(centre, [now.x, now.y]);
+            if out.done() {
+                break;
+            }
         }
     }
 
