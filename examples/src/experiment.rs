@@ -11,7 +11,8 @@
 //!                       # (hrl: also each ROI-guided decision held HRL_DECISION_HOLD steps)
 //! [env]                 # PredatorPreyConfig fields overriding the layout's values
 //! [scheme_settings]     # SchemeSettings: roi (a typetag ROI design), mpc, backend, starts,
-//!                       # share_plans, action_repeat, roi_index, own_reference
+//!                       # share_plans, action_repeat, roi_index, own_reference,
+//!                       # reference_lead
 //! [mappo]               # MappoConfig fields overriding the preset
 //! ```
 //!

@@ -26,6 +26,8 @@ pub struct PredatorPrey {
     collided: Vec<bool>,
     t: usize,
     over: bool,
+    /// How far ahead \[s\] the references extrapolate each prey (0: where it is).
+    reference_lead: f64,
 }
 
 fn random_in_disk(rng: &mut ChaCha8Rng, radius: f64) -> Vec2 {
@@ -66,10 +68,37 @@ impl PredatorPrey {
             collided: vec![false; config.n_predators],
             t: 0,
             over: true,
+            reference_lead: 0.0,
             config,
         };
         env.reset(0);
         Ok(env)
+    }
+
+    /// The largest [`with_reference_lead`](Self::with_reference_lead) \[s\].
+    pub const MAX_REFERENCE_LEAD: f64 = 60.0;
+
+    /// With `lead > 0`, the reference points ([`Environment::references`], the centres of the
+    /// ROI-guided predators' ROIs) are where each prey will be `lead` seconds from now at its
+    /// current velocity (kept inside the world), instead of where it is (`lead = 0`, the
+    /// default and the paper). Caught prey stand still, so theirs stay put.
+    ///
+    /// # Errors
+    /// A lead that is not finite or not in `[0, MAX_REFERENCE_LEAD]`.
+    pub fn with_reference_lead(mut self, lead: f64) -> Result<Self, EnvError> {
+        if !(lead.is_finite() && (0.0..=Self::MAX_REFERENCE_LEAD).contains(&lead)) {
+            return Err(EnvError::InvalidConfig(format!(
+                "reference_lead = {lead}, expected a number of seconds in [0, {}]",
+                Self::MAX_REFERENCE_LEAD
+            )));
+        }
+        self.reference_lead = lead;
+        Ok(self)
+    }
+
+    /// How far ahead the references look \[s\] ([`with_reference_lead`](Self::with_reference_lead)).
+    pub fn reference_lead(&self) -> f64 {
+        self.reference_lead
     }
 
     /// The configuration.
@@ -424,7 +453,16 @@ impl Environment for PredatorPrey {
 
     fn references(&self, _agent_idx: usize, out: &mut Vec<Vec2>) {
         out.clear();
-        out.extend(self.prey.iter().map(|p| p.position));
+        if self.reference_lead > 0.0 {
+            let (lead, world) = (self.reference_lead, self.config.world_radius);
+            out.extend(self.prey.iter().map(|p| {
+                let ahead = p.position + lead * p.velocity;
+                // Inside the world: scaled back onto its boundary when beyond it.
+                clamp_norm(ahead, world)
+            }));
+        } else {
+            out.extend(self.prey.iter().map(|p| p.position));
+        }
     }
 
     fn n_references(&self) -> usize {

@@ -188,6 +188,11 @@ pub struct SchemeSettings {
     /// masked, and kept by [`RoiIndex::PolicyUncaught`]. Off by default (the paper: the
     /// prey only).
     pub own_reference: bool,
+    /// How far ahead \[s\] an ROI-guided predator's ROIs are centred: each prey's position
+    /// extrapolated this long at its current velocity
+    /// ([`PredatorPrey::with_reference_lead`]; at most
+    /// [`PredatorPrey::MAX_REFERENCE_LEAD`]). 0 (the default, the paper): where the prey is.
+    pub reference_lead: f64,
 }
 
 /// Who picks the prey whose ROI an ROI-guided predator aims into.
@@ -245,6 +250,7 @@ impl Default for SchemeSettings {
             action_repeat: NonZeroUsize::MIN,
             roi_index: RoiIndex::Policy,
             own_reference: false,
+            reference_lead: 0.0,
         }
     }
 }
@@ -288,6 +294,8 @@ impl SchemeEnv {
         settings: SchemeSettings,
     ) -> Result<Self, EnvError> {
         let env = PredatorPrey::new(config)?;
+        // Only the ROI-guided scheme has references; checked for every scheme all the same.
+        let env = env.with_reference_lead(settings.reference_lead)?;
         let c = env.config().clone();
         let params = DoubleIntegratorParams {
             dt: c.dt,
@@ -632,6 +640,53 @@ mod tests {
                     .iter()
                     .all(|p| p.roi.is_some_and(|(_, r)| r == 6.0))
             );
+        }
+    }
+
+    /// Issue 20: `reference_lead` centres the ROIs on each prey's position extrapolated at
+    /// its velocity, inside the world; a bad lead is refused by name.
+    #[test]
+    fn reference_lead_extrapolates_the_prey() {
+        use hrl_core::Environment;
+        let config = PredatorPreyConfig::layout(super::super::Layout::One);
+        let settings: SchemeSettings = toml::from_str("reference_lead = 4.0").unwrap();
+        let mut env = SchemeEnv::new(Scheme::Roi, config.clone(), settings).unwrap();
+        assert_eq!(env.env().reference_lead(), 4.0);
+        env.reset(2);
+        let actions = [
+            HybridAction::new(0, [0.0, 0.0]),
+            HybridAction::new(1, [0.0, 0.0]),
+        ];
+        let (mut moving, mut refs) = (0, Vec::new());
+        for _ in 0..30 {
+            let before = env.env().clone();
+            before.references(0, &mut refs);
+            for (r, p) in refs.iter().zip(before.prey()) {
+                let ahead = p.position + 4.0 * p.velocity;
+                assert!(r.norm() <= config.world_radius + 1e-12);
+                if ahead.norm() <= config.world_radius {
+                    assert!((r - ahead).norm() < 1e-12, "{r} vs {ahead}");
+                }
+                moving += usize::from(p.velocity.norm() > 0.1);
+            }
+            let out = env.step(&actions).unwrap();
+            let SchemeEnv::Roi(e, _) = &env else {
+                panic!("built as the ROI scheme");
+            };
+            assert_eq!(e.last_commands()[0], hrl_core::Command::Target(refs[0]));
+            if out.done() {
+                break;
+            }
+        }
+        assert!(moving > 10, "the prey hardly moved: {moving}");
+        for bad in [
+            "reference_lead = -1.0",
+            "reference_lead = 61.0",
+            "reference_lead = nan",
+        ] {
+            let settings: SchemeSettings = toml::from_str(bad).unwrap();
+            let err = SchemeEnv::new(Scheme::Roi, config.clone(), settings).unwrap_err();
+            assert!(err.to_string().contains("reference_lead"), "{bad}: {err}");
         }
     }
 
