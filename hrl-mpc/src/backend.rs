@@ -2,14 +2,18 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{ClarabelMpc, FastMpc, MpcError, MpcInput, MpcSolution, MpcSpec, MpcStats};
+use crate::{
+    ClarabelMpc, FastMpc, MpcError, MpcInput, MpcSolution, MpcSpec, MpcStats, MpcStatus, ScpStop,
+};
 
 /// Which solver an [`Mpc`] uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Backend {
     /// The fast path where the spec fits it, falling back to clarabel on any fast-path failure;
-    /// clarabel alone otherwise.
+    /// clarabel alone otherwise. Where both fail and the spec's fallback plan meets every hard
+    /// constraint (e.g. a start at rest inside the world), that plan is returned as a valid,
+    /// not optimised one ([`ScpStop::FallbackPlanFeasible`](crate::ScpStop::FallbackPlanFeasible)).
     #[default]
     Auto,
     /// The fast path only (its failures return the spec's fallback plan).
@@ -74,12 +78,22 @@ impl Mpc {
     /// # Errors
     /// Bad input only.
     pub fn solve(&mut self, input: &MpcInput<'_>) -> Result<MpcSolution, MpcError> {
-        let solution = self.solve_on_backends(input)?;
+        let mut solution = self.solve_on_backends(input)?;
+        if self.backend == Backend::Auto
+            && let MpcStatus::Fallback(failure) = solution.status
+            && let Some(clarabel) = &self.clarabel
+            && clarabel.meets_hard_constraints(&solution.inputs, &solution.states)
+        {
+            // Both backends failed, but the fallback plan keeps every hard constraint: a
+            // valid plan, though not an optimised one.
+            solution.status = MpcStatus::NotConverged(ScpStop::FallbackPlanFeasible(failure));
+            self.stats.feasible_fallbacks += 1;
+        }
         self.stats.solves += 1;
         match solution.status {
-            crate::MpcStatus::Solved => self.stats.solved += 1,
-            crate::MpcStatus::NotConverged(_) => self.stats.not_converged += 1,
-            crate::MpcStatus::Fallback(_) => self.stats.fallbacks += 1,
+            MpcStatus::Solved => self.stats.solved += 1,
+            MpcStatus::NotConverged(_) => self.stats.not_converged += 1,
+            MpcStatus::Fallback(_) => self.stats.fallbacks += 1,
         }
         self.stats.retries += u64::from(solution.retries);
         self.stats.tightenings += u64::from(solution.tightenings);

@@ -55,6 +55,15 @@ pub struct MpcStats {
     /// restored to the hard constraints' interior (`FastMpc` docs) instead of falling back.
     #[serde(default)]
     pub restored: u64,
+    /// `Auto` solves where both backends failed and the fallback plan, which meets every hard
+    /// constraint, was returned as a valid plan ([`ScpStop::FallbackPlanFeasible`]; also
+    /// counted in `not_converged`).
+    #[serde(default)]
+    pub feasible_fallbacks: u64,
+    /// Clarabel subproblems that failed as written (also on their robust retry) and were
+    /// solved again with the problem data scaled (`clarabel_scp.rs`, issue 23 item 7).
+    #[serde(default)]
+    pub scaled_retries: u64,
 }
 
 /// How a slack's penalty is encoded.
@@ -131,6 +140,100 @@ impl Triplets {
     }
 }
 
+/// How the problem's data are scaled for clarabel where a subproblem as written fails (issue
+/// 23, item 7). Each
+/// variable is divided by its own size (`z = D z̃`): inputs by their bound, states by the
+/// radius or box of their hard constraint, a keep-out slack `s = ξ/ε` by its largest value
+/// `margin²/ε` and its penalty's auxiliaries by the matching powers (clamped to 1e-4 … 1e4),
+/// so that each is about 1 where it matters. The objective is multiplied by `cost`, making its
+/// largest curvature or linear cost in those units 1, and each linearised keep-out row is
+/// divided by its largest coefficient. Scaling columns keeps every cone as it is, and the
+/// keep-out rows are non-negative ones, scaled one by one; the other rows are left to
+/// clarabel's equilibration. Without this, weights spanning 1e-8 … 1e8 and worlds of radius
+/// 1e4 left the interior point's systems too badly conditioned (spurious `PrimalInfeasible`
+/// and `DualInfeasible`, stalls), which clarabel's equilibration, computed once at the first
+/// build from placeholder keep-out coefficients and a cost without its reference, could not
+/// undo. Used for every subproblem, this scaling also solved the paper's problems, but less
+/// accurately (its tolerances apply to the scaled data: objectives up to 4× worse on the
+/// shielding files), so it is the retry of a failed subproblem, not the first attempt
+/// (docs/reliability.md).
+#[derive(Debug, Clone)]
+struct Scaling {
+    /// `D`, per variable.
+    column: Vec<f64>,
+    /// `D` of the column of each entry of `A`, in `A`'s value order.
+    a_entry: Vec<f64>,
+    /// The objective's factor.
+    cost: f64,
+    /// Per row of `A`, its factor: 1 but for the keep-out rows, each divided by its largest
+    /// coefficient (in the scaled variables) when linearised.
+    row: Vec<f64>,
+}
+
+impl Scaling {
+    fn new(spec: &MpcSpec, n_vars: usize, x_offset: usize, slack_offset: usize) -> Self {
+        let (nx, nu, n) = (
+            spec.dynamics.n_states(),
+            spec.dynamics.n_inputs(),
+            spec.horizon,
+        );
+        let mut input = vec![f64::INFINITY; nu];
+        let mut state = vec![f64::INFINITY; nx];
+        let box_size = |lo: f64, hi: f64| {
+            let s = lo.abs().max(hi.abs());
+            if s.is_finite() { s } else { f64::INFINITY }
+        };
+        for h in &spec.hard {
+            match h {
+                HardConstraint::InputNorm { max } => {
+                    input.iter_mut().for_each(|s| *s = s.min(*max))
+                }
+                HardConstraint::InputBox { lower, upper } => {
+                    for ((s, lo), hi) in input.iter_mut().zip(lower).zip(upper) {
+                        *s = s.min(box_size(*lo, *hi));
+                    }
+                }
+                HardConstraint::StateNorm {
+                    indices,
+                    center,
+                    radius,
+                } => {
+                    for (&i, c) in indices.iter().zip(center) {
+                        state[i] = state[i].min(radius + c.abs());
+                    }
+                }
+                HardConstraint::StateBox { lower, upper } => {
+                    for ((s, lo), hi) in state.iter_mut().zip(lower).zip(upper) {
+                        *s = s.min(box_size(*lo, *hi));
+                    }
+                }
+            }
+        }
+        let usable = |s: f64| if s.is_finite() && s > 0.0 { s } else { 1.0 };
+        let mut column = vec![1.0; n_vars];
+        for k in 0..n {
+            for i in 0..nu {
+                column[k * nu + i] = usable(input[i]);
+            }
+            for i in 0..nx {
+                column[x_offset + k * nx + i] = usable(state[i]);
+            }
+        }
+        debug_assert_eq!(x_offset + n * nx, slack_offset);
+        Self {
+            column,
+            a_entry: Vec::new(),
+            cost: 1.0,
+            row: Vec::new(),
+        }
+    }
+}
+
+/// The index of the problem as written, in [`ClarabelMpc`]'s solvers.
+const PLAIN: usize = 0;
+/// The index of the scaled problem, solved where the one as written fails.
+const SCALED: usize = 1;
+
 /// The clarabel + SCP solver for one [`MpcSpec`]. Build once, solve many times.
 pub struct ClarabelMpc {
     model: Model,
@@ -139,9 +242,12 @@ pub struct ClarabelMpc {
     /// Per class: its slot indices.
     class_slots: Vec<Vec<usize>>,
     encodings: Vec<Encoding>,
-    solver: DefaultSolver<f64>,
-    settings: DefaultSettings<f64>,
-    robust_settings: DefaultSettings<f64>,
+    /// The problem as written ([`PLAIN`]) and scaled ([`SCALED`]), each with its solver and
+    /// settings; `active` is the one of the last subproblem.
+    solver: [DefaultSolver<f64>; 2],
+    settings: [DefaultSettings<f64>; 2],
+    robust_settings: [DefaultSettings<f64>; 2],
+    active: usize,
     a_values: Vec<f64>,
     b: Vec<f64>,
     q: Vec<f64>,
@@ -154,6 +260,11 @@ pub struct ClarabelMpc {
     origin: Vec<f64>,
     shifted_b: Vec<f64>,
     shifted_q: Vec<f64>,
+    /// What the solver sees is scaled (see [`Scaling`]): its `A` values and `q` by these.
+    scaling: [Scaling; 2],
+    solver_a: Vec<f64>,
+    solver_b: Vec<f64>,
+    solver_q: Vec<f64>,
     /// Per slot, the index into the current input's keep-outs (None: switched off).
     assignment: Vec<Option<usize>>,
     hard_rows: Vec<(usize, f64)>,
@@ -507,6 +618,64 @@ impl ClarabelMpc {
                 .collect();
         }
         let a_values = a_csc.nzval.clone();
+        let mut scaling = Scaling::new(&spec, n_vars, x_offset, slack_offset);
+        // A slack `s = ξ/ε` is at most `margin²/ε` (`ξ ≤ margin²`), and its penalty's
+        // auxiliaries are powers of it.
+        // (Clamped to 1e-4 … 1e4: wider, as 1e-8 … 1e8, measured worse on the clearly
+        // feasible extreme problems of `tests/fuzz.rs`, high powers then dominating.)
+        let size = |v: f64| v.clamp(1e-4, 1e4);
+        for (slot, &c) in slot_class.iter().enumerate() {
+            let class = &spec.keep_outs[c];
+            let most = class.margin * class.margin / class.penalty.scale;
+            let per = encodings[c].n_aux();
+            for k in 1..=n {
+                scaling.column[slack_col(slot, k)] = size(most);
+                match encodings[c] {
+                    Encoding::Chain(m) => {
+                        for j in 0..(m - 1) as usize {
+                            scaling.column[aux_col(slot, k, j, per)] =
+                                size(most.powi(1 << (j + 1)));
+                        }
+                    }
+                    Encoding::PowerCone(alpha) => {
+                        scaling.column[aux_col(slot, k, 0, per)] = size(most.powf(1.0 / alpha));
+                    }
+                    Encoding::Linear | Encoding::Quadratic => {}
+                }
+            }
+        }
+        scaling.a_entry = (0..a_csc.n)
+            .flat_map(|j| (a_csc.colptr[j]..a_csc.colptr[j + 1]).map(move |_| j))
+            .map(|j| scaling.column[j])
+            .collect();
+        scaling.row = vec![1.0; m];
+        let mut solver_p = p_csc.clone();
+        let mut largest_curvature: f64 = 0.0;
+        for j in 0..solver_p.n {
+            for idx in solver_p.colptr[j]..solver_p.colptr[j + 1] {
+                let i = solver_p.rowval[idx];
+                solver_p.nzval[idx] *= scaling.column[i] * scaling.column[j];
+                if i == j {
+                    largest_curvature = largest_curvature.max(solver_p.nzval[idx].abs());
+                }
+            }
+        }
+        for (v, d) in q.iter().zip(&scaling.column) {
+            largest_curvature = largest_curvature.max((v * d).abs());
+        }
+        if largest_curvature > 0.0 && largest_curvature.is_finite() {
+            scaling.cost = 1.0 / largest_curvature;
+        }
+        solver_p.nzval.iter_mut().for_each(|v| *v *= scaling.cost);
+        let mut solver_a_csc = a_csc.clone();
+        for (v, d) in solver_a_csc.nzval.iter_mut().zip(&scaling.a_entry) {
+            *v *= d;
+        }
+        let solver_q: Vec<f64> = q
+            .iter()
+            .zip(&scaling.column)
+            .map(|(v, d)| v * d * scaling.cost)
+            .collect();
         let default_settings = settings(
             spec.settings.solver_profile,
             spec.settings.solver_tolerance,
@@ -519,8 +688,24 @@ impl ClarabelMpc {
             spec.settings.solver_max_iterations,
             true,
         )?;
-        let solver = DefaultSolver::new(&p_csc, &q, &a_csc, &b, &cones, default_settings.clone())
-            .map_err(|e| MpcError::Setup(e.to_string()))?;
+        let plain_solver =
+            DefaultSolver::new(&p_csc, &q, &a_csc, &b, &cones, default_settings.clone())
+                .map_err(|e| MpcError::Setup(e.to_string()))?;
+        let scaled_solver = DefaultSolver::new(
+            &solver_p,
+            &solver_q,
+            &solver_a_csc,
+            &b,
+            &cones,
+            default_settings.clone(),
+        )
+        .map_err(|e| MpcError::Setup(e.to_string()))?;
+        let plain = Scaling {
+            column: vec![1.0; n_vars],
+            a_entry: vec![1.0; a_values.len()],
+            cost: 1.0,
+            row: vec![1.0; m],
+        };
         Ok(Self {
             model: Model::new(spec)?,
             slack_offset,
@@ -528,12 +713,17 @@ impl ClarabelMpc {
             slots,
             class_slots,
             encodings,
-            solver,
-            settings: default_settings,
-            robust_settings,
+            solver: [plain_solver, scaled_solver],
+            settings: [default_settings.clone(), default_settings],
+            robust_settings: [robust_settings.clone(), robust_settings],
+            active: PLAIN,
             origin: vec![0.0; q.len()],
             shifted_b: b.clone(),
             shifted_q: q.clone(),
+            solver_a: a_values.clone(),
+            solver_b: b.clone(),
+            solver_q,
+            scaling: [plain, scaling],
             a_values,
             b,
             q,
@@ -579,6 +769,7 @@ impl ClarabelMpc {
                         self.a_values[cx] = 0.0;
                         self.a_values[cy] = 0.0;
                         self.b[row] = 1.0;
+                        self.scaling[SCALED].row[row] = 1.0;
                     }
                     Some(i) => {
                         let mut p = [states[k * nx + px], states[k * nx + py]];
@@ -596,6 +787,19 @@ impl ClarabelMpc {
                         self.a_values[cx] = -g[0];
                         self.a_values[cy] = -g[1];
                         self.b[row] = -r;
+                        let largest = (g[0] * self.scaling[SCALED].a_entry[cx])
+                            .abs()
+                            .max((g[1] * self.scaling[SCALED].a_entry[cy]).abs())
+                            .max(
+                                self.model.spec.keep_outs[slot.class].penalty.scale
+                                    * self.scaling[SCALED].column
+                                        [self.slack_offset + slot_idx * self.model.n + (k - 1)],
+                            );
+                        self.scaling[SCALED].row[row] = if largest > 0.0 && largest.is_finite() {
+                            1.0 / largest
+                        } else {
+                            1.0
+                        };
                     }
                 }
             }
@@ -609,25 +813,44 @@ impl ClarabelMpc {
         }
     }
 
-    /// Solves the current convex subproblem, retrying once with robust settings.
-    ///
-    /// The solver works on deviations from the origin, whose objective is near zero, so its
-    /// relative gap test would be an absolute one; the absolute gap tolerance is therefore
-    /// scaled by `objective_scale` (the true objective at the origin), making the subproblem
-    /// accuracy relative to the problem's objective as intended.
+    /// Solves the current convex subproblem as written; where that fails (also on its robust
+    /// retry), scaled ([`Scaling`]). A subproblem clarabel solves as written is solved exactly
+    /// as before scaling existed, so only failures move.
     fn solve_subproblem(
         &mut self,
         retries: &mut u32,
         objective_scale: f64,
     ) -> Result<(), SubproblemStatus> {
+        self.active = PLAIN;
+        if self.solve_active(retries, objective_scale).is_ok() {
+            return Ok(());
+        }
+        self.active = SCALED;
+        self.stats.scaled_retries += 1;
+        self.solve_active(retries, objective_scale)
+    }
+
+    /// Solves the current convex subproblem in the `active` formulation, retrying once with
+    /// robust settings.
+    ///
+    /// The solver works on deviations from the origin, whose objective is near zero, so its
+    /// relative gap test would be an absolute one; the absolute gap tolerance is therefore
+    /// scaled by `objective_scale` (the true objective at the origin), making the subproblem
+    /// accuracy relative to the problem's objective as intended.
+    fn solve_active(
+        &mut self,
+        retries: &mut u32,
+        objective_scale: f64,
+    ) -> Result<(), SubproblemStatus> {
         if self.model.spec.settings.solver_profile == SolverProfile::Tuned {
-            let tol_abs =
-                self.model.spec.settings.solver_tolerance * objective_scale.abs().max(1.0);
-            if (self.settings.tol_gap_abs - tol_abs).abs() > 1e-3 * tol_abs {
-                self.settings.tol_gap_abs = tol_abs;
-                self.robust_settings.tol_gap_abs = tol_abs;
-                self.solver
-                    .update_settings(self.settings.clone())
+            let tol_abs = self.scaling[self.active].cost
+                * self.model.spec.settings.solver_tolerance
+                * objective_scale.abs().max(1.0);
+            if (self.settings[self.active].tol_gap_abs - tol_abs).abs() > 1e-3 * tol_abs {
+                self.settings[self.active].tol_gap_abs = tol_abs;
+                self.robust_settings[self.active].tol_gap_abs = tol_abs;
+                self.solver[self.active]
+                    .update_settings(self.settings[self.active].clone())
                     .map_err(|_| SubproblemStatus::Other)?;
             }
         }
@@ -653,39 +876,66 @@ impl ClarabelMpc {
                 }
             }
         }
+        for ((a, v), d) in self
+            .solver_a
+            .iter_mut()
+            .zip(&self.a_values)
+            .zip(&self.scaling[self.active].a_entry)
+        {
+            *a = v * d;
+        }
+        for (a, row) in self.solver_a.iter_mut().zip(&self.a_pattern.rowval) {
+            *a *= self.scaling[self.active].row[*row];
+        }
+        for ((b, v), r) in self
+            .solver_b
+            .iter_mut()
+            .zip(&self.shifted_b)
+            .zip(&self.scaling[self.active].row)
+        {
+            *b = v * r;
+        }
+        let cost = self.scaling[self.active].cost;
+        for ((q, v), d) in self
+            .solver_q
+            .iter_mut()
+            .zip(&self.shifted_q)
+            .zip(&self.scaling[self.active].column)
+        {
+            *q = v * d * cost;
+        }
         let update = |s: &mut Self| -> Result<(), SubproblemStatus> {
-            s.solver
-                .update_A(&s.a_values)
+            s.solver[s.active]
+                .update_A(&s.solver_a)
                 .map_err(|_| SubproblemStatus::Other)?;
-            s.solver
-                .update_b(&s.shifted_b)
+            s.solver[s.active]
+                .update_b(&s.solver_b)
                 .map_err(|_| SubproblemStatus::Other)?;
-            s.solver
-                .update_q(&s.shifted_q)
+            s.solver[s.active]
+                .update_q(&s.solver_q)
                 .map_err(|_| SubproblemStatus::Other)
         };
         update(self)?;
-        self.solver.solve();
-        self.stats.solver_iterations += u64::from(self.solver.solution.iterations);
-        if self.solver.solution.status == SolverStatus::Solved {
+        self.solver[self.active].solve();
+        self.stats.solver_iterations += u64::from(self.solver[self.active].solution.iterations);
+        if self.solver[self.active].solution.status == SolverStatus::Solved {
             return Ok(());
         }
-        let first = subproblem_status(self.solver.solution.status);
+        let first = subproblem_status(self.solver[self.active].solution.status);
         if matches!(first, SubproblemStatus::PrimalInfeasible) {
             return Err(first);
         }
         *retries += 1;
         self.stats.retries += 1;
-        let ok = self
-            .solver
-            .update_settings(self.robust_settings.clone())
+        let ok = self.solver[self.active]
+            .update_settings(self.robust_settings[self.active].clone())
             .is_ok();
         if ok {
-            self.solver.solve();
-            self.stats.solver_iterations += u64::from(self.solver.solution.iterations);
+            self.solver[self.active].solve();
+            self.stats.solver_iterations += u64::from(self.solver[self.active].solution.iterations);
         }
-        let status = self.solver.solution.status;
-        let _ = self.solver.update_settings(self.settings.clone());
+        let status = self.solver[self.active].solution.status;
+        let _ = self.solver[self.active].update_settings(self.settings[self.active].clone());
         if ok && status == SolverStatus::Solved {
             Ok(())
         } else {
@@ -695,12 +945,13 @@ impl ClarabelMpc {
 
     /// The subproblem's inputs: origin plus deviation.
     fn read_inputs(&self, inputs: &mut [f64]) {
-        for ((u, o), d) in inputs
+        for (((u, o), d), scale) in inputs
             .iter_mut()
             .zip(&self.origin)
-            .zip(&self.solver.solution.x)
+            .zip(&self.solver[self.active].solution.x)
+            .zip(&self.scaling[self.active].column)
         {
-            *u = o + d;
+            *u = o + d * scale;
         }
     }
 
@@ -914,7 +1165,7 @@ impl ClarabelMpc {
     /// and the true keep-outs hold along `states`: then the plan is the optimum of the problem
     /// without keep-outs, feasible for the true one, so SCP has converged.
     fn keep_outs_inactive(&self, keep_outs: &[KeepOut], states: &[f64]) -> bool {
-        let sol = &self.solver.solution;
+        let sol = &self.solver[self.active].solution;
         let [px, py] = self.model.spec.position;
         self.slots.iter().enumerate().all(|(slot_idx, slot)| {
             let Some(i) = self.assignment[slot_idx] else {
@@ -925,8 +1176,10 @@ impl ClarabelMpc {
             (1..=self.model.n).all(|k| {
                 // The row's slack without the slack variable's contribution: positive means the
                 // linearised keep-out holds with room to spare even at zero slack.
-                let slack = sol.x[self.slack_offset + slot_idx * self.model.n + (k - 1)];
-                let row_slack = sol.s[slot.rows[k - 1]] - eps * slack;
+                let col = self.slack_offset + slot_idx * self.model.n + (k - 1);
+                let slack = sol.x[col] * self.scaling[self.active].column[col];
+                let row = slot.rows[k - 1];
+                let row_slack = sol.s[row] / self.scaling[self.active].row[row] - eps * slack;
                 let p = [
                     states[k * self.model.nx + px],
                     states[k * self.model.nx + py],
@@ -935,6 +1188,12 @@ impl ClarabelMpc {
                 row_slack > 1e-4 * margin2.max(1.0) && f >= margin2
             })
         })
+    }
+
+    /// Whether a plan meets every hard constraint to the feasibility check's tolerance.
+    pub(crate) fn meets_hard_constraints(&self, inputs: &[f64], states: &[f64]) -> bool {
+        self.model.hard_violation(inputs, states)
+            <= self.model.spec.settings.feasibility_check_tolerance
     }
 
     /// How each class's slack penalty is encoded, for diagnostics.

@@ -170,6 +170,11 @@ pub enum ScpStop {
     IterationLimit,
     /// A later subproblem failed; the plan is the last good iterate.
     Subproblem(SubproblemStatus),
+    /// Neither the fast path nor clarabel found an optimised plan, but the spec's fallback plan
+    /// (braking or zero input) meets every hard constraint: it is returned as a valid plan, not
+    /// optimised ([`Mpc`](crate::Mpc) with [`Backend::Auto`](crate::Backend::Auto) only;
+    /// counted in [`MpcStats::feasible_fallbacks`](crate::MpcStats::feasible_fallbacks)).
+    FallbackPlanFeasible(SolveFailure),
 }
 
 /// Which test ended a converged SCP.
@@ -193,7 +198,10 @@ pub enum Convergence {
 pub enum MpcStatus {
     /// Converged to the SCP tolerance; every hard constraint checked.
     Solved,
-    /// A valid plan (a solved subproblem, hard constraints checked) whose SCP did not converge.
+    /// A valid plan (hard constraints checked) that is not known to be optimal: a solved
+    /// subproblem whose SCP did not converge, or, under [`Backend::Auto`](crate::Backend::Auto)
+    /// when both backends failed, the fallback plan where it meets every hard constraint
+    /// ([`ScpStop::FallbackPlanFeasible`]).
     NotConverged(ScpStop),
     /// No optimised plan: the plan is the spec's fallback (braking or zero input, within the
     /// input constraints).
