@@ -11,6 +11,11 @@
 //!   inside and outside the world, crowded keep-outs. Every solution is finite, its status is
 //!   one of the three, and a plan reported `solved` meets the dynamics and every hard
 //!   constraint (checked from the problem's own numbers by `check_solution`).
+//! - **Clearly feasible extreme problems** (issue 23, item 7; `feasible_extreme_problem`):
+//!   extreme weights, but a start from which braking keeps every hard constraint; `auto` must
+//!   return a plan that keeps them (`clearly_feasible_extreme_problems_get_a_plan_under_auto`),
+//!   clarabel alone must rarely fall back, and the ignored `feasible_extreme_outcomes` counts
+//!   each backend's outcomes (docs/reliability.md).
 //!
 //! A panic anywhere (parser, spec validation, either backend) fails the property. The case
 //! count is small by default so that CI runs these in seconds; a long run sets it:
@@ -313,4 +318,192 @@ proptest! {
             prop_assert!(hard <= 1e-6 * scale, "hard violation {hard} for {problem:?}");
         }
     }
+}
+
+/// A clearly feasible extreme problem (issue 23, item 7), deterministic in `seed`: the
+/// weights of the objective and the keep-out penalties log-uniform in 1e-8 … 1e8 (ε in
+/// 1e-3 … 1e3), any penalty power, time step, bounds and world radius of the fuzz above, but a
+/// start inside the world (within 90 % of its radius) at rest or slow, from which braking (the
+/// spec's fallback plan) keeps every hard constraint with room to spare. So a plan that meets
+/// every hard constraint exists, and a solver that reports none is wrong.
+fn feasible_extreme_problem(seed: u64) -> hrl_mpc::problem_file::Problem {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let kind = if rng.random::<bool>() {
+        ProblemKind::Shield
+    } else {
+        ProblemKind::Tracking
+    };
+    let mut p = random_problems(kind, 1, rng.random()).problems.remove(0);
+    let mut w = |lo: f64, hi: f64| log_uniform(rng.random::<f64>(), lo, hi);
+    p.q = Some([w(1e-8, 1e8), w(1e-8, 1e8)]);
+    p.r = Some([w(1e-8, 1e8), w(1e-8, 1e8)]);
+    p.r0 = Some([w(1e-8, 1e8), w(1e-8, 1e8)]);
+    p.rs = Some([w(1e-8, 1e8), w(1e-8, 1e8)]);
+    p.w_sep = Some(w(1e-8, 1e8));
+    p.w_obs = Some(w(1e-8, 1e8));
+    p.eps_sep = Some(w(1e-3, 1e3));
+    p.eps_obs = Some(w(1e-3, 1e3));
+    let dt = w(0.01, 5.0);
+    let u_max = w(0.01, 100.0);
+    let v_max = w(0.01, 100.0);
+    let r_world = w(1.0, 1e4);
+    p.dt = Some(dt);
+    p.u_max = Some(u_max);
+    p.v_max = Some(v_max);
+    p.r_world = Some(r_world);
+    p.q_power = Some([2.0, 4.0, 8.0, 16.0, 3.3, 1.0][rng.random_range(0..6)]);
+    p.horizon = Some(rng.random_range(1..=12));
+    let h = p.horizon.unwrap();
+    let mut in_disk = |radius: f64| {
+        let r = radius * rng.random::<f64>().sqrt();
+        let a = std::f64::consts::TAU * rng.random::<f64>();
+        [r * a.cos(), r * a.sin()]
+    };
+    let position = in_disk(0.9 * r_world);
+    let others: Vec<[f64; 2]> = (0..3).map(|_| in_disk(r_world)).collect();
+    let obstacles: Vec<[f64; 2]> = (0..3).map(|_| in_disk(r_world)).collect();
+    let slow = in_disk(0.1 * v_max);
+    let n_others = rng.random_range(0..4);
+    let n_obstacles = rng.random_range(0..4);
+    let at_rest = rng.random::<bool>();
+    // At rest, or slow enough that braking stops well inside the world.
+    let velocity = if at_rest { [0.0, 0.0] } else { slow };
+    let (mut pos, mut vel) = (position, velocity);
+    let mut braking_stays_inside = true;
+    for _ in 0..h {
+        let speed = vel[0].hypot(vel[1]);
+        let gain = if speed > u_max * dt {
+            u_max / speed
+        } else {
+            1.0 / dt
+        };
+        let u = [-vel[0] * gain, -vel[1] * gain];
+        for i in 0..2 {
+            pos[i] += vel[i] * dt + 0.5 * u[i] * dt * dt;
+            vel[i] += u[i] * dt;
+        }
+        braking_stays_inside &= pos[0].hypot(pos[1]) <= 0.95 * r_world;
+    }
+    let velocity = if braking_stays_inside {
+        velocity
+    } else {
+        [0.0, 0.0]
+    };
+    p.x0 = [position[0], position[1], velocity[0], velocity[1]];
+    p.others = others[..n_others].to_vec();
+    p.obstacles = obstacles[..n_obstacles].to_vec();
+    p
+}
+
+/// Counts, per backend, how the clearly feasible extreme problems of
+/// [`feasible_extreme_problem`] end (docs/reliability.md, issue 23 item 7):
+///
+/// ```sh
+/// HRL_FEASIBLE_CASES=2000 cargo test --release -p hrl-mpc --test fuzz -- --ignored --nocapture feasible_extreme_outcomes
+/// ```
+#[test]
+#[ignore = "a measurement: prints counts"]
+fn feasible_extreme_outcomes() {
+    use hrl_mpc::problem_file::{ProblemFile, solve_all_with};
+    use hrl_mpc::{Backend, ScpSettings};
+    use std::collections::BTreeMap;
+    let cases: u64 = std::env::var("HRL_FEASIBLE_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2000);
+    for backend in [Backend::Fast, Backend::Clarabel, Backend::Auto] {
+        let mut outcomes: BTreeMap<String, u64> = BTreeMap::new();
+        let mut broken = 0;
+        let mut failing = Vec::new();
+        let mut dumped = Vec::new();
+        for seed in 0..cases {
+            let file = ProblemFile {
+                problems: vec![feasible_extreme_problem(seed)],
+                sequence: false,
+            };
+            let Ok(out) = solve_all_with(&file, &ScpSettings::default(), backend) else {
+                *outcomes.entry("unsupported".into()).or_default() += 1;
+                continue;
+            };
+            let s = &out.solutions[0];
+            // The failure's kind, without its numbers.
+            let key = match &s.detail {
+                Some(d) if s.status != "solved" => {
+                    format!("{} ({})", s.status, d.split(" {").next().unwrap_or(d))
+                }
+                _ => s.status.clone(),
+            };
+            *outcomes.entry(key).or_default() += 1;
+            if s.status == "fallback" {
+                failing.push(seed);
+                dumped.push(file.problems[0].clone());
+            }
+            let (dynamics, hard) = check_solution(&file.problems[0], s);
+            let params = file.problems[0].params();
+            let scale = 1.0 + params.r_world + params.v_max + params.u_max;
+            if s.status != "fallback" && (dynamics > 1e-6 * scale || hard > 1e-6 * scale) {
+                broken += 1;
+            }
+        }
+        failing.truncate(12);
+        println!(
+            "{backend:?}: {cases} problems: {outcomes:?}; plans breaking a hard constraint: \
+             {broken}; first fallbacks (seeds): {failing:?}"
+        );
+        // The problems that fell back, as a problem file for `mpc_solve`.
+        if let Ok(folder) = std::env::var("HRL_FEASIBLE_DUMP") {
+            let file = ProblemFile {
+                problems: dumped,
+                sequence: false,
+            };
+            let path = format!("{folder}/fallbacks_{backend:?}.json");
+            std::fs::write(&path, serde_json::to_string_pretty(&file).unwrap()).unwrap();
+        }
+    }
+}
+
+/// Issue 23, item 7: problems where braking keeps every hard constraint get a plan that keeps
+/// them under `auto` (these seeds fell back before: 22 of them to clarabel alone, power-1
+/// keep-outs, and clarabel reported `PrimalInfeasible`, `DualInfeasible` or stalled on the
+/// badly scaled data).
+#[test]
+fn clearly_feasible_extreme_problems_get_a_plan_under_auto() {
+    use hrl_mpc::problem_file::{ProblemFile, solve_all_with};
+    use hrl_mpc::{Backend, ScpSettings};
+    for seed in [17, 24, 118, 214, 326, 354, 478, 595, 597, 660, 704, 793] {
+        let file = ProblemFile {
+            problems: vec![feasible_extreme_problem(seed)],
+            sequence: false,
+        };
+        let out = solve_all_with(&file, &ScpSettings::default(), Backend::Auto).unwrap();
+        let s = &out.solutions[0];
+        assert_ne!(s.status, "fallback", "seed {seed}: {:?}", s.detail);
+        let (dynamics, hard) = check_solution(&file.problems[0], s);
+        assert!(
+            dynamics <= 1e-6 && hard <= 1e-6,
+            "seed {seed}: {dynamics} {hard}"
+        );
+    }
+}
+
+/// Issue 23, item 7: clarabel alone, on the first 100 clearly feasible extreme problems,
+/// falls back far less often with a failed subproblem solved again on scaled data (before
+/// scaling: 17 of 100; with it: the count asserted).
+#[test]
+fn clarabel_solves_most_clearly_feasible_extreme_problems() {
+    use hrl_mpc::problem_file::{ProblemFile, solve_all_with};
+    use hrl_mpc::{Backend, ScpSettings};
+    let file = ProblemFile {
+        problems: (0..100).map(feasible_extreme_problem).collect(),
+        sequence: false,
+    };
+    let out = solve_all_with(&file, &ScpSettings::default(), Backend::Clarabel).unwrap();
+    let fallbacks = out
+        .solutions
+        .iter()
+        .filter(|s| s.status == "fallback")
+        .count();
+    println!("clarabel fallbacks: {fallbacks} of 100");
+    assert!(fallbacks <= 10, "{fallbacks} of 100 fell back");
 }
