@@ -31,8 +31,9 @@ pub trait Environment {
 
     /// Fills `scene` with what agent `agent_idx`'s low-level controller needs. Every field is
     /// the environment's to write, each call: `agent_idx`, the agent's state, its `limits` (as
-    /// [`control_limits`](Self::control_limits)), `dt`, the neighbours, the obstacles and the
-    /// world (`None` when there is no boundary). The scene is reused between calls and agents,
+    /// [`control_limits`](Self::control_limits)), `dt`, the neighbours, the obstacles (a
+    /// moving one with its predicted motion, [`Obstacle::planned_positions`](crate::Obstacle::planned_positions))
+    /// and the world (`None` when there is no boundary). The scene is reused between calls and agents,
     /// so a field left alone keeps another agent's value ([`check_environment`] catches it).
     ///
     /// [`check_environment`]: crate::conformance::check_environment
