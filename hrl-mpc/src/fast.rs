@@ -1160,7 +1160,7 @@ impl FastMpc {
                     };
                     self.penalty_terms(d, x, w, derivatives, cost, penalty, false, point)
                 }
-                g @ KeepOutGeometry::Shape { .. } => {
+                g @ (KeepOutGeometry::Shape { .. } | KeepOutGeometry::ShapeTrajectory { .. }) => {
                     let shape = |k, p| g.value_and_gradient(k, p);
                     self.penalty_terms(d, x, w, derivatives, cost, penalty, true, shape)
                 }

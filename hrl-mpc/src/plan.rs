@@ -144,12 +144,18 @@ impl Model {
                     ),
                 });
             }
-            if let crate::KeepOutGeometry::Trajectory(points) = &ko.geometry {
-                size(
+            match &ko.geometry {
+                crate::KeepOutGeometry::Trajectory(points) => size(
                     &format!("keep-out {i} trajectory"),
                     self.n + 1,
                     points.len(),
-                )?;
+                )?,
+                crate::KeepOutGeometry::ShapeTrajectory { poses, .. } => size(
+                    &format!("keep-out {i} shape trajectory"),
+                    self.n + 1,
+                    poses.len(),
+                )?,
+                _ => {}
             }
         }
         if let WarmStart::Inputs(u) = input.warm_start {

@@ -20,6 +20,14 @@ pub enum KeepOutGeometry {
         /// Where it is.
         pose: Pose,
     },
+    /// A moving parry shape, one pose per step `k = 0..=N` (a moving obstacle of any shape);
+    /// at step `k` it is [`Shape`](Self::Shape) at `poses[k]`.
+    ShapeTrajectory {
+        /// The geometry.
+        shape: SharedShape,
+        /// Where it is at each step.
+        poses: Vec<Pose>,
+    },
 }
 
 impl KeepOutGeometry {
@@ -36,6 +44,12 @@ impl KeepOutGeometry {
                 pose.translation.x += offset[0];
                 pose.translation.y += offset[1];
             }
+            KeepOutGeometry::ShapeTrajectory { poses, .. } => {
+                for pose in poses {
+                    pose.translation.x += offset[0];
+                    pose.translation.y += offset[1];
+                }
+            }
         }
     }
 
@@ -49,25 +63,9 @@ impl KeepOutGeometry {
         match self {
             KeepOutGeometry::Point(o) => from_point(*o),
             KeepOutGeometry::Trajectory(points) => from_point(points[k.min(points.len() - 1)]),
-            KeepOutGeometry::Shape { shape, pose } => {
-                let q = Vector::new(p[0], p[1]);
-                let proj = shape.project_point(pose, q, false);
-                let delta = [p[0] - proj.point.x, p[1] - proj.point.y];
-                let dist = (delta[0] * delta[0] + delta[1] * delta[1]).sqrt();
-                // Outward unit normal at the nearest boundary point.
-                let sign = if proj.is_inside { -1.0 } else { 1.0 };
-                let normal = if dist > 1e-12 {
-                    [sign * delta[0] / dist, sign * delta[1] / dist]
-                } else {
-                    let c = pose.translation;
-                    let away = [p[0] - c.x, p[1] - c.y];
-                    let n = (away[0] * away[0] + away[1] * away[1]).sqrt().max(1e-12);
-                    [away[0] / n, away[1] / n]
-                };
-                let sd = sign * dist;
-                // Gradient of sd·|sd| is 2|sd|·n; keep it from vanishing on the boundary.
-                let g = 2.0 * dist.max(1e-3);
-                (sd * dist, [g * normal[0], g * normal[1]])
+            KeepOutGeometry::Shape { shape, pose } => shape_value_and_gradient(shape, pose, p),
+            KeepOutGeometry::ShapeTrajectory { shape, poses } => {
+                shape_value_and_gradient(shape, &poses[k.min(poses.len() - 1)], p)
             }
         }
     }
@@ -78,16 +76,45 @@ impl KeepOutGeometry {
         match self {
             KeepOutGeometry::Point(o) => o.iter().all(|v| ok(*v)),
             KeepOutGeometry::Trajectory(points) => points.iter().flatten().all(|v| ok(*v)),
-            KeepOutGeometry::Shape { shape, pose } => {
-                let aabb = shape.compute_aabb(pose);
-                [aabb.mins.x, aabb.mins.y, aabb.maxs.x, aabb.maxs.y]
-                    .into_iter()
-                    .chain([pose.translation.x, pose.translation.y])
-                    .all(ok)
-                    && pose.rotation.angle().is_finite()
+            KeepOutGeometry::Shape { shape, pose } => shape_is_valid(shape, pose, max),
+            KeepOutGeometry::ShapeTrajectory { shape, poses } => {
+                poses.iter().all(|pose| shape_is_valid(shape, pose, max))
             }
         }
     }
+}
+
+/// `f = sd·|sd|` (`sd` the signed distance from `p` to `shape` at `pose`) and its gradient.
+fn shape_value_and_gradient(shape: &SharedShape, pose: &Pose, p: [f64; 2]) -> (f64, [f64; 2]) {
+    let q = Vector::new(p[0], p[1]);
+    let proj = shape.project_point(pose, q, false);
+    let delta = [p[0] - proj.point.x, p[1] - proj.point.y];
+    let dist = (delta[0] * delta[0] + delta[1] * delta[1]).sqrt();
+    // Outward unit normal at the nearest boundary point.
+    let sign = if proj.is_inside { -1.0 } else { 1.0 };
+    let normal = if dist > 1e-12 {
+        [sign * delta[0] / dist, sign * delta[1] / dist]
+    } else {
+        let c = pose.translation;
+        let away = [p[0] - c.x, p[1] - c.y];
+        let n = (away[0] * away[0] + away[1] * away[1]).sqrt().max(1e-12);
+        [away[0] / n, away[1] / n]
+    };
+    let sd = sign * dist;
+    // Gradient of sd·|sd| is 2|sd|·n; keep it from vanishing on the boundary.
+    let g = 2.0 * dist.max(1e-3);
+    (sd * dist, [g * normal[0], g * normal[1]])
+}
+
+/// Whether the shape's bounding box and pose are finite and at most `max` in magnitude.
+fn shape_is_valid(shape: &SharedShape, pose: &Pose, max: f64) -> bool {
+    let ok = |v: f64| v.is_finite() && v.abs() <= max;
+    let aabb = shape.compute_aabb(pose);
+    [aabb.mins.x, aabb.mins.y, aabb.maxs.x, aabb.maxs.y]
+        .into_iter()
+        .chain([pose.translation.x, pose.translation.y])
+        .all(ok)
+        && pose.rotation.angle().is_finite()
 }
 
 /// One soft keep-out in a solve: a geometry in a keep-out class of the spec.
