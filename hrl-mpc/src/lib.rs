@@ -2,7 +2,7 @@
 //!
 //! Generic finite-horizon MPC for **hrl**: a spec ([`MpcSpec`]: linear dynamics of any size,
 //! a tracking or shielding objective, hard input/state norm balls and boxes, soft keep-outs
-//! from points, moving points or any parry shape with exact `w·(ξ/ε)^q` slack penalties),
+//! from points or any parry shape, fixed or moving, with exact `w·(ξ/ε)^q` slack penalties),
 //! solved by [`ClarabelMpc`]: clarabel second-order cone programs inside sequential convex
 //! programming, structure built once and data updated in place, warm-started from the shifted
 //! previous plan. A failed solve is a status ([`MpcStatus::Fallback`]) with a safe braking
@@ -20,7 +20,9 @@
 //! R0 = 100 I, R_S = I, d_safe = 3.5 m, r_obs = 2.5 m, r_world = 20 m, predator and prey bounds,
 //! and our documented defaults W_sep = 1000 between agents, W_obs = 100,000 for obstacles, ε = 1,
 //! q = 4; docs/mpc.md says why W_obs is higher). [`MpcController`] plugs the MPCs into
-//! `hrl-core` as a [`LowLevelController`](hrl_core::LowLevelController) (on `Backend::Auto`).
+//! `hrl-core` as a [`LowLevelController`](hrl_core::LowLevelController) (on `Backend::Auto`):
+//! neighbours become separation keep-outs, static and moving obstacles
+//! ([`hrl_core::Obstacle::planned_positions`]) obstacle keep-outs.
 //! The problem, the conventions the paper leaves open and measured figures are in `docs/mpc.md`.
 //!
 //! ```
