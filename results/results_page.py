@@ -577,6 +577,57 @@ def hrl_ablations():
     return out
 
 
+OPEN_LAYOUT_VARIANTS = {
+    "hrl_own": "with its own position as a fourth reference",
+    "hrl_lead4": "ROIs centred 4 s ahead of their prey (`reference_lead = 4`)",
+}
+OPEN_LAYOUT_POINTS = (200_000, 400_000, 800_000, 1_200_000, 1_600_000, 2_000_000)
+OPEN_LAYOUT_BUDGET = 2_000_000
+
+
+def open_layout_row(layout, title, runs):
+    """One row of `hrl_open_layouts`: reward windows over every (folder, run), the evaluation
+    over those that ended at the 2 M budget (empty when none did)."""
+    def cell(values, fmt):
+        return spread(values, fmt) if len(values) > 1 else fmt.format(values[0])
+
+    curves = [env_curve(f, r) for f, r in runs]
+    cells = [cell([window_mean(c, p) for c in curves], "{:.3f}") for p in OPEN_LAYOUT_POINTS]
+    at_budget = [(f, r) for (f, r), c in zip(runs, curves)
+                 if c[-1]["env_steps"] == OPEN_LAYOUT_BUDGET and (ROOT / "results" / f / r / "eval-1000.json").exists()]
+    ms = [load(f"results/{f}/{r}/eval-1000.json") for f, r in at_budget]
+    evals = (f" | {cell([100 * m['full_capture_rate'] for m in ms], '{:.1f}')}"
+             f" | {cell([m['avg_capture_time'] for m in ms], '{:.1f}')}"
+             f" | {cell([m['collision_episodes_per_1000'] for m in ms], '{:.0f}')} |") if ms else " | | | |"
+    return f"| {layout} | {title} | {len(runs)} | " + " | ".join(cells) + evals
+
+
+def hrl_open_layouts():
+    """Layouts 1 and 2, where end-to-end and shielding pass ROI-guided, and layout 3: the `hrl` preset's
+    ROI-guided (the long run, seed 0, and any 2 M runs of `mask_repeat4`), with its own
+    reference, and with lead pursuit (2 M env steps, seeds 0-2 where run): training reward over
+    the 100 k env steps to each point (mean and range over the seeds), the 1,000-episode
+    evaluation of the runs that stopped at 2 M; the `hrl` baselines' reward (seed 0)."""
+    out = ["| layout | variant | seeds | " + " | ".join(f"reward to {millions(p)} M" for p in OPEN_LAYOUT_POINTS)
+           + " | full capture [%] at 2 M | avg. capture time | collision episodes per 1,000 |",
+           "| --- | --- | --- | " + " | ".join("---" for _ in OPEN_LAYOUT_POINTS) + " | --- | --- | --- |"]
+    folder = ROOT / "results" / "ablation-heads"
+    for layout in (1, 2, 3):
+        base = [("hrl", f"roi-layout{layout}")] + [
+            ("ablation-heads", f"mask_repeat4-layout{layout}-seed{s}") for s in (0, 1, 2)
+            if (folder / f"mask_repeat4-layout{layout}-seed{s}" / "eval-1000.json").exists()
+            and env_curve("ablation-heads", f"mask_repeat4-layout{layout}-seed{s}")[-1]["env_steps"] == OPEN_LAYOUT_BUDGET]
+        out.append(open_layout_row(layout, "the `hrl` preset", base))
+        for variant, title in OPEN_LAYOUT_VARIANTS.items():
+            runs = [("ablation-heads", f"{variant}-layout{layout}-seed{s}") for s in (0, 1, 2)
+                    if (folder / f"{variant}-layout{layout}-seed{s}" / "eval-1000.json").exists()]
+            if runs:
+                out.append(open_layout_row(layout, title, runs))
+        for scheme, title in (("e2e", "end-to-end, `hrl` preset"), ("shield", "shielding, `hrl` preset")):
+            out.append(open_layout_row(layout, title, [("hrl", f"{scheme}-layout{layout}")]))
+    return out
+
+
 def seeds_row(layout, title, runs):
     """One row of `hrl_ablations`: the (folder, run) seeds' reward windows and evaluations."""
     curves = [env_curve(f, r) for f, r in runs]
@@ -591,6 +642,7 @@ def seeds_row(layout, title, runs):
 BLOCKS = {
     "head-ablations": head_ablations,
     "hrl-ablations": hrl_ablations,
+    "hrl-open-layouts": hrl_open_layouts,
     "hrl-runs": hrl_runs,
     "hrl-equal-steps": hrl_equal_steps,
     "table1-hrl": lambda: table1("hrl"),
