@@ -511,6 +511,19 @@ mod tests {
         );
     }
 
+    /// The agent of the crossing tests: at `(−1.5, 0)`, heading along +x at the top speed.
+    fn crossing_scene(params: &DoubleIntegratorParams) -> Scene {
+        Scene::new(
+            0,
+            AgentState::new(Vec2::new(-1.5, 0.0), Vec2::new(1.5, 0.0)),
+            ControlLimits {
+                max_acceleration: params.u_max,
+                max_speed: params.v_max,
+            },
+            params.dt,
+        )
+    }
+
     /// The true motion of an obstacle crossing the agent's straight path: a disk centre
     /// starting at `(6, −5)`, moving at 1 m/s along +y, on the line `y = 0` at `t = 5 s`, about
     /// when an agent at full speed from `(−1.5, 0)` towards `(14, 0)` would be there too.
@@ -538,15 +551,7 @@ mod tests {
         let [max_neighbours, max_obstacles] = capacity;
         let mut controller =
             MpcController::new(MpcKind::Tracking, params, max_neighbours, max_obstacles).unwrap();
-        let mut scene = Scene::new(
-            0,
-            AgentState::new(Vec2::new(-1.5, 0.0), Vec2::new(1.5, 0.0)),
-            ControlLimits {
-                max_acceleration: params.u_max,
-                max_speed: params.v_max,
-            },
-            params.dt,
-        );
+        let mut scene = crossing_scene(params);
         let mut closest = f64::INFINITY;
         let dt = params.dt;
         for step in 0..20 {
@@ -679,15 +684,7 @@ mod tests {
         let two_points = [crossing(0.0), crossing(params.dt)];
         let mut boxed = hrl_core::Obstacle::moving_disk(crossing(0.0), 1.0, two_points);
         boxed.shape = parry2d_f64::shape::SharedShape::cuboid(1.0, 0.5);
-        let mut scene = Scene::new(
-            0,
-            AgentState::new(Vec2::new(-1.5, 0.0), Vec2::new(1.5, 0.0)),
-            ControlLimits {
-                max_acceleration: params.u_max,
-                max_speed: params.v_max,
-            },
-            params.dt,
-        );
+        let mut scene = crossing_scene(&params);
         scene.obstacles.push(moving(&params, 0.0));
         scene.obstacles[0].planned_positions.truncate(2);
         scene.obstacles.push(boxed.clone());
