@@ -67,7 +67,8 @@ struct ExperimentArgs {
     #[arg(long)]
     layout: Option<u8>,
     /// Learner preset: hrl (the default: the fast learner with caught prey masked out of the
-    /// index and, for ROI-guided, each decision held 4 environment steps), fast (small nets,
+    /// index and, for ROI-guided, each decision held 4 environment steps and each ROI centred
+    /// 4 s ahead of its prey), fast (small nets,
     /// learns in minutes), paper (the paper's settings) or marllib (the paper's settings with
     /// MARLlib's MAPPO algorithm, the learner the paper ran). An experiment file without a
     /// `preset` key is on `fast`.
@@ -385,10 +386,11 @@ fn demo() -> Result<(), String> {
     exp.mappo.total_steps = exp.decisions_for(env_steps);
     println!(
         "hrl predator–prey demo: ROI-guided MAPPO on layout 1, {env_steps} env steps (preset hrl: \
-         {} decisions, each held {} steps), then evaluation and a rendered episode. Outputs go to \
+         {} decisions, each held {} steps, each ROI {} s ahead of its prey), then evaluation and a rendered episode. Outputs go to \
          {}. (`--help` lists the commands.)\n",
         exp.mappo.total_steps,
         exp.decision_hold(),
+        exp.scheme_settings.reference_lead,
         out.display()
     );
     if out.join("checkpoint").exists() {

@@ -8,7 +8,8 @@
 //! scheme = "roi"        # roi | e2e | shield
 //! layout = 2            # 1 | 2 | 3
 //! preset = "fast"       # fast | paper | marllib | hrl: the defaults the tables below override
-//!                       # (hrl: also each ROI-guided decision held HRL_DECISION_HOLD steps)
+//!                       # (hrl: also each ROI-guided decision held HRL_DECISION_HOLD steps
+//!                       # and each ROI HRL_REFERENCE_LEAD seconds ahead of its prey)
 //! [env]                 # PredatorPreyConfig fields overriding the layout's values
 //! [scheme_settings]     # SchemeSettings: roi (a typetag ROI design), mpc, backend, starts,
 //!                       # share_plans, action_repeat, roi_index, own_reference,
@@ -84,6 +85,13 @@ struct ExperimentFile {
 /// masked out of the index (docs/results.md, "Action heads").
 pub const HRL_DECISION_HOLD: usize = 4;
 
+/// Seconds ahead that each ROI looks under the `hrl` preset
+/// ([`SchemeSettings::reference_lead`]): each ROI is centred where its prey will be this long
+/// from now at its current velocity (lead pursuit of a prey faster than the predators), one
+/// held decision ahead; issue 20's ablation over three seeds on every layout (docs/results.md,
+/// "Layouts 1 and 2: what the acceleration schemes learn, and lead pursuit").
+pub const HRL_REFERENCE_LEAD: f64 = 4.0;
+
 /// What the command line says over an experiment file: the file's tables then override the
 /// defaults of this scheme, layout and preset in place of the file's own.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -122,7 +130,8 @@ fn overlay<T: Serialize + serde::de::DeserializeOwned>(
 impl Experiment {
     /// The defaults for `scheme` on `layout` with the learner `preset`. Under
     /// [`Preset::Hrl`], ROI-guided also holds each decision for [`HRL_DECISION_HOLD`]
-    /// environment steps, its learner counting decisions
+    /// environment steps and centres each ROI [`HRL_REFERENCE_LEAD`] seconds ahead of its
+    /// prey, its learner counting decisions
     /// ([`MappoConfig::with_held_decisions`]: the same discount, batch and budget in
     /// environment steps).
     pub fn new(scheme: Scheme, layout: Layout, preset: Preset) -> Self {
@@ -131,6 +140,7 @@ impl Experiment {
         if preset == Preset::Hrl && scheme == Scheme::Roi {
             scheme_settings.action_repeat =
                 std::num::NonZeroUsize::new(HRL_DECISION_HOLD).expect("a nonzero constant");
+            scheme_settings.reference_lead = HRL_REFERENCE_LEAD;
             mappo = mappo.with_held_decisions(HRL_DECISION_HOLD);
         }
         Self {
@@ -574,6 +584,7 @@ mod tests {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
         let preset = Experiment::new(Scheme::Roi, Layout::Three, Preset::Hrl);
         assert_eq!(preset.decision_hold(), HRL_DECISION_HOLD as u64);
+        assert_eq!(preset.scheme_settings.reference_lead, HRL_REFERENCE_LEAD);
         assert!(preset.mappo.mask_indices);
         assert_eq!(
             preset.mappo,
@@ -599,10 +610,12 @@ mod tests {
         let on_preset =
             Experiment::from_toml("preset = \"hrl\"\nlayout = 3\n[mappo]\nseed = 5\n").unwrap();
         assert_eq!(on_preset.decision_hold(), 4);
+        assert_eq!(on_preset.scheme_settings.reference_lead, HRL_REFERENCE_LEAD);
         assert_eq!(on_preset.mappo.seed, 5);
         // The baselines take the learner, not the repeat.
         let shield = Experiment::new(Scheme::Shielding, Layout::Three, Preset::Hrl);
         assert_eq!(shield.decision_hold(), 1);
+        assert_eq!(shield.scheme_settings.reference_lead, 0.0);
         assert_eq!(shield.mappo, MappoConfig::preset(Preset::Hrl));
         // The command line's scheme, layout and preset replace the file's, and the file's
         // tables then apply on top of them.
@@ -779,7 +792,8 @@ impl Experiment {
         let text = toml::to_string(&written).map_err(|e| e.to_string())?;
         std::fs::write(out.join("experiment.toml"), text)
             .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
-        let mut progress = hrl_learn::ProgressObserver::new(total, learner.counters().env_steps, 1);
+        let mut progress = hrl_learn::ProgressObserver::new(total, learner.counters().env_steps, 1)
+            .with_decision_hold(self.decision_hold());
         learner
             .train(Some(&run), &mut progress)
             .map_err(|e| e.to_string())?;

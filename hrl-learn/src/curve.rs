@@ -265,7 +265,7 @@ pub fn plot_curves(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     pub(crate) fn row(update: u64, reward: f64) -> CurveRow {
