@@ -580,6 +580,12 @@ def hrl_ablations():
 OPEN_LAYOUT_VARIANTS = {
     "hrl_own": "with its own position as a fourth reference",
     "hrl_lead4": "ROIs centred 4 s ahead of their prey (`reference_lead = 4`)",
+    "hrl_lead4_hold2": "lead pursuit, decisions held 2 steps",
+    "hrl_lead4_hold1": "lead pursuit, decisions held 1 step",
+    "hrl_lead4_own": "lead pursuit and its own position as a fourth reference",
+    "hrl_lead4_r15": "lead pursuit, a 15 m ROI",
+    "hrl_lead4_ent03": "lead pursuit, entropy bonus 0.03",
+    "hrl_lead4_own_ent03": "lead pursuit and its own position, entropy bonus 0.03",
 }
 OPEN_LAYOUT_POINTS = (200_000, 400_000, 800_000, 1_200_000, 1_600_000, 2_000_000)
 OPEN_LAYOUT_BUDGET = 2_000_000

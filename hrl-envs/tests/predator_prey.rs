@@ -18,6 +18,12 @@ fn every_layout_passes_the_environment_conformance_check() {
     for layout in [Layout::One, Layout::Two, Layout::Three] {
         check_environment(|| env(layout), 80).unwrap();
     }
+    // With the prey's velocities in the observation too.
+    let config = PredatorPreyConfig {
+        observe_prey_velocity: true,
+        ..PredatorPreyConfig::layout(Layout::Two)
+    };
+    check_environment(|| PredatorPrey::new(config.clone()).unwrap(), 80).unwrap();
 }
 
 #[test]

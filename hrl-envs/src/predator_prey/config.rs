@@ -130,6 +130,10 @@ pub struct PredatorPreyConfig {
     /// Not in the paper: gains of the prey's saturated PD tracking of its chosen point
     /// `u = kp (τ − p) − kd v`.
     pub prey_gains: [f64; 2],
+    /// Not in the paper (which observes each prey's speed only): each predator also observes
+    /// each prey's velocity relative to its own, in normalised polar form, appended after the
+    /// obstacles (so the paper's part of the observation keeps its layout). Off by default.
+    pub observe_prey_velocity: bool,
 }
 
 impl Default for PredatorPreyConfig {
@@ -169,6 +173,7 @@ impl PredatorPreyConfig {
             prey_predator_margin: 3.0,
             prey_clearance: 0.5,
             prey_gains: [0.5, 1.0],
+            observe_prey_velocity: false,
         }
     }
 

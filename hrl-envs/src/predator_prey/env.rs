@@ -333,8 +333,17 @@ impl Environment for PredatorPrey {
     fn observation_len(&self) -> usize {
         // own position, velocity and last command; per other predator its last command,
         // relative position and velocity; per prey alive flag, relative position and speed;
-        // per obstacle its relative position.
-        9 + 9 * (self.config.n_predators - 1) + 5 * self.config.n_prey + 3 * self.obstacles.len()
+        // per obstacle its relative position; with `observe_prey_velocity`, per prey its
+        // relative velocity.
+        let prey_velocities = if self.config.observe_prey_velocity {
+            3 * self.config.n_prey
+        } else {
+            0
+        };
+        9 + 9 * (self.config.n_predators - 1)
+            + 5 * self.config.n_prey
+            + 3 * self.obstacles.len()
+            + prey_velocities
     }
 
     fn global_state_len(&self) -> usize {
@@ -397,6 +406,13 @@ impl Environment for PredatorPrey {
         for o in &self.obstacles {
             polar(o - me.position, two_r, &mut out[at..at + 3]);
             at += 3;
+        }
+        if c.observe_prey_velocity {
+            let scale = c.prey_max_speed + c.predator_max_speed;
+            for prey in &self.prey {
+                polar(prey.velocity - me.velocity, scale, &mut out[at..at + 3]);
+                at += 3;
+            }
         }
     }
 
@@ -654,5 +670,36 @@ mod tests {
         env.last_commands[0] = Some(Command::Target(Vec2::new(0.0, 0.0)));
         env.observe(0, &mut obs);
         assert!((obs[6] - 0.5).abs() < 1e-6, "{}", obs[6]);
+    }
+
+    /// `observe_prey_velocity` appends each prey's velocity relative to the predator, in
+    /// polar form over the largest closing speed, after the paper's observation, which keeps
+    /// its values.
+    #[test]
+    fn prey_velocities_are_observed_after_the_papers_observation_when_asked() {
+        let config = PredatorPreyConfig::layout(Layout::Two);
+        let mut plain = PredatorPrey::new(config.clone()).unwrap();
+        let mut with = PredatorPrey::new(PredatorPreyConfig {
+            observe_prey_velocity: true,
+            ..config
+        })
+        .unwrap();
+        plain.reset(3);
+        with.reset(3);
+        let n_prey = plain.config.n_prey;
+        assert_eq!(with.observation_len(), plain.observation_len() + 3 * n_prey);
+        for env in [&mut plain, &mut with] {
+            env.predators[1].velocity = Vec2::new(0.0, 1.0);
+            env.prey[2].velocity = Vec2::new(-3.0, 1.0);
+        }
+        let mut a = vec![0.0; plain.observation_len()];
+        let mut b = vec![0.0; with.observation_len()];
+        plain.observe(1, &mut a);
+        with.observe(1, &mut b);
+        assert_eq!(&b[..a.len()], &a[..]);
+        // Prey 2 closes at (−3, 0) relative to predator 1: 3 m/s of at most 2.5 + 1.5, due west.
+        let prey2 = a.len() + 6;
+        assert!((b[prey2] - 0.75).abs() < 1e-6, "{}", b[prey2]);
+        assert!((b[prey2 + 1] + 1.0).abs() < 1e-6 && b[prey2 + 2].abs() < 1e-6);
     }
 }
