@@ -28,6 +28,8 @@ pub struct PredatorPrey {
     over: bool,
     /// How far ahead \[s\] the references extrapolate each prey (0: where it is).
     reference_lead: f64,
+    /// Whether a prey's reference is the candidate it is heading for.
+    reference_goal: bool,
 }
 
 fn random_in_disk(rng: &mut ChaCha8Rng, radius: f64) -> Vec2 {
@@ -69,6 +71,7 @@ impl PredatorPrey {
             t: 0,
             over: true,
             reference_lead: 0.0,
+            reference_goal: false,
             config,
         };
         env.reset(0);
@@ -99,6 +102,22 @@ impl PredatorPrey {
     /// How far ahead the references look \[s\] ([`with_reference_lead`](Self::with_reference_lead)).
     pub fn reference_lead(&self) -> f64 {
         self.reference_lead
+    }
+
+    /// With `goal`, a prey's reference point is the candidate its rule last headed for
+    /// ([`PreyDecision::Candidate`], the place it is going), where it has one; a prey that
+    /// fled, is caught, or has not decided yet (at the start of an episode) keeps the
+    /// reference of [`with_reference_lead`](Self::with_reference_lead). Off by default (the
+    /// paper: where the prey is).
+    #[must_use]
+    pub fn with_reference_goal(mut self, goal: bool) -> Self {
+        self.reference_goal = goal;
+        self
+    }
+
+    /// Whether the references are the prey's goals ([`with_reference_goal`](Self::with_reference_goal)).
+    pub fn reference_goal(&self) -> bool {
+        self.reference_goal
     }
 
     /// The configuration.
@@ -469,7 +488,16 @@ impl Environment for PredatorPrey {
 
     fn references(&self, _agent_idx: usize, out: &mut Vec<Vec2>) {
         out.clear();
-        if self.reference_lead > 0.0 {
+        if self.reference_goal {
+            let lead = self.reference_lead;
+            let world = self.config.world_radius;
+            out.extend(self.prey.iter().zip(&self.prey_decisions).map(
+                |(p, decision)| match decision {
+                    Some(PreyDecision::Candidate(goal)) => *goal,
+                    _ => clamp_norm(p.position + lead * p.velocity, world),
+                },
+            ));
+        } else if self.reference_lead > 0.0 {
             let (lead, world) = (self.reference_lead, self.config.world_radius);
             out.extend(self.prey.iter().map(|p| {
                 let ahead = p.position + lead * p.velocity;

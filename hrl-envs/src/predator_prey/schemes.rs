@@ -193,6 +193,10 @@ pub struct SchemeSettings {
     /// ([`PredatorPrey::with_reference_lead`]; at most
     /// [`PredatorPrey::MAX_REFERENCE_LEAD`]). 0 (the default, the paper): where the prey is.
     pub reference_lead: f64,
+    /// Whether an ROI-guided predator's ROIs are centred on the candidate each prey is heading
+    /// for ([`PredatorPrey::with_reference_goal`]; a prey without one keeps the
+    /// `reference_lead` centre). Off by default (the paper: where the prey is).
+    pub reference_goal: bool,
 }
 
 /// Who picks the prey whose ROI an ROI-guided predator aims into.
@@ -210,6 +214,11 @@ pub enum RoiIndex {
     /// nearest one not yet caught (the environment's counterpart of masking caught prey out
     /// of the index: a choice of a caught prey is never wasted).
     PolicyUncaught,
+    /// Always the predator's own position (the reference after the prey, which
+    /// `own_reference = true` adds; refused without it), whatever the policy chose: the
+    /// policy then only places a point in an ROI around itself, an end-to-end scheme through
+    /// the tracking MPC (an ablation of issue 20).
+    Own,
 }
 
 impl RoiIndex {
@@ -218,6 +227,7 @@ impl RoiIndex {
     pub fn reference(self, env: &PredatorPrey, agent_idx: usize, chosen: usize) -> usize {
         match self {
             RoiIndex::Policy => chosen,
+            RoiIndex::Own => env.prey().len(),
             RoiIndex::PolicyUncaught => match env.caught().get(chosen) {
                 Some(true) => RoiIndex::NearestUncaught.reference(env, agent_idx, chosen),
                 _ => chosen,
@@ -251,6 +261,7 @@ impl Default for SchemeSettings {
             roi_index: RoiIndex::Policy,
             own_reference: false,
             reference_lead: 0.0,
+            reference_goal: false,
         }
     }
 }
@@ -295,7 +306,9 @@ impl SchemeEnv {
     ) -> Result<Self, EnvError> {
         let env = PredatorPrey::new(config)?;
         // Only the ROI-guided scheme has references; checked for every scheme all the same.
-        let env = env.with_reference_lead(settings.reference_lead)?;
+        let env = env
+            .with_reference_lead(settings.reference_lead)?
+            .with_reference_goal(settings.reference_goal);
         let c = env.config().clone();
         let params = DoubleIntegratorParams {
             dt: c.dt,
@@ -306,6 +319,13 @@ impl SchemeEnv {
         };
         let (share_plans, repeat) = (settings.share_plans, settings.action_repeat);
         let roi_index = settings.roi_index;
+        if roi_index == RoiIndex::Own && !settings.own_reference {
+            return Err(EnvError::InvalidConfig(
+                "roi_index = \"own\" needs own_reference = true (the predator's own position \
+                 is the reference it picks)"
+                    .into(),
+            ));
+        }
         let (n_nb, n_obs) = (c.n_predators - 1, c.obstacle_count());
         let make_mpc = |kind| {
             let controller =
@@ -445,7 +465,10 @@ impl MultiAgentEnv for SchemeEnv {
     }
     fn step(&mut self, actions: &[HybridAction]) -> Result<StepOutcome, CoreError> {
         match self {
-            SchemeEnv::Roi(e, rule @ (RoiIndex::NearestUncaught | RoiIndex::PolicyUncaught)) => {
+            SchemeEnv::Roi(
+                e,
+                rule @ (RoiIndex::NearestUncaught | RoiIndex::PolicyUncaught | RoiIndex::Own),
+            ) => {
                 let rule = *rule;
                 let env = e.env();
                 let chosen: Vec<HybridAction> = actions
@@ -688,6 +711,82 @@ mod tests {
             let err = SchemeEnv::new(Scheme::Roi, config.clone(), settings).unwrap_err();
             assert!(err.to_string().contains("reference_lead"), "{bad}: {err}");
         }
+    }
+
+    /// Issue 20: `reference_goal` centres each ROI on the candidate its prey is heading for,
+    /// and on the lead point while the prey has none (before its first decision, fleeing).
+    #[test]
+    fn reference_goal_centres_the_rois_on_where_the_prey_go() {
+        use super::super::prey::PreyDecision;
+        use hrl_core::Environment;
+        let config = PredatorPreyConfig::layout(super::super::Layout::One);
+        let settings: SchemeSettings =
+            toml::from_str("reference_goal = true\nreference_lead = 2.0").unwrap();
+        let mut env = SchemeEnv::new(Scheme::Roi, config.clone(), settings).unwrap();
+        assert!(env.env().reference_goal());
+        env.reset(4);
+        let actions = [
+            HybridAction::new(0, [0.0, 0.0]),
+            HybridAction::new(1, [0.0, 0.0]),
+        ];
+        let (mut goals, mut refs) = (0, Vec::new());
+        for _ in 0..30 {
+            let before = env.env().clone();
+            before.references(1, &mut refs);
+            for ((r, p), d) in refs.iter().zip(before.prey()).zip(before.prey_decisions()) {
+                match d {
+                    Some(PreyDecision::Candidate(goal)) => {
+                        assert_eq!(r, goal);
+                        goals += 1;
+                    }
+                    _ => {
+                        let ahead = hrl_core::clamp_norm(
+                            p.position + 2.0 * p.velocity,
+                            config.world_radius,
+                        );
+                        assert!((r - ahead).norm() < 1e-12, "{r} vs {ahead}");
+                    }
+                }
+            }
+            if env.step(&actions).unwrap().done() {
+                break;
+            }
+        }
+        assert!(goals > 20, "the prey hardly headed anywhere: {goals}");
+    }
+
+    /// Issue 20: `roi_index = "own"` always aims into the ROI around the predator itself, and
+    /// is refused without the own reference.
+    #[test]
+    fn the_own_index_rule_always_picks_the_predator_itself() {
+        let config = PredatorPreyConfig::layout(super::super::Layout::One);
+        let settings: SchemeSettings =
+            toml::from_str("own_reference = true\nroi_index = \"own\"").unwrap();
+        let mut env = SchemeEnv::new(Scheme::Roi, config.clone(), settings).unwrap();
+        env.reset(1);
+        // The policy picks prey 0 and 2; the rule replaces both by the predator itself.
+        let actions = [
+            HybridAction::new(0, [1.0, 0.0]),
+            HybridAction::new(2, [1.0, 0.25]),
+        ];
+        for _ in 0..5 {
+            let before = env.env().predators().to_vec();
+            env.step(&actions).unwrap();
+            let SchemeEnv::Roi(e, _) = &env else {
+                panic!("built as the ROI scheme");
+            };
+            // A 10 m disk around the predator, at r' = 1 and θ' = 0 and 1/4.
+            let targets = [Vec2::new(10.0, 0.0), Vec2::new(0.0, 10.0)];
+            for ((cmd, p), offset) in e.last_commands().iter().zip(&before).zip(targets) {
+                let hrl_core::Command::Target(t) = cmd else {
+                    panic!("ROI-guided commands are targets: {cmd:?}");
+                };
+                assert!((t - (p.position + offset)).norm() < 1e-9, "{t} vs {p:?}");
+            }
+        }
+        let settings: SchemeSettings = toml::from_str("roi_index = \"own\"").unwrap();
+        let err = SchemeEnv::new(Scheme::Roi, config, settings).unwrap_err();
+        assert!(err.to_string().contains("own_reference"), "{err}");
     }
 
     /// Issue 20: `own_reference` gives the ROI-guided predators a fourth choice, never masked
