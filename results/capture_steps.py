@@ -16,9 +16,13 @@ POLICIES = {
     "layout 1, end-to-end (hrl preset, 5 M)": "results/hrl/e2e-layout1/checkpoint",
     "layout 1, shielding (hrl preset, 5 M)": "results/hrl/shield-layout1/checkpoint",
     "layout 1, ROI-guided, lead pursuit (2 M)": "results/ablation-heads/hrl_lead4-layout1-seed0/checkpoint",
+    "layout 1, ROI-guided, lead pursuit (the `hrl` preset, 5 M)": "results/hrl-lead/roi-layout1/checkpoint",
+    "layout 1, ROI-guided, ROIs on the prey's goals (2 M)": "results/ablation-heads/hrl_goal-layout1-seed0/checkpoint",
     "layout 1, ROI-guided, before the lead (4.4 M)": "results/hrl/roi-layout1/checkpoint",
+    "layout 1, ROI around the predator itself only (2 M)": "results/ablation-heads/hrl_own_only-layout1-seed0/checkpoint",
     "layout 2, end-to-end (hrl preset, 5 M)": "results/hrl/e2e-layout2/checkpoint",
     "layout 2, ROI-guided, lead pursuit (2 M)": "results/ablation-heads/hrl_lead4-layout2-seed0/checkpoint",
+    "layout 2, ROI-guided, lead pursuit (the `hrl` preset, 5 M)": "results/hrl-lead/roi-layout2/checkpoint",
 }
 FIRST_SEED = 1_000_000
 

@@ -27,12 +27,18 @@ pp reproduce --evaluate-only --episodes 1000 --out results/paper
 pp eval --policy results/paper/roi-layout3/checkpoint --episodes 1000 --random-roi \
   --json results/paper/roi-layout3/eval-1000-random-roi.json
 
-# The hrl preset's ROI-guided runs (results/hrl: its Tables 1 and 2 and the random-radius test),
-# and the committed ROI-guided policies, their exports (the same numbers as their runs).
+# The hrl preset's runs before lead pursuit (results/hrl: its Tables 1 and 2 and the
+# random-radius test).
 pp reproduce --evaluate-only --episodes 1000 --out results/hrl
+# The hrl preset's lead-pursuit runs (results/hrl-lead), whose exports the committed ROI-guided
+# policies are (the same numbers).
 for layout in 1 2 3; do
+  pp eval --policy "results/hrl-lead/roi-layout$layout/checkpoint" --episodes 1000 \
+    --json "results/hrl-lead/roi-layout$layout/eval-1000.json"
   pp eval --policy "results/checkpoints/roi-layout$layout" --episodes 1000
 done
+pp eval --policy results/hrl-lead/roi-layout3/checkpoint --episodes 1000 --random-roi \
+  --json results/hrl-lead/roi-layout3/eval-1000-random-roi.json
 
 # Predator-predator collisions: the paper-preset MPC schemes with the neighbours' shifted plans
 # instead of their current positions (examples/configs/share_plans.toml).

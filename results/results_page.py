@@ -586,6 +586,9 @@ OPEN_LAYOUT_VARIANTS = {
     "hrl_lead4_r15": "lead pursuit, a 15 m ROI",
     "hrl_lead4_ent03": "lead pursuit, entropy bonus 0.03",
     "hrl_lead4_own_ent03": "lead pursuit and its own position, entropy bonus 0.03",
+    "hrl_lead4_vel": "lead pursuit, the prey's velocities observed",
+    "hrl_goal": "lead pursuit, ROIs on the prey's goals (`reference_goal`)",
+    "hrl_own_only": "every ROI around the predator itself (`roi_index = \"own\"`)",
 }
 OPEN_LAYOUT_POINTS = (200_000, 400_000, 800_000, 1_200_000, 1_600_000, 2_000_000)
 OPEN_LAYOUT_BUDGET = 2_000_000
@@ -634,6 +637,54 @@ def hrl_open_layouts():
     return out
 
 
+LEAD_POINTS = (200_000, 400_000, 800_000, 1_200_000, 2_000_000, 3_000_000, 4_000_000, 5_000_000)
+LEAD_SCHEMES = (("hrl-lead", "roi", "ROI-guided, lead (the `hrl` preset)"),
+                ("hrl", "roi", "ROI-guided, before the lead"),
+                ("hrl", "e2e", "end-to-end"),
+                ("hrl", "shield", "shielding"))
+
+
+def hrl_lead_equal_steps():
+    """The `hrl` preset's ROI-guided with lead pursuit (results/hrl-lead, seed 0: the 2 M run of
+    `hrl_lead4` continued) against the runs before the lead and the baselines (results/hrl) at
+    equal environment steps: training reward over the 200 k env steps to each point, and which
+    scheme is highest there."""
+    out = ["| layout | env steps | " + " | ".join(t for _, _, t in LEAD_SCHEMES) + " | highest |",
+           "| --- | --- | " + " | ".join("---" for _ in LEAD_SCHEMES) + " | --- |"]
+    for layout in (1, 2, 3):
+        curves = [env_curve(f, f"{s}-layout{layout}")
+                  if (ROOT / "results" / f / f"{s}-layout{layout}" / "curve.jsonl").exists() else []
+                  for f, s, _ in LEAD_SCHEMES]
+        for steps in LEAD_POINTS:
+            values = [span_mean(c, steps, "mean_normalized_reward", 200_000) for c in curves]
+            if values[0] is None:
+                continue
+            best = max((v, t) for v, (_, _, t) in zip(values, LEAD_SCHEMES) if v is not None)[1]
+            cells = ["" if v is None else f"{v:.3f}" for v in values]
+            out.append(f"| {layout} | {millions(steps)} M | " + " | ".join(cells) + f" | {best} |")
+    return out
+
+
+def hrl_lead_table2():
+    """The `hrl` preset's ROI-guided with lead pursuit (results/hrl-lead, seed 0), evaluated
+    over 1,000 episodes (`eval-1000.json`; on layout 3 also with r_ROI from 5-15 m), against
+    the paper's Table 2; these are results/checkpoints/roi-layout{1,2,3}."""
+    out = ["| layout | env steps | full capture [%] | avg. capture time | collision episodes per 1,000 | paper |",
+           "| --- | --- | --- | --- | --- | --- |"]
+    paper = {1: "100 % in 65.0", 2: "99.98 % in 75.2", 3: "99.4 % in 75.3, 6 collision episodes"}
+    for layout in (1, 2, 3):
+        run = f"roi-layout{layout}"
+        m = load(f"results/hrl-lead/{run}/eval-1000.json")
+        steps = env_curve("hrl-lead", run)[-1]["env_steps"]
+        out.append(f"| {layout} | {millions(steps)} M | {100 * m['full_capture_rate']:.1f} "
+                   f"| {m['avg_capture_time']:.1f} | {m['collision_episodes_per_1000']:.0f} | {paper[layout]} |")
+    r = load("results/hrl-lead/roi-layout3/eval-1000-random-roi.json")
+    out.append(f"| 3, r_ROI from 5–15 m | {millions(env_curve('hrl-lead', 'roi-layout3')[-1]['env_steps'])} M "
+               f"| {100 * r['full_capture_rate']:.1f} | {r['avg_capture_time']:.1f} "
+               f"| {r['collision_episodes_per_1000']:.0f} | 99.5 % in 78.6 |")
+    return out
+
+
 def seeds_row(layout, title, runs):
     """One row of `hrl_ablations`: the (folder, run) seeds' reward windows and evaluations."""
     curves = [env_curve(f, r) for f, r in runs]
@@ -649,6 +700,8 @@ BLOCKS = {
     "head-ablations": head_ablations,
     "hrl-ablations": hrl_ablations,
     "hrl-open-layouts": hrl_open_layouts,
+    "hrl-lead-equal-steps": hrl_lead_equal_steps,
+    "hrl-lead-table2": hrl_lead_table2,
     "hrl-runs": hrl_runs,
     "hrl-equal-steps": hrl_equal_steps,
     "table1-hrl": lambda: table1("hrl"),
