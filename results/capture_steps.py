@@ -5,7 +5,9 @@ end-to-end beats ROI-guided on the open layouts). Renders episodes seed, seed+1,
 labels), so it needs the release binary:
 
     cargo build --release --example predator_prey
-    python3 results/capture_steps.py [EPISODES]
+    python3 results/capture_steps.py [EPISODES [FILTER]]
+
+(FILTER: only the policies whose title contains it, e.g. "layout 3").
 
 Prints per policy: episodes where all prey were caught in one step, the mean step of the
 first and the last capture."""
@@ -23,6 +25,8 @@ POLICIES = {
     "layout 2, end-to-end (hrl preset, 5 M)": "results/hrl/e2e-layout2/checkpoint",
     "layout 2, ROI-guided, lead pursuit (2 M)": "results/ablation-heads/hrl_lead4-layout2-seed0/checkpoint",
     "layout 2, ROI-guided, lead pursuit (the `hrl` preset, 5 M)": "results/hrl-lead/roi-layout2/checkpoint",
+    "layout 3, shielding (hrl preset, 5 M)": "results/hrl/shield-layout3/checkpoint",
+    "layout 3, ROI-guided, lead pursuit (the `hrl` preset, 5 M)": "results/hrl-lead/roi-layout3/checkpoint",
 }
 FIRST_SEED = 1_000_000
 
@@ -37,10 +41,13 @@ def capture_steps(policy, seed, out):
 
 def main():
     episodes = int(sys.argv[1]) if len(sys.argv) > 1 else 40
+    only = sys.argv[2] if len(sys.argv) > 2 else ""
     print("| policy | episodes | all caught in one step | first capture [steps] | last capture [steps] |")
     print("| --- | --- | --- | --- | --- |")
     with tempfile.TemporaryDirectory() as tmp:
         for title, policy in POLICIES.items():
+            if only not in title:
+                continue
             rows = [capture_steps(policy, FIRST_SEED + e, os.path.join(tmp, str(e))) for e in range(episodes)]
             full = [r for r in rows if r]
             together = sum(1 for r in full if len(set(r)) == 1)
