@@ -649,19 +649,25 @@ def hrl_lead_equal_steps():
     `hrl_lead4` continued) against the runs before the lead and the baselines (results/hrl) at
     equal environment steps: training reward over the 200 k env steps to each point, and which
     scheme is highest there."""
-    out = ["| layout | env steps | " + " | ".join(t for _, _, t in LEAD_SCHEMES) + " | highest |",
-           "| --- | --- | " + " | ".join("---" for _ in LEAD_SCHEMES) + " | --- |"]
+    out = ["| layout | env steps | " + " | ".join(t for _, _, t in LEAD_SCHEMES)
+           + " | highest | lead, seeds 1 / 2 |",
+           "| --- | --- | " + " | ".join("---" for _ in LEAD_SCHEMES) + " | --- | --- |"]
     for layout in (1, 2, 3):
         curves = [env_curve(f, f"{s}-layout{layout}")
                   if (ROOT / "results" / f / f"{s}-layout{layout}" / "curve.jsonl").exists() else []
                   for f, s, _ in LEAD_SCHEMES]
+        # Seeds 1 and 2 of the default preset's ROI-guided, where continued past 2 M.
+        seeds = [env_curve("hrl-lead", f"roi-layout{layout}-seed{k}") for k in (1, 2)
+                 if (ROOT / "results" / "hrl-lead" / f"roi-layout{layout}-seed{k}" / "curve.jsonl").exists()]
         for steps in LEAD_POINTS:
             values = [span_mean(c, steps, "mean_normalized_reward", 200_000) for c in curves]
             if values[0] is None:
                 continue
             best = max((v, t) for v, (_, _, t) in zip(values, LEAD_SCHEMES) if v is not None)[1]
             cells = ["" if v is None else f"{v:.3f}" for v in values]
-            out.append(f"| {layout} | {millions(steps)} M | " + " | ".join(cells) + f" | {best} |")
+            others = [span_mean(c, steps, "mean_normalized_reward", 200_000) for c in seeds]
+            other = " / ".join(f"{v:.3f}" for v in others if v is not None)
+            out.append(f"| {layout} | {millions(steps)} M | " + " | ".join(cells) + f" | {best} | {other} |")
     return out
 
 
