@@ -671,24 +671,31 @@ def hrl_lead_equal_steps():
     return out
 
 
-OWN_RUNS = (("own_only-layout1", "every ROI around the predator itself (`roi_index = \"own\"`)"),
-            ("lead_own-layout1", "lead pursuit and its own position as a fourth reference"),
-            ("roi-layout1", "lead pursuit (the `hrl` preset)"))
+OWN_ONLY = "every ROI around the predator itself (`roi_index = \"own\"`)"
+OWN_RUNS = ((1, "own_only-layout1", OWN_ONLY),
+            (1, "lead_own-layout1", "lead pursuit and its own position as a fourth reference"),
+            (1, "roi-layout1", "lead pursuit (the `hrl` preset)"),
+            (2, "own_only-layout2", OWN_ONLY),
+            (2, "roi-layout2", "lead pursuit (the `hrl` preset)"),
+            (3, "own_only-layout3", OWN_ONLY),
+            (3, "roi-layout3", "lead pursuit (the `hrl` preset)"))
 OWN_POINTS = (1_000_000, 2_000_000, 3_000_000, 4_000_000, 5_000_000, 7_500_000, 10_000_000)
 
 
 def hrl_lead_own():
-    """Layout 1, seed 0, continued to 5 M env steps (results/hrl-lead): the ROI around the
-    predator itself and lead pursuit with its own position, beside lead pursuit: training
-    reward over the 200 k env steps to each point and the 1,000-episode evaluation at the end."""
-    out = ["| variant | " + " | ".join(f"reward to {millions(p)} M" for p in OWN_POINTS)
+    """Seed 0 (results/hrl-lead): the ROI around the predator itself and, on layout 1, lead
+    pursuit with its own position, beside lead pursuit: training reward over the 200 k env
+    steps to each point and the 1,000-episode evaluation at the end (runs that exist)."""
+    out = ["| layout | variant | " + " | ".join(f"reward to {millions(p)} M" for p in OWN_POINTS)
            + " | trained [M] | full capture [%] | avg. capture time |",
-           "| --- | " + " | ".join("---" for _ in OWN_POINTS) + " | --- | --- | --- |"]
-    for run, title in OWN_RUNS:
+           "| --- | --- | " + " | ".join("---" for _ in OWN_POINTS) + " | --- | --- | --- |"]
+    for layout, run, title in OWN_RUNS:
+        if not (ROOT / "results" / "hrl-lead" / run / "eval-1000.json").exists():
+            continue
         c = env_curve("hrl-lead", run)
         m = load(f"results/hrl-lead/{run}/eval-1000.json")
         cells = [span_mean(c, p, "mean_normalized_reward", 200_000) for p in OWN_POINTS]
-        out.append(f"| {title} | " + " | ".join("" if v is None else f"{v:.3f}" for v in cells)
+        out.append(f"| {layout} | {title} | " + " | ".join("" if v is None else f"{v:.3f}" for v in cells)
                    + f" | {millions(c[-1]['env_steps'])} | {100 * m['full_capture_rate']:.1f}"
                    + f" | {m['avg_capture_time']:.1f} |")
     return out
