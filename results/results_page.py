@@ -715,7 +715,7 @@ def hrl_lead_table2():
         out.append(f"| {layout} | {millions(steps)} M | {100 * m['full_capture_rate']:.1f} "
                    f"| {m['avg_capture_time']:.1f} | {m['collision_episodes_per_1000']:.0f} | {paper[layout]} |")
     r = load("results/hrl-lead/roi-layout3/eval-1000-random-roi.json")
-    out.append(f"| 3, r_ROI from 5–15 m | {millions(env_curve('hrl-lead', 'roi-layout3')[-1]['env_steps'])} M "
+    out.append(f"| 3, r_ROI from 5–15 m | {millions(steps)} M "
                f"| {100 * r['full_capture_rate']:.1f} | {r['avg_capture_time']:.1f} "
                f"| {r['collision_episodes_per_1000']:.0f} | 99.5 % in 78.6 |")
     return out

@@ -488,25 +488,15 @@ impl Environment for PredatorPrey {
 
     fn references(&self, _agent_idx: usize, out: &mut Vec<Vec2>) {
         out.clear();
-        if self.reference_goal {
-            let lead = self.reference_lead;
-            let world = self.config.world_radius;
-            out.extend(self.prey.iter().zip(&self.prey_decisions).map(
-                |(p, decision)| match decision {
-                    Some(PreyDecision::Candidate(goal)) => *goal,
-                    _ => clamp_norm(p.position + lead * p.velocity, world),
-                },
-            ));
-        } else if self.reference_lead > 0.0 {
-            let (lead, world) = (self.reference_lead, self.config.world_radius);
-            out.extend(self.prey.iter().map(|p| {
-                let ahead = p.position + lead * p.velocity;
+        let (lead, world) = (self.reference_lead, self.config.world_radius);
+        out.extend(self.prey.iter().zip(&self.prey_decisions).map(
+            |(p, decision)| match decision {
+                Some(PreyDecision::Candidate(goal)) if self.reference_goal => *goal,
                 // Inside the world: scaled back onto its boundary when beyond it.
-                clamp_norm(ahead, world)
-            }));
-        } else {
-            out.extend(self.prey.iter().map(|p| p.position));
-        }
+                _ if lead > 0.0 => clamp_norm(p.position + lead * p.velocity, world),
+                _ => p.position,
+            },
+        ));
     }
 
     fn n_references(&self) -> usize {
