@@ -66,6 +66,11 @@ pub enum SectorHeading {
     /// A fixed world-frame heading \[rad\] (0 is `+x`, counter-clockwise positive); in files
     /// `{ fixed = 1.57 }` (TOML) or `{"fixed": 1.57}` (JSON).
     Fixed(f64),
+    /// Along the direction from the centroid of all references to the chosen one: the outside
+    /// of the group as seen from its middle (to come at a target from beyond it and drive the
+    /// group together). When the reference stands on the centroid (a single reference, or one
+    /// in the middle of the others, closer than 1 nm) the heading is `+x`.
+    AwayFromGroup,
 }
 
 /// A ring sector around the chosen reference: for parameters `(ρ′, φ′) ∈ [0, 1]²`,
@@ -172,9 +177,14 @@ impl AnnulusSector {
         self.heading
     }
 
-    /// The heading angle \[rad\] of the sector's bisector for reference `center` and an agent
-    /// at `agent`.
-    pub fn heading_angle(&self, center: Vec2, agent: Vec2) -> f64 {
+    /// The heading angle \[rad\] of the sector's bisector for the reference
+    /// `references[index]` and an agent at `agent` (all references matter only to
+    /// [`SectorHeading::AwayFromGroup`]).
+    ///
+    /// # Panics
+    /// If `index` is out of range of `references`.
+    pub fn heading_angle(&self, references: &[Vec2], index: usize, agent: Vec2) -> f64 {
+        let center = references[index];
         let away = center - agent;
         match self.heading {
             SectorHeading::Fixed(angle) => angle,
@@ -182,15 +192,35 @@ impl AnnulusSector {
             SectorHeading::AwayFromAgent => 0.0,
             SectorHeading::TowardAgent if away.norm() > SAME_POINT => (-away.y).atan2(-away.x),
             SectorHeading::TowardAgent => std::f64::consts::PI,
+            SectorHeading::AwayFromGroup => {
+                let sum = references.iter().fold(Vec2::zeros(), |acc, r| acc + r);
+                let outward = center - sum / references.len() as f64;
+                if outward.norm() > SAME_POINT {
+                    outward.y.atan2(outward.x)
+                } else {
+                    0.0
+                }
+            }
         }
     }
 
-    /// The target for reference `center`, an agent at `agent` and parameters
+    /// The target for the reference `references[index]`, an agent at `agent` and parameters
     /// `ρ′, φ′ ∈ [0, 1]`.
-    pub fn map(&self, center: Vec2, agent: Vec2, rho_unit: f64, phi_unit: f64) -> Vec2 {
+    ///
+    /// # Panics
+    /// If `index` is out of range of `references`.
+    pub fn map(
+        &self,
+        references: &[Vec2],
+        index: usize,
+        agent: Vec2,
+        rho_unit: f64,
+        phi_unit: f64,
+    ) -> Vec2 {
         let r = self.inner_radius + rho_unit * (self.outer_radius - self.inner_radius);
-        let alpha = self.heading_angle(center, agent) + (phi_unit - 0.5) * self.angular_width;
-        center + r * Vec2::new(alpha.cos(), alpha.sin())
+        let alpha =
+            self.heading_angle(references, index, agent) + (phi_unit - 0.5) * self.angular_width;
+        references[index] + r * Vec2::new(alpha.cos(), alpha.sin())
     }
 }
 
@@ -202,7 +232,8 @@ impl RoiSpace for AnnulusSector {
 
     fn target(&self, action: &HybridAction, references: &[Vec2], scene: &Scene) -> Vec2 {
         self.map(
-            references[action.index],
+            references,
+            action.index,
             scene.agent.position,
             action.params[0],
             action.params[1],
@@ -466,24 +497,55 @@ mod tests {
         let c = Vec2::new(5.0, 0.0);
         let agent = Vec2::zeros();
         // Bisector, inner edge: 2 m beyond the reference, away from the agent.
-        assert!((roi.map(c, agent, 0.0, 0.5) - Vec2::new(7.0, 0.0)).norm() < 1e-12);
+        assert!((roi.map(&[c], 0, agent, 0.0, 0.5) - Vec2::new(7.0, 0.0)).norm() < 1e-12);
         // Bisector, outer edge.
-        assert!((roi.map(c, agent, 1.0, 0.5) - Vec2::new(11.0, 0.0)).norm() < 1e-12);
+        assert!((roi.map(&[c], 0, agent, 1.0, 0.5) - Vec2::new(11.0, 0.0)).norm() < 1e-12);
         // φ′ = 0 and 1: the sector's edges, ±90° from the bisector.
-        assert!((roi.map(c, agent, 1.0, 0.0) - Vec2::new(5.0, -6.0)).norm() < 1e-12);
-        assert!((roi.map(c, agent, 1.0, 1.0) - Vec2::new(5.0, 6.0)).norm() < 1e-12);
+        assert!((roi.map(&[c], 0, agent, 1.0, 0.0) - Vec2::new(5.0, -6.0)).norm() < 1e-12);
+        assert!((roi.map(&[c], 0, agent, 1.0, 1.0) - Vec2::new(5.0, 6.0)).norm() < 1e-12);
         // Towards the agent: the near side.
         let near = AnnulusSector::new(2.0, 6.0, PI, SectorHeading::TowardAgent).unwrap();
-        assert!((near.map(c, agent, 0.0, 0.5) - Vec2::new(3.0, 0.0)).norm() < 1e-12);
+        assert!((near.map(&[c], 0, agent, 0.0, 0.5) - Vec2::new(3.0, 0.0)).norm() < 1e-12);
         // A fixed heading ignores the agent.
         let north = AnnulusSector::new(1.0, 3.0, 1.0, SectorHeading::Fixed(PI / 2.0)).unwrap();
         for agent in [Vec2::zeros(), Vec2::new(-9.0, 4.0)] {
-            assert!((north.map(c, agent, 1.0, 0.5) - Vec2::new(5.0, 3.0)).norm() < 1e-12);
+            assert!((north.map(&[c], 0, agent, 1.0, 0.5) - Vec2::new(5.0, 3.0)).norm() < 1e-12);
         }
         // An agent on the reference: a defined, finite heading.
-        let t = roi.map(c, c, 0.0, 0.5);
+        let t = roi.map(&[c], 0, c, 0.0, 0.5);
         assert!((t - Vec2::new(7.0, 0.0)).norm() < 1e-12, "{t}");
         assert_eq!(roi.bounding_radius(), Some(6.0));
+    }
+
+    #[test]
+    fn away_from_group_opens_outwards_from_the_centroid() {
+        let roi = AnnulusSector::new(1.0, 3.0, PI, SectorHeading::AwayFromGroup).unwrap();
+        // Centroid (2, 0): the first reference's outside is −x, the second's +y, whatever the
+        // agent's position.
+        let refs = [
+            Vec2::new(0.0, 0.0),
+            Vec2::new(2.0, 3.0),
+            Vec2::new(4.0, -3.0),
+        ];
+        for agent in [Vec2::zeros(), Vec2::new(10.0, -7.0)] {
+            let t = roi.map(&refs, 0, agent, 1.0, 0.5);
+            assert!((t - Vec2::new(-3.0, 0.0)).norm() < 1e-12, "{t}");
+            let t = roi.map(&refs, 1, agent, 0.0, 0.5);
+            assert!((t - Vec2::new(2.0, 4.0)).norm() < 1e-12, "{t}");
+        }
+        // A reference on the centroid (or alone): a defined heading, +x.
+        let t = roi.map(&[Vec2::new(1.0, 1.0)], 0, Vec2::zeros(), 0.0, 0.5);
+        assert!((t - Vec2::new(2.0, 1.0)).norm() < 1e-12, "{t}");
+        let action = HybridAction {
+            index: 2,
+            params: vec![1.0, 0.5],
+        };
+        let t = roi.target(&action, &refs, &scene_at(Vec2::new(-5.0, 5.0), &[]));
+        // (4, −3) − (2, 0) = (2, −3): 3 m further along it.
+        let expected = Vec2::new(4.0, -3.0) + 3.0 * Vec2::new(2.0, -3.0).normalize();
+        assert!((t - expected).norm() < 1e-12, "{t}");
+        let back: SectorHeading = serde_json::from_str(r#""away_from_group""#).unwrap();
+        assert_eq!(back, SectorHeading::AwayFromGroup);
     }
 
     #[test]
@@ -494,7 +556,7 @@ mod tests {
         for (r, th) in [(0.0, 0.1), (0.5, 0.25), (1.0, 0.9), (0.3, 0.0)] {
             // α = 0.3 + (φ′ − ½)·2π = 2π·φ′ + (0.3 − π).
             let shift = (0.3 - PI) / TAU;
-            let a = ring.map(c, Vec2::zeros(), r, th);
+            let a = ring.map(&[c], 0, Vec2::zeros(), r, th);
             let b = disk.map(c, r, th + shift);
             assert!((a - b).norm() < 1e-9, "{a} vs {b}");
         }
@@ -510,7 +572,7 @@ mod tests {
             let outer = (inner + extra).max(0.01);
             let roi = AnnulusSector::new(inner, outer, width, SectorHeading::AwayFromAgent).unwrap();
             let (c, agent) = (Vec2::new(cx, cy), Vec2::new(ax, ay));
-            let t = roi.map(c, agent, rho, phi);
+            let t = roi.map(&[c], 0, agent, rho, phi);
             let d = (t - c).norm();
             prop_assert!(d >= inner - 1e-9 && d <= outer + 1e-9, "{d} not in [{inner}, {outer}]");
             if d > 1e-6 && (c - agent).norm() > 1e-6 {
@@ -533,8 +595,8 @@ mod tests {
             let roi = AnnulusSector::new(inner, outer, width, SectorHeading::TowardAgent).unwrap();
             let (c, agent) = (Vec2::new(1.0, -2.0), Vec2::new(-3.0, 4.0));
             let (rho2, phi2) = ((rho + drho).clamp(0.0, 1.0), (phi + dphi).clamp(0.0, 1.0));
-            let a = roi.map(c, agent, rho, phi);
-            let b = roi.map(c, agent, rho2, phi2);
+            let a = roi.map(&[c], 0, agent, rho, phi);
+            let b = roi.map(&[c], 0, agent, rho2, phi2);
             // Lipschitz bound: radial step plus arc length at the outer radius.
             let bound = (outer - inner) * (rho - rho2).abs() + outer * width * (phi - phi2).abs();
             prop_assert!((a - b).norm() <= bound + 1e-9, "{} > {bound}", (a - b).norm());
@@ -546,8 +608,8 @@ mod tests {
         let roi = AnnulusSector::new(1.0, 3.0, TAU, SectorHeading::AwayFromAgent).unwrap();
         let (c, agent) = (Vec2::new(2.0, 2.0), Vec2::new(0.0, 1.0));
         for rho in [0.0, 0.4, 1.0] {
-            let a = roi.map(c, agent, rho, 0.0);
-            let b = roi.map(c, agent, rho, 1.0);
+            let a = roi.map(&[c], 0, agent, rho, 0.0);
+            let b = roi.map(&[c], 0, agent, rho, 1.0);
             assert!((a - b).norm() < 1e-9, "{a} vs {b}");
         }
     }

@@ -648,7 +648,8 @@ mod tests {
                     panic!("ROI scheme gave {command:?}");
                 };
                 let expected = roi.map(
-                    refs[action.index],
+                    &refs,
+                    action.index,
                     predators[i],
                     action.params[0],
                     action.params[1],
