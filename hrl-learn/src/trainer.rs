@@ -514,6 +514,49 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         Ok((raw, value))
     }
 
+    /// The libtorch part of rollout step `base / rows` after the actions are sampled: the
+    /// critic's values of the step's critic inputs and the log-probabilities of its sampled
+    /// actions under `dist`, written into `batch`.
+    fn rollout_torch_part(
+        &self,
+        batch: &mut Rollout,
+        dist: &ActionDist,
+        base: usize,
+        rows: usize,
+    ) -> Result<(), LearnError> {
+        let (width, n_params) = (self.critic_width(), self.spec.n_params);
+        let (raw, value) =
+            self.values(&batch.critic_in[base * width..(base + rows) * width], rows)?;
+        batch.value_raw[base..base + rows].copy_from_slice(&raw);
+        batch.value[base..base + rows].copy_from_slice(&value);
+        let (params_lp, index_lp) = tch::no_grad(|| -> Result<_, LearnError> {
+            let index = Tensor::from_slice(&batch.index[base..base + rows]).to_device(self.device);
+            let params = matrix(
+                &batch.params[base * n_params..(base + rows) * n_params],
+                rows,
+                n_params,
+                self.device,
+            );
+            let index_lp = dist
+                .index_log_prob(&index)
+                .map(|t| to_vec(&t))
+                .transpose()?;
+            Ok((to_vec(&dist.params_log_prob(&params))?, index_lp))
+        })?;
+        // The joint log-density is the parts' f32 sum, as the tensor sum would give.
+        batch.params_log_prob[base..base + rows].copy_from_slice(&params_lp);
+        match &index_lp {
+            Some(index_lp) => {
+                batch.index_log_prob[base..base + rows].copy_from_slice(index_lp);
+                for (i, out) in batch.log_prob[base..base + rows].iter_mut().enumerate() {
+                    *out = params_lp[i] + index_lp[i];
+                }
+            }
+            None => batch.log_prob[base..base + rows].copy_from_slice(&params_lp),
+        }
+        Ok(())
+    }
+
     /// Width of one critic input row.
     fn critic_width(&self) -> usize {
         critic_width(&self.config, self.state_len, self.n_agents, &self.spec)
@@ -769,44 +812,24 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                     &mut batch.critic_in[s * width..(s + n_agents) * width],
                 );
             }
-            let (raw, value) =
-                self.values(&batch.critic_in[base * width..(base + rows) * width], rows)?;
-            batch.value_raw[base..base + rows].copy_from_slice(&raw);
-            batch.value[base..base + rows].copy_from_slice(&value);
-            // Log-probabilities of the sampled actions under the rollout policy.
-            let (params_lp, index_lp) = tch::no_grad(|| -> Result<_, LearnError> {
-                let index =
-                    Tensor::from_slice(&batch.index[base..base + rows]).to_device(self.device);
-                let params = matrix(
-                    &batch.params[base * n_params..(base + rows) * n_params],
-                    rows,
-                    n_params,
-                    self.device,
-                );
-                let index_lp = dist
-                    .index_log_prob(&index)
-                    .map(|t| to_vec(&t))
-                    .transpose()?;
-                Ok((to_vec(&dist.params_log_prob(&params))?, index_lp))
-            })?;
-            // The joint log-density is the parts' f32 sum, as the tensor sum would give.
-            batch.params_log_prob[base..base + rows].copy_from_slice(&params_lp);
-            match &index_lp {
-                Some(index_lp) => {
-                    batch.index_log_prob[base..base + rows].copy_from_slice(index_lp);
-                    for (i, out) in batch.log_prob[base..base + rows].iter_mut().enumerate() {
-                        *out = params_lp[i] + index_lp[i];
-                    }
-                }
-                None => batch.log_prob[base..base + rows].copy_from_slice(&params_lp),
-            }
-            // Step every environment copy in parallel.
-            let outcomes: Vec<Result<hrl_core::StepOutcome, hrl_core::CoreError>> = self
-                .slots
-                .par_iter_mut()
-                .zip(actions.par_chunks(n_agents))
-                .map(|(slot, acts)| slot.env.step(acts))
-                .collect();
+            // Step every environment copy in parallel (rayon's workers) while this thread
+            // runs the critic and the sampled actions' log-probabilities (libtorch), which the
+            // step does not need: the same computations as one after the other, overlapped.
+            let mut slots = std::mem::take(&mut self.slots);
+            let mut outcomes = Vec::new();
+            let torch_part = rayon::in_place_scope(|scope| {
+                let (slots, outcomes, actions) = (&mut slots, &mut outcomes, &actions);
+                scope.spawn(move |_| {
+                    *outcomes = slots
+                        .par_iter_mut()
+                        .zip(actions.par_chunks(n_agents))
+                        .map(|(slot, acts)| slot.env.step(acts))
+                        .collect::<Vec<Result<hrl_core::StepOutcome, hrl_core::CoreError>>>();
+                });
+                self.rollout_torch_part(&mut batch, &dist, base, rows)
+            });
+            self.slots = slots;
+            torch_part?;
             // Rewards and episode ends; truncated episodes bootstrap from their final state.
             let mut truncated: Vec<usize> = Vec::new();
             for (e, outcome) in outcomes.into_iter().enumerate() {

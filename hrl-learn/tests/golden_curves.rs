@@ -1,0 +1,117 @@
+//! The speed-ups of the rollout and the update must not move a single bit of a run (issue 21):
+//! two updates of the predator–prey ROI scheme under three learners (the fast preset; MARLlib's
+//! switches, which exercise the Gaussian heads, the KL penalty and the teammates' actions in the
+//! critic; held decisions with masked indices, as the `hrl` preset) must give exactly the curve
+//! rows committed in `tests/golden/`, every field but the wall-clock ones, compared as the JSON
+//! text (serde_json writes the shortest string that reads back as the same `f64`).
+//!
+//! The files were written by the code before the speed-ups (2026-12-21, b2a7a56). Results are
+//! libtorch's CPU kernels on this machine class (x86-64 with AVX2): on another CPU they may
+//! differ in the last bits without anything being wrong, and the failure message says so.
+//! A change that is *meant* to move results rewrites them with
+//! `HRL_BLESS_GOLDEN=1 cargo test -p hrl-learn --test golden_curves`, and its commit says which
+//! committed results it moves.
+
+mod common;
+
+use std::path::PathBuf;
+
+use common::comparable;
+use hrl_envs::predator_prey::{Layout, PredatorPreyConfig, Scheme, SchemeEnv, SchemeSettings};
+use hrl_learn::{DeviceChoice, LearnError, Mappo, MappoConfig, ParamDist, Preset};
+
+fn make_env(settings: SchemeSettings) -> impl Fn(usize) -> Result<SchemeEnv, LearnError> {
+    move |_| {
+        SchemeEnv::new(
+            Scheme::Roi,
+            PredatorPreyConfig::layout(Layout::Two),
+            settings.clone(),
+        )
+        .map_err(|e| LearnError::InvalidConfig(e.to_string()))
+    }
+}
+
+/// Small enough for the debug test run: 8 copies, 400 decisions per update, 32-unit nets.
+fn small(config: MappoConfig) -> MappoConfig {
+    MappoConfig {
+        n_envs: 8,
+        steps_per_update: 400,
+        total_steps: 800,
+        actor_hidden: vec![32, 32],
+        critic_hidden: vec![32, 32],
+        seed: 11,
+        device: DeviceChoice::Cpu,
+        ..config
+    }
+}
+
+fn check(name: &str, config: MappoConfig, settings: SchemeSettings) {
+    let mut learner = Mappo::new(config, make_env(settings), serde_json::Value::Null)
+        .expect("the learner builds");
+    let rows = [
+        learner.update().expect("update 1"),
+        learner.update().expect("update 2"),
+    ];
+    let got = serde_json::to_string_pretty(&comparable(&rows)).expect("rows serialise") + "\n";
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/golden")
+        .join(format!("{name}.json"));
+    if std::env::var_os("HRL_BLESS_GOLDEN").is_some() {
+        std::fs::create_dir_all(path.parent().expect("a parent")).expect("golden folder");
+        std::fs::write(&path, &got).expect("golden written");
+        return;
+    }
+    let want = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("{}: {e} (write it with HRL_BLESS_GOLDEN=1)", path.display()));
+    if got != want {
+        let line = got
+            .lines()
+            .zip(want.lines())
+            .position(|(g, w)| g != w)
+            .unwrap_or(0);
+        panic!(
+            "{name}: the curve moved from {} (first difference at line {}: got `{}`, committed \
+             `{}`). If this CPU is not x86-64 with AVX2, libtorch's kernels may round \
+             differently; otherwise a change altered the run.",
+            path.display(),
+            line + 1,
+            got.lines().nth(line).unwrap_or("").trim(),
+            want.lines().nth(line).unwrap_or("").trim(),
+        );
+    }
+}
+
+#[test]
+fn the_fast_preset_gives_the_committed_curve() {
+    check(
+        "fast_roi_layout2",
+        small(MappoConfig::preset(Preset::Fast)),
+        SchemeSettings::default(),
+    );
+}
+
+#[test]
+fn marllib_switches_give_the_committed_curve() {
+    let config = small(MappoConfig {
+        minibatches: 1,
+        ..MappoConfig::preset(Preset::Marllib)
+    });
+    assert_eq!(config.param_dist, ParamDist::ClippedGaussian);
+    assert!(config.kl_coef > 0.0 && config.critic_teammate_actions);
+    check("marllib_roi_layout2", config, SchemeSettings::default());
+}
+
+#[test]
+fn held_decisions_with_masked_indices_give_the_committed_curve() {
+    let settings = SchemeSettings {
+        action_repeat: std::num::NonZeroUsize::new(4).expect("4 > 0"),
+        reference_lead: 4.0,
+        ..SchemeSettings::default()
+    };
+    let config = small(MappoConfig {
+        mask_indices: true,
+        index_draw_hold: 2,
+        ..MappoConfig::preset(Preset::Hrl)
+    });
+    check("hrl_roi_layout2", config, settings);
+}
