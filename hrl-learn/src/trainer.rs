@@ -658,7 +658,20 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
     ///
     /// # Errors
     /// An environment error.
-    pub fn collect(&mut self) -> Result<Rollout, LearnError> {
+    pub fn collect(&mut self) -> Result<Rollout, LearnError>
+    where
+        E: Send,
+    {
+        // On one of rayon's workers, so that the thread running libtorch between the
+        // environment steps is one of the pool's (two threads on two cores, not three). The
+        // thread count is set here too, not only on the worker: libtorch's setter also fixes
+        // this thread's MKL settings (`mkl_set_dynamic(false)`, per thread), which the update
+        // that follows on this thread depends on, bit for bit.
+        let _threads = TorchThreads::limit(self.config.rollout_torch_threads);
+        rayon::scope(|_| self.collect_on_worker())
+    }
+
+    fn collect_on_worker(&mut self) -> Result<Rollout, LearnError> {
         let _threads = TorchThreads::limit(self.config.rollout_torch_threads);
         let (n_envs, n_agents, t_len) =
             (self.config.n_envs, self.n_agents, self.config.rollout_len());

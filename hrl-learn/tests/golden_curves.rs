@@ -31,9 +31,14 @@ fn make_env(settings: SchemeSettings) -> impl Fn(usize) -> Result<SchemeEnv, Lea
     }
 }
 
-/// Small enough for the debug test run: 8 copies, 400 decisions per update, 32-unit nets.
+/// Small enough for the debug test run: 8 copies, 400 decisions per update, 32-unit nets;
+/// one libtorch thread in the rollout and in the update (libtorch's default depends on the
+/// process: its thread settings are per thread and global at once, so tests running side by
+/// side in one process would move each other's updates in the last bits).
 fn small(config: MappoConfig) -> MappoConfig {
     MappoConfig {
+        rollout_torch_threads: 1,
+        learn_torch_threads: 1,
         n_envs: 8,
         steps_per_update: 400,
         total_steps: 800,
