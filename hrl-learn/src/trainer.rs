@@ -168,6 +168,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         meta: serde_json::Value,
     ) -> Result<Self, LearnError> {
         config.validate()?;
+        crate::retain_freed_memory();
         let device = config.device.device()?;
         let mut slots = Vec::with_capacity(config.n_envs);
         for e in 0..config.n_envs {
