@@ -4,18 +4,18 @@
 //! The alias in `.cargo/config.toml` makes `cargo xtask <task>` run this binary:
 //!
 //! ```text
-//! cargo xtask test [ARGS...]   cargo test --workspace [ARGS...]; without ARGS, then the
-//!                              release checks (RELEASE_TESTS, CLI_CHECKS: the training test, the
+//! cargo xtask test [ARGS...]   cargo test --workspace --release [ARGS...]; without ARGS, then
+//!                              the release checks (RELEASE_TESTS, CLI_CHECKS: the training test, the
 //!                              tutorial examples, the CLI end to end)
 //! cargo xtask demo [ARGS...]   cargo run --release --example predator_prey [ARGS...]
 //! cargo xtask ci               cargo fmt --all -- --check
 //!                              cargo clippy --workspace --all-targets -- -D warnings
 //!                              cargo doc --workspace --no-deps
-//!                              cargo test --workspace
+//!                              cargo test --workspace --release
 //! ```
 //!
 //! Extra arguments are appended verbatim to the cargo command, so `cargo xtask test -- --nocapture`
-//! runs `cargo test --workspace -- --nocapture`. Every command is printed before it runs, from the
+//! runs `cargo test --workspace --release -- --nocapture`. Every command is printed before it runs, from the
 //! workspace root; the exit code of the first failing command is xtask's exit code.
 //!
 //! How cargo is invoked (binary, directory, environment) is decided in one place,
@@ -36,9 +36,10 @@ const USAGE: &str = "\
 Usage: cargo xtask <TASK> [ARGS...]
 
 Tasks:
-  test [ARGS...]   run all tests: cargo test --workspace, then in release the training
-                   test, the tutorial examples and the CLI end to end (tiny budgets, into
-                   target/xtask-smoke); with ARGS only cargo test --workspace [ARGS...]
+  test [ARGS...]   run all tests, in release (one build for the tests and the programs):
+                   cargo test --workspace --release, then the training test, the tutorial
+                   examples and the CLI end to end (tiny budgets, into target/xtask-smoke);
+                   with ARGS only cargo test --workspace --release [ARGS...]
   demo [ARGS...]   the predator-prey example (a short ROI-guided training run, evaluation
                    and a rendered episode): cargo run --release --example predator_prey [ARGS...]
   ci               what CI runs: cargo fmt --all -- --check,
@@ -86,11 +87,14 @@ impl Task {
     }
 
     /// The cargo argument lists the task runs, in order; `extra` is appended to the main one
-    /// (`cargo test --workspace` for `test`, the `run` for `demo`).
+    /// (`cargo test --workspace --release` for `test`, the `run` for `demo`).
     fn steps(self, extra: &[OsString]) -> Vec<Vec<OsString>> {
-        // `cargo test --workspace`, then (unless arguments narrow it down) the release checks.
+        // `cargo test --workspace --release`, then (unless arguments narrow it down) the
+        // release checks. Everything in the release profile, so that the workspace and its
+        // dependencies are compiled once, not once for the tests and once for the programs
+        // (issue 21: a fresh clone's `cargo xtask test` was mostly two full builds).
         let test = |extra: &[OsString]| {
-            let mut steps = vec![with_extra(&["test", "--workspace"], extra)];
+            let mut steps = vec![with_extra(&["test", "--workspace", "--release"], extra)];
             if extra.is_empty() {
                 steps.extend(release_checks());
             }
@@ -127,7 +131,7 @@ impl Task {
 /// Where the CLI checks of [`CLI_CHECKS`] write (cleared before they run).
 const SMOKE_DIR: &str = "target/xtask-smoke";
 
-/// The release-only tests `cargo xtask test` runs after `cargo test --workspace` when given no
+/// The release-only tests `cargo xtask test` runs after `cargo test --workspace --release` when given no
 /// arguments: the training test (minutes even in release) and the two tutorial examples.
 const RELEASE_TESTS: &[&[&str]] = &[
     &[
@@ -465,6 +469,7 @@ mod tests {
             vec![args(&[
                 "test",
                 "--workspace",
+                "--release",
                 "-p",
                 "hrl-core",
                 "--",
@@ -496,7 +501,7 @@ mod tests {
                     "warnings"
                 ]),
                 args(&["doc", "--workspace", "--no-deps"]),
-                args(&["test", "--workspace"]),
+                args(&["test", "--workspace", "--release"]),
             ]
             .into_iter()
             .chain(release_checks())
