@@ -134,11 +134,12 @@ const SMOKE_DIR: &str = "target/xtask-smoke";
 /// The release-only tests `cargo xtask test` runs after `cargo test --workspace --release` when given no
 /// arguments: the training test (minutes even in release) and the two tutorial examples.
 const RELEASE_TESTS: &[&[&str]] = &[
+    // `--workspace`, not `-p hrl-learn`: the same package selection as the main test run,
+    // so the same features of every dependency and nothing compiled a second time.
     &[
         "test",
         "--release",
-        "-p",
-        "hrl-learn",
+        "--workspace",
         "--test",
         "predator_prey_training",
         "--",
