@@ -10,11 +10,10 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use hrl_core::{Policy, RandomPolicy};
+use hrl_core::RandomPolicy;
 use hrl_examples::coverage::{
-    CoverageConfig, CoverageMetrics, CoverageSummary, NearestWaypoint, hierarchical, run_episode,
+    CoverageConfig, CoverageMetrics, NearestWaypoint, evaluate, hierarchical,
 };
-use rayon::prelude::*;
 
 /// Evaluate scripted and random policies on the waypoint-coverage task.
 #[derive(Debug, Parser)]
@@ -33,27 +32,6 @@ struct Args {
     /// e.g. '{"n_robots": 4, "n_waypoints": 10}'.
     #[arg(long)]
     config: Option<String>,
-}
-
-/// Runs `episodes` episodes from `seed` on, in parallel, each worker with its own environment
-/// and policy; the result does not depend on the number of threads.
-fn evaluate<P: Policy>(
-    config: &CoverageConfig,
-    roi_radius: f64,
-    make_policy: impl Fn() -> P + Sync,
-    episodes: u64,
-    seed: u64,
-) -> Result<Vec<CoverageSummary>, String> {
-    (0..episodes)
-        .into_par_iter()
-        .map_init(
-            || (hierarchical(config.clone(), roi_radius), make_policy()),
-            |(env, policy), e| match env {
-                Ok(env) => run_episode(env, policy, seed + e).map_err(|e| e.to_string()),
-                Err(err) => Err(err.to_string()),
-            },
-        )
-        .collect()
 }
 
 fn run(args: Args) -> Result<(), String> {
@@ -80,16 +58,18 @@ fn run(args: Args) -> Result<(), String> {
         &config,
         args.roi_radius,
         || NearestWaypoint::new(&config),
-        args.episodes,
+        usize::try_from(args.episodes).map_err(|e| e.to_string())?,
         args.seed,
-    )?;
+    )
+    .map_err(|e| e.to_string())?;
     let random = evaluate(
         &config,
         args.roi_radius,
         || RandomPolicy,
-        args.episodes,
+        usize::try_from(args.episodes).map_err(|e| e.to_string())?,
         args.seed,
-    )?;
+    )
+    .map_err(|e| e.to_string())?;
     let elapsed = start.elapsed().as_secs_f64();
     println!("{}", CoverageMetrics::markdown_header());
     for (name, episodes) in [

@@ -13,8 +13,8 @@ use std::fmt;
 
 use hrl_core::{
     ActionSpec, AgentState, CollisionWith, Command, ControlLimits, CoreError, DiskRoi, Environment,
-    Event, Hierarchical, HybridAction, LowLevelController, MultiAgentEnv, Neighbour, Obstacle,
-    Policy, RoiTargets, Scene, StepOutcome, Vec2, WorldDisk, clamp_norm,
+    EpisodeRecord, EvalSettings, Event, Hierarchical, HybridAction, Neighbour, Obstacle, Policy,
+    RoiTargets, Scene, StepOutcome, Vec2, WorldDisk, clamp_norm, policy_rng,
 };
 use hrl_mpc::{DoubleIntegratorParams, MpcController, MpcError, MpcKind};
 use rand::{Rng, RngCore, SeedableRng};
@@ -721,8 +721,25 @@ pub struct CoverageSummary {
     pub reward: f64,
 }
 
-/// Runs one episode of `env` with `policy` from `seed` (the environment and the policy's
-/// random numbers both come from it).
+impl CoverageSummary {
+    /// The coverage summary of the episode `record` of `env` (in its final state).
+    pub fn from_record(env: &CoverageMpcEnv, record: &EpisodeRecord) -> Self {
+        Self {
+            steps: record.decisions,
+            completed: record.task_completed == Some(true),
+            visited: env.env().visited().iter().filter(|v| **v).count(),
+            // Each robot of a colliding pair reports the collision: count the pair once.
+            collisions: record.agent_collisions / 2
+                + record.obstacle_collisions
+                + record.boundary_collisions,
+            fallbacks: record.controller_fallbacks,
+            reward: record.returns.first().copied().unwrap_or(0.0),
+        }
+    }
+}
+
+/// Runs one episode of `env` with `policy` from `seed` (hrl-core's episode loop; the policy's
+/// random numbers from [`policy_rng`] of the seed).
 ///
 /// # Errors
 /// An action the environment rejects.
@@ -731,47 +748,29 @@ pub fn run_episode<P: Policy>(
     policy: &mut P,
     seed: u64,
 ) -> Result<CoverageSummary, CoreError> {
-    env.reset(seed);
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x00c0_7e4a_9e00);
-    let spec = env.action_spec();
-    let (n, len) = (env.n_agents(), env.observation_len());
-    let mut obs = vec![0.0_f32; n * len];
-    let mut actions = vec![HybridAction::default(); n];
-    let fallbacks_before: u64 = env.controllers().iter().map(|c| c.stats().fallbacks).sum();
-    let (mut steps, mut collisions, mut reward) = (0, 0, 0.0);
-    loop {
-        for i in 0..n {
-            env.observe(i, &mut obs[i * len..(i + 1) * len]);
-        }
-        policy.act_batch(&obs, &spec, &mut rng, &mut actions);
-        let outcome = env.step(&actions)?;
-        steps += 1;
-        reward += outcome.rewards.first().copied().unwrap_or(0.0);
-        collisions += outcome
-            .events
-            .iter()
-            .filter(|e| match e {
-                Event::Collision {
-                    agent_idx,
-                    with: CollisionWith::Agent(j),
-                } => agent_idx < j,
-                Event::Collision { .. } => true,
-                _ => false,
-            })
-            .count();
-        if outcome.done() {
-            break;
-        }
-    }
-    let fallbacks: u64 = env.controllers().iter().map(|c| c.stats().fallbacks).sum();
-    Ok(CoverageSummary {
-        steps,
-        completed: env.task_completed() == Some(true),
-        visited: env.env().visited().iter().filter(|v| **v).count(),
-        collisions,
-        fallbacks: usize::try_from(fallbacks - fallbacks_before).unwrap_or(usize::MAX),
-        reward,
-    })
+    let record = hrl_core::run_episode(env, policy, seed, &mut policy_rng(seed), |_, _, _| {})?;
+    Ok(CoverageSummary::from_record(env, &record))
+}
+
+/// Evaluates `episodes` episodes of the task `config` (disk ROI of `roi_radius`) in parallel
+/// ([`hrl_core::evaluate`]), episode `e` from seed `first_seed + e`; the result does not depend
+/// on the number of threads.
+///
+/// # Errors
+/// An invalid task, or an action the environment rejects.
+pub fn evaluate<P: Policy>(
+    config: &CoverageConfig,
+    roi_radius: f64,
+    make_policy: impl Fn() -> P + Sync,
+    episodes: usize,
+    first_seed: u64,
+) -> Result<Vec<CoverageSummary>, CoverageError> {
+    hrl_core::evaluate(
+        || hierarchical(config.clone(), roi_radius),
+        make_policy,
+        &EvalSettings::new(episodes, first_seed),
+        |env, record| CoverageSummary::from_record(env, &record),
+    )
 }
 
 /// Metrics over episodes.

@@ -52,6 +52,7 @@ pub mod conformance;
 mod controller;
 mod environment;
 mod error;
+pub mod evaluation;
 mod hierarchical;
 mod policy;
 mod roi;
@@ -67,6 +68,7 @@ pub use controller::{
 };
 pub use environment::{Environment, MultiAgentEnv};
 pub use error::CoreError;
+pub use evaluation::{EpisodeRecord, EvalSettings, EvalSummary, evaluate, policy_rng, run_episode};
 pub use hierarchical::{AccelerationBox, CommandMap, Hierarchical, RoiTargets};
 pub use policy::{Policy, RandomPolicy};
 pub use roi::{DiskRoi, RoiSpace, disk_point};

@@ -1,8 +1,6 @@
 //! Evaluation over many episodes, in parallel and deterministic per seed: the paper's metrics.
 
-use hrl_core::{CollisionWith, Event, HybridAction, MultiAgentEnv, Policy};
-use rand::SeedableRng;
-use rayon::prelude::*;
+use hrl_core::{EpisodeRecord, EvalSettings, HybridAction, Policy, policy_rng};
 use serde::{Deserialize, Serialize};
 
 use super::schemes::SchemeEnv;
@@ -107,8 +105,34 @@ impl EvalMetrics {
     }
 }
 
-/// Runs one episode of `env` with `policy` from `seed` (the environment and the policy's random
-/// numbers both come from it), calling `on_step` after every step with the actions taken.
+impl EpisodeSummary {
+    /// The predator–prey summary of the episode `record` of `env` (in its final state).
+    pub fn from_record(env: &SchemeEnv, record: &EpisodeRecord) -> Self {
+        let config = env.env().config();
+        // The shared reward, as predator 0 received it.
+        let reward = record.returns.first().copied().unwrap_or(0.0);
+        let scale = config.step_reward.abs() * config.max_steps as f64;
+        Self {
+            // Environment steps (more than the policy's decisions under an action repeat).
+            steps: env.env().steps(),
+            full_capture: env.env().caught().iter().all(|c| *c),
+            collisions: record.agent_collisions + record.obstacle_collisions,
+            agent_collisions: record.agent_collisions,
+            obstacle_collisions: record.obstacle_collisions,
+            reward,
+            normalized_reward: if scale > 0.0 {
+                1.0 + reward / scale
+            } else {
+                1.0
+            },
+            controller_fallbacks: record.controller_fallbacks as u64,
+        }
+    }
+}
+
+/// Runs one episode of `env` with `policy` from `seed` (hrl-core's episode loop: the policy's
+/// random numbers from [`policy_rng`] of the seed), calling `on_step` after every step with
+/// the actions taken.
 ///
 /// # Errors
 /// An action the environment rejects.
@@ -118,75 +142,15 @@ pub fn run_episode<P: Policy>(
     seed: u64,
     mut on_step: impl FnMut(&SchemeEnv, &[HybridAction]),
 ) -> Result<EpisodeSummary, EnvError> {
-    env.reset(seed);
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
-    let spec = env.action_spec();
-    let n = env.n_agents();
-    let mut obs = vec![0.0_f32; env.observation_len() * n];
-    let mut actions = vec![HybridAction::default(); n];
-    let choices = spec.n_choices.unwrap_or(0);
-    let mut available = vec![true; n * choices];
-    let config = env.env().config().clone();
-    let fallbacks_before = env.controller_fallbacks();
-    let mut reward = 0.0;
-    let (mut agent_collisions, mut obstacle_collisions) = (0, 0);
-    loop {
-        let len = env.observation_len();
-        for i in 0..n {
-            env.observe(i, &mut obs[i * len..(i + 1) * len]);
-        }
-        for (i, flags) in available
-            .chunks_exact_mut(choices.max(1))
-            .enumerate()
-            .take(n)
-        {
-            if choices > 0 {
-                env.available_indices(i, flags);
-            }
-        }
-        policy.act_batch_masked(&obs, &available, &spec, &mut rng, &mut actions);
-        let outcome = env.step(&actions)?;
-        reward += outcome.rewards.first().copied().unwrap_or(0.0);
-        for event in &outcome.events {
-            match event {
-                Event::Collision {
-                    with: CollisionWith::Agent(_),
-                    ..
-                } => agent_collisions += 1,
-                Event::Collision {
-                    with: CollisionWith::Obstacle(_),
-                    ..
-                } => obstacle_collisions += 1,
-                _ => {}
-            }
-        }
-        on_step(env, &actions);
-        if outcome.done() {
-            break;
-        }
-    }
-    let full_capture = env.env().caught().iter().all(|c| *c);
-    let scale = config.step_reward.abs() * config.max_steps as f64;
-    Ok(EpisodeSummary {
-        // Environment steps (more than the policy's decisions under an action repeat).
-        steps: env.env().steps(),
-        full_capture,
-        collisions: agent_collisions + obstacle_collisions,
-        agent_collisions,
-        obstacle_collisions,
-        reward,
-        normalized_reward: if scale > 0.0 {
-            1.0 + reward / scale
-        } else {
-            1.0
-        },
-        controller_fallbacks: env.controller_fallbacks() - fallbacks_before,
-    })
+    let record = hrl_core::run_episode(env, policy, seed, &mut policy_rng(seed), |env, a, _| {
+        on_step(env, a);
+    })?;
+    Ok(EpisodeSummary::from_record(env, &record))
 }
 
-/// Evaluates `episodes` episodes in parallel (all cores), episode `e` from seed `seed + e`;
-/// `make_env` and `make_policy` build one environment and policy per worker. The result does
-/// not depend on the number of threads.
+/// Evaluates `episodes` episodes in parallel (all cores; [`hrl_core::evaluate`]), episode `e`
+/// from seed `seed + e`; `make_env` and `make_policy` build one environment and policy per
+/// worker. The result does not depend on the number of threads.
 ///
 /// # Errors
 /// The first episode that failed (an action the environment rejects).
@@ -196,15 +160,11 @@ pub fn evaluate<P: Policy>(
     episodes: usize,
     seed: u64,
 ) -> Result<(EvalMetrics, Vec<EpisodeSummary>), EnvError> {
-    let summaries: Vec<EpisodeSummary> = (0..episodes)
-        .into_par_iter()
-        .map_init(
-            || (make_env(), make_policy()),
-            |(env, policy), e| match env {
-                Ok(env) => run_episode(env, policy, seed.wrapping_add(e as u64), |_, _| {}),
-                Err(err) => Err(err.clone()),
-            },
-        )
-        .collect::<Result<_, _>>()?;
+    let summaries = hrl_core::evaluate(
+        make_env,
+        make_policy,
+        &EvalSettings::new(episodes, seed),
+        |env, record| EpisodeSummary::from_record(env, &record),
+    )?;
     Ok((EvalMetrics::from_episodes(&summaries), summaries))
 }
