@@ -23,6 +23,8 @@
 //! # Ok::<(), hrl_core::CoreError>(())
 //! ```
 
+use std::collections::BTreeMap;
+
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -54,6 +56,9 @@ pub struct EpisodeRecord {
     pub controller_fallbacks: usize,
     /// [`Event::Capture`] events.
     pub captures: usize,
+    /// [`Event::Domain`] events, counted per code.
+    #[serde(default)]
+    pub domain_events: BTreeMap<u32, usize>,
 }
 
 impl EpisodeRecord {
@@ -77,6 +82,7 @@ impl EpisodeRecord {
                 },
                 Event::ControllerFallback { .. } => self.controller_fallbacks += 1,
                 Event::Capture { .. } => self.captures += 1,
+                Event::Domain { code, .. } => *self.domain_events.entry(*code).or_default() += 1,
             }
         }
     }
@@ -347,6 +353,18 @@ mod tests {
                     agent_idx: 0,
                     target_idx: 2,
                 },
+                Event::Domain {
+                    agent_idx: None,
+                    code: 7,
+                },
+                Event::Domain {
+                    agent_idx: Some(1),
+                    code: 7,
+                },
+                Event::Domain {
+                    agent_idx: Some(0),
+                    code: 2,
+                },
             ],
             ..StepOutcome::default()
         });
@@ -363,6 +381,11 @@ mod tests {
         );
         assert_eq!(record.returns, vec![1.0, -2.0]);
         assert_eq!(record.mean_return(), -0.5);
+        assert_eq!(
+            record.domain_events,
+            BTreeMap::from([(2, 1), (7, 2)]),
+            "domain events counted per code"
+        );
         let summary = EvalSummary::of(&[record.clone(), EpisodeRecord::default()]);
         assert_eq!(summary.collision_episodes_per_1000, 500.0);
         assert_eq!(summary.obstacle_collisions_per_episode, 1.0);

@@ -37,6 +37,16 @@ pub enum Event {
         /// The agent whose controller fell back.
         agent_idx: usize,
     },
+    /// An event of the domain's own (a door opened, a package delivered, a rule broken),
+    /// identified by a `code` the domain defines and documents, concerning agent
+    /// `agent_idx` when it concerns one. [`EpisodeRecord`](crate::EpisodeRecord) counts
+    /// them per code.
+    Domain {
+        /// The agent it concerns, if any.
+        agent_idx: Option<usize>,
+        /// Which of the domain's events it is.
+        code: u32,
+    },
 }
 
 /// The result of one environment step.
