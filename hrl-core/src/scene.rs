@@ -72,6 +72,12 @@ pub struct Obstacle {
 
 impl Obstacle {
     /// A static disk of `radius` centred at `center`.
+    ///
+    /// This allocates the shape once: parry's [`SharedShape`] is reference-counted. Build an
+    /// environment's obstacles when an episode starts and copy them into each [`Scene`] with
+    /// `scene.obstacles.clone_from(&obstacles)`: for static obstacles that only bumps the
+    /// counts, so filling a scene per step does not allocate (a moving obstacle's prediction
+    /// is better written in place, [`planned_positions`](Self::planned_positions)).
     pub fn disk(center: Vec2, radius: f64) -> Self {
         Self {
             shape: SharedShape::ball(radius),
