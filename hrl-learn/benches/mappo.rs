@@ -3,6 +3,9 @@
 //!   steps, 160,000 agent samples, MLPs 512-512-256-256); a paper update is `epochs` of these;
 //! - `rollout/fast_800_steps`: 800 env steps (8 copies × 100) with batched inference and the
 //!   two tracking MPCs per step (throughput = 800 / time);
+//! - `update/fast_4000_steps`: one whole update of the fast preset (a rollout of 4,000 env
+//!   steps, 8 copies × 500, then its PPO epochs): the training run's throughput is
+//!   4,000 / time;
 //! - `inference/paper_actor_batch2`: one deterministic action pair from the paper-size actor.
 //!
 //! `cargo bench -p hrl-learn --bench mappo` (figures in docs/learning.md).
@@ -48,6 +51,20 @@ fn benches(c: &mut Criterion) {
     group.sample_size(10);
     group.bench_function("fast_800_steps", |b| {
         b.iter(|| fast_learner.collect().expect("rollout"));
+    });
+    group.finish();
+
+    let whole = MappoConfig {
+        device: DeviceChoice::Cpu,
+        total_steps: u64::MAX / 2,
+        ..MappoConfig::preset(Preset::Fast)
+    };
+    assert_eq!((whole.n_envs, whole.steps_per_update), (8, 4_000));
+    let mut whole_learner = Mappo::new(whole, make_env, serde_json::Value::Null).expect("learner");
+    let mut group = c.benchmark_group("update");
+    group.sample_size(10);
+    group.bench_function("fast_4000_steps", |b| {
+        b.iter(|| whole_learner.update().expect("update"));
     });
     group.finish();
 
