@@ -7,6 +7,7 @@
 //! cargo run --release --example mpc_solve -- --input IN.json --output OUT.json
 //! cargo run --release --example mpc_solve -- --generate tracking --count 500 --seed 1 --output IN.json
 //! cargo run --release --example mpc_solve -- --generate tracking --count 50 --closed-loop 10 --output SEQ.json
+//! cargo run --release --example mpc_solve -- --generate shield --near-contact --count 500 --output HARD.json
 //! ```
 
 use std::path::PathBuf;
@@ -33,6 +34,11 @@ struct Args {
     /// Number of problems to generate.
     #[arg(long, default_value_t = 500)]
     count: usize,
+    /// With --generate: problems near contact instead (fast agents, half of them near the
+    /// wall, an obstacle on their way, a shielding proposal that drives into it;
+    /// `problem_file::near_contact_problems`).
+    #[arg(long)]
+    near_contact: bool,
     /// Seed of the generator.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -143,7 +149,11 @@ fn run(args: Args) -> Result<(), String> {
             Kind::Tracking => ProblemKind::Tracking,
             Kind::Shield => ProblemKind::Shield,
         };
-        let mut file = problem_file::random_problems(kind, args.count, args.seed);
+        let mut file = if args.near_contact {
+            problem_file::near_contact_problems(kind, args.count, args.seed)
+        } else {
+            problem_file::random_problems(kind, args.count, args.seed)
+        };
         if let Some(steps) = args.closed_loop {
             file = closed_loop(file, steps)?;
         }

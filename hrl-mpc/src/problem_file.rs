@@ -321,6 +321,42 @@ fn in_disk(rng: &mut impl Rng, radius: f64) -> [f64; 2] {
     [r * a.cos(), r * a.sin()]
 }
 
+impl Problem {
+    /// A problem of `kind` from `x0` with these neighbours and obstacles, every other field
+    /// at its default (no target or proposed input yet).
+    fn of_kind(
+        kind: ProblemKind,
+        x0: [f64; 4],
+        others: Vec<[f64; 2]>,
+        obstacles: Vec<[f64; 2]>,
+    ) -> Self {
+        Problem {
+            kind,
+            x0,
+            target: None,
+            u_ref: None,
+            others,
+            obstacles,
+            horizon: None,
+            dt: None,
+            d_safe: None,
+            r_obs: None,
+            r_world: None,
+            u_max: None,
+            v_max: None,
+            q: None,
+            r: None,
+            r0: None,
+            rs: None,
+            w_sep: None,
+            w_obs: None,
+            eps_sep: None,
+            eps_obs: None,
+            q_power: None,
+        }
+    }
+}
+
 /// Random problems of the paper's size (predator bounds, 1 neighbour, 3 obstacles), placed so
 /// that keep-outs often matter: the neighbour and obstacles are scattered around the agent's
 /// way to its target (tracking) or along its proposed acceleration (shield). Deterministic in
@@ -359,30 +395,95 @@ pub fn random_problems(kind: ProblemKind, count: usize, seed: u64) -> ProblemFil
             };
             let others = vec![along(&mut rng)];
             let obstacles = (0..3).map(|_| along(&mut rng)).collect();
-            let mut problem = Problem {
-                kind,
-                x0: [p[0], p[1], v[0], v[1]],
-                target: None,
-                u_ref: None,
-                others,
-                obstacles,
-                horizon: None,
-                dt: None,
-                d_safe: None,
-                r_obs: None,
-                r_world: None,
-                u_max: None,
-                v_max: None,
-                q: None,
-                r: None,
-                r0: None,
-                rs: None,
-                w_sep: None,
-                w_obs: None,
-                eps_sep: None,
-                eps_obs: None,
-                q_power: None,
+            let mut problem = Problem::of_kind(kind, [p[0], p[1], v[0], v[1]], others, obstacles);
+            match kind {
+                ProblemKind::Tracking => problem.target = Some(goal),
+                ProblemKind::Shield => {
+                    problem.u_ref = Some([
+                        (goal[0] - p[0] - 5.0 * v[0]) / 12.5,
+                        (goal[1] - p[1] - 5.0 * v[1]) / 12.5,
+                    ]);
+                }
+            }
+            problem
+        })
+        .collect();
+    ProblemFile {
+        problems,
+        sequence: false,
+    }
+}
+
+/// Random problems near contact (issue 21): the cases [`random_problems`] rarely draws and
+/// where a local solver most often settles on the worse side of a keep-out. Half the agents
+/// start near the wall (80–98 % of the world's radius), all move fast (60–100 % of `v_max`),
+/// and the first obstacle stands 3–9 m ahead on the agent's way, within a metre of its line;
+/// the neighbour and the other two obstacles are scattered as in [`random_problems`]. A
+/// shielding problem's proposed acceleration drives straight at that obstacle or, near the
+/// wall, outward; a tracking target lies beyond the obstacle. Deterministic in `seed`, and
+/// another stream than [`random_problems`]' for the same seed.
+pub fn near_contact_problems(kind: ProblemKind, count: usize, seed: u64) -> ProblemFile {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xc0_47ac_7000);
+    let d = DoubleIntegratorParams::predator();
+    let unit = |a: f64| [a.cos(), a.sin()];
+    let problems = (0..count)
+        .map(|_| {
+            let near_wall = rng.random::<bool>();
+            let p = if near_wall {
+                let r = d.r_world * rng.random_range(0.8..0.98);
+                let [c, s] = unit(rng.random_range(0.0..std::f64::consts::TAU));
+                [r * c, r * s]
+            } else {
+                in_disk(&mut rng, 0.9 * d.r_world)
             };
+            // Heading: outward (near the wall) or any direction, give or take 45°.
+            let outward = p[1].atan2(p[0]);
+            let heading = if near_wall {
+                outward + rng.random_range(-0.8..0.8)
+            } else {
+                rng.random_range(0.0..std::f64::consts::TAU)
+            };
+            let dir = unit(heading);
+            let speed = d.v_max * rng.random_range(0.6..1.0);
+            let v = [speed * dir[0], speed * dir[1]];
+            let ahead = rng.random_range(3.0..9.0);
+            let side = rng.random_range(-1.0..1.0);
+            let obstacle = [
+                p[0] + ahead * dir[0] - side * dir[1],
+                p[1] + ahead * dir[1] + side * dir[0],
+            ];
+            let goal = match kind {
+                ProblemKind::Tracking => {
+                    let beyond = ahead + rng.random_range(4.0..12.0);
+                    [p[0] + beyond * dir[0], p[1] + beyond * dir[1]]
+                }
+                ProblemKind::Shield => {
+                    // Full acceleration at the obstacle (or outward), held over the horizon.
+                    let to = [obstacle[0] - p[0], obstacle[1] - p[1]];
+                    let n = to[0].hypot(to[1]).max(1e-9);
+                    let a = d.u_max * rng.random_range(0.7..1.0);
+                    let u = [a * to[0] / n, a * to[1] / n];
+                    [
+                        p[0] + 5.0 * v[0] + 12.5 * u[0],
+                        p[1] + 5.0 * v[1] + 12.5 * u[1],
+                    ]
+                }
+            };
+            let along = |rng: &mut rand_chacha::ChaCha8Rng| {
+                let t: f64 = rng.random_range(0.15..1.0);
+                let jitter = in_disk(rng, 3.0);
+                let t = t
+                    .min(8.0 / ((goal[0] - p[0]).hypot(goal[1] - p[1])).max(1e-9))
+                    .max(0.1);
+                [
+                    p[0] + t * (goal[0] - p[0]) + jitter[0],
+                    p[1] + t * (goal[1] - p[1]) + jitter[1],
+                ]
+            };
+            let others = vec![along(&mut rng)];
+            let mut obstacles = vec![obstacle];
+            obstacles.extend((0..2).map(|_| along(&mut rng)));
+            let mut problem = Problem::of_kind(kind, [p[0], p[1], v[0], v[1]], others, obstacles);
             match kind {
                 ProblemKind::Tracking => problem.target = Some(goal),
                 ProblemKind::Shield => {
@@ -444,4 +545,54 @@ pub fn check_solution(problem: &Problem, solution: &SolutionRecord) -> (f64, f64
         hard = hard.max(next[0].hypot(next[1]) - params.r_world);
     }
     (dynamics, hard)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn near_contact_problems_are_fast_near_the_wall_or_an_obstacle_and_seeded() {
+        let d = DoubleIntegratorParams::predator();
+        for kind in [ProblemKind::Shield, ProblemKind::Tracking] {
+            let file = near_contact_problems(kind, 200, 3);
+            assert_eq!(file, near_contact_problems(kind, 200, 3), "same seed");
+            assert_ne!(file, near_contact_problems(kind, 200, 4), "another seed");
+            let mut near_wall = 0;
+            for problem in &file.problems {
+                let [px, py, vx, vy] = problem.x0;
+                let speed = vx.hypot(vy);
+                assert!(
+                    speed >= 0.6 * d.v_max - 1e-12 && speed <= d.v_max,
+                    "{speed}"
+                );
+                near_wall += usize::from(px.hypot(py) >= 0.8 * d.r_world);
+                // The first obstacle lies 3–9 m ahead along the velocity, within 1 m of it.
+                let [ox, oy] = problem.obstacles[0];
+                let (dx, dy) = (ox - px, oy - py);
+                let along = (dx * vx + dy * vy) / speed;
+                let across = (dx * vy - dy * vx).abs() / speed;
+                assert!(
+                    (3.0..=9.0).contains(&along) && across <= 1.0 + 1e-9,
+                    "{along} {across}"
+                );
+                assert_eq!(problem.obstacles.len(), 3);
+                assert_eq!(problem.others.len(), 1);
+                match kind {
+                    ProblemKind::Shield => {
+                        let [ux, uy] = problem.u_ref.expect("a proposal");
+                        // Pointed at the obstacle, at 70-100 % of the bound.
+                        let norm = ux.hypot(uy);
+                        assert!(norm >= 0.7 * d.u_max - 1e-9 && norm <= d.u_max + 1e-9);
+                        assert!(ux * dx + uy * dy > 0.99 * norm * dx.hypot(dy));
+                    }
+                    ProblemKind::Tracking => assert!(problem.target.is_some()),
+                }
+            }
+            assert!(
+                (60..=140).contains(&near_wall),
+                "{near_wall} of 200 near the wall"
+            );
+        }
+    }
 }
