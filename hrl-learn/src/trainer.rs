@@ -659,10 +659,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
     ///
     /// # Errors
     /// An environment error.
-    pub fn collect(&mut self) -> Result<Rollout, LearnError>
-    where
-        E: Send,
-    {
+    pub fn collect(&mut self) -> Result<Rollout, LearnError> {
         // On one of rayon's workers, so that the thread running libtorch between the
         // environment steps is one of the pool's (two threads on two cores, not three). The
         // thread count is set here too, not only on the worker: libtorch's setter also fixes

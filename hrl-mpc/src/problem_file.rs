@@ -322,19 +322,32 @@ fn in_disk(rng: &mut impl Rng, radius: f64) -> [f64; 2] {
 }
 
 impl Problem {
-    /// A problem of `kind` from `x0` with these neighbours and obstacles, every other field
-    /// at its default (no target or proposed input yet).
-    fn of_kind(
+    /// A generated problem of `kind` from position `p` and velocity `v` with these
+    /// neighbours and obstacles, every other field at its default: its target is `goal`
+    /// (tracking), or its proposed input the constant acceleration that would take it to
+    /// `goal` at the end of the horizon (shielding, [`horizon_end`]).
+    fn generated(
         kind: ProblemKind,
-        x0: [f64; 4],
+        [p, v]: [[f64; 2]; 2],
+        goal: [f64; 2],
         others: Vec<[f64; 2]>,
         obstacles: Vec<[f64; 2]>,
     ) -> Self {
+        let (target, u_ref) = match kind {
+            ProblemKind::Tracking => (Some(goal), None),
+            ProblemKind::Shield => (
+                None,
+                Some([
+                    (goal[0] - p[0] - 5.0 * v[0]) / 12.5,
+                    (goal[1] - p[1] - 5.0 * v[1]) / 12.5,
+                ]),
+            ),
+        };
         Problem {
             kind,
-            x0,
-            target: None,
-            u_ref: None,
+            x0: [p[0], p[1], v[0], v[1]],
+            target,
+            u_ref,
             others,
             obstacles,
             horizon: None,
@@ -357,6 +370,29 @@ impl Problem {
     }
 }
 
+/// Where the constant acceleration `u` takes an agent from `p` at velocity `v` over the
+/// generators' horizon (5 steps of 1 s, speed bound ignored).
+fn horizon_end(p: [f64; 2], v: [f64; 2], u: [f64; 2]) -> [f64; 2] {
+    [
+        p[0] + 5.0 * v[0] + 12.5 * u[0],
+        p[1] + 5.0 * v[1] + 12.5 * u[1],
+    ]
+}
+
+/// A point scattered around the way from `p` to `goal`: at most 8 m along it (15–100 % of the
+/// way), give or take 3 m.
+fn along_the_way(rng: &mut impl Rng, p: [f64; 2], goal: [f64; 2]) -> [f64; 2] {
+    let t: f64 = rng.random_range(0.15..1.0);
+    let jitter = in_disk(rng, 3.0);
+    let t = t
+        .min(8.0 / ((goal[0] - p[0]).hypot(goal[1] - p[1])).max(1e-9))
+        .max(0.1);
+    [
+        p[0] + t * (goal[0] - p[0]) + jitter[0],
+        p[1] + t * (goal[1] - p[1]) + jitter[1],
+    ]
+}
+
 /// Random problems of the paper's size (predator bounds, 1 neighbour, 3 obstacles), placed so
 /// that keep-outs often matter: the neighbour and obstacles are scattered around the agent's
 /// way to its target (tracking) or along its proposed acceleration (shield). Deterministic in
@@ -376,36 +412,12 @@ pub fn random_problems(kind: ProblemKind, count: usize, seed: u64) -> ProblemFil
                         rng.random_range(-d.u_max..d.u_max),
                     ];
                     // Where the proposed acceleration would take the agent within the horizon.
-                    [
-                        p[0] + 5.0 * v[0] + 12.5 * u[0],
-                        p[1] + 5.0 * v[1] + 12.5 * u[1],
-                    ]
+                    horizon_end(p, v, u)
                 }
             };
-            let along = |rng: &mut rand_chacha::ChaCha8Rng| {
-                let t: f64 = rng.random_range(0.15..1.0);
-                let jitter = in_disk(rng, 3.0);
-                let t = t
-                    .min(8.0 / ((goal[0] - p[0]).hypot(goal[1] - p[1])).max(1e-9))
-                    .max(0.1);
-                [
-                    p[0] + t * (goal[0] - p[0]) + jitter[0],
-                    p[1] + t * (goal[1] - p[1]) + jitter[1],
-                ]
-            };
-            let others = vec![along(&mut rng)];
-            let obstacles = (0..3).map(|_| along(&mut rng)).collect();
-            let mut problem = Problem::of_kind(kind, [p[0], p[1], v[0], v[1]], others, obstacles);
-            match kind {
-                ProblemKind::Tracking => problem.target = Some(goal),
-                ProblemKind::Shield => {
-                    problem.u_ref = Some([
-                        (goal[0] - p[0] - 5.0 * v[0]) / 12.5,
-                        (goal[1] - p[1] - 5.0 * v[1]) / 12.5,
-                    ]);
-                }
-            }
-            problem
+            let others = vec![along_the_way(&mut rng, p, goal)];
+            let obstacles = (0..3).map(|_| along_the_way(&mut rng, p, goal)).collect();
+            Problem::generated(kind, [p, v], goal, others, obstacles)
         })
         .collect();
     ProblemFile {
@@ -419,8 +431,8 @@ pub fn random_problems(kind: ProblemKind, count: usize, seed: u64) -> ProblemFil
 /// start near the wall (80–98 % of the world's radius), all move fast (60–100 % of `v_max`),
 /// and the first obstacle stands 3–9 m ahead on the agent's way, within a metre of its line;
 /// the neighbour and the other two obstacles are scattered as in [`random_problems`]. A
-/// shielding problem's proposed acceleration drives straight at that obstacle or, near the
-/// wall, outward; a tracking target lies beyond the obstacle. Deterministic in `seed`, and
+/// shielding problem's proposed acceleration drives straight at that obstacle (near the wall
+/// that is outward too, the agent heading outward); a tracking target lies beyond it. Deterministic in `seed`, and
 /// another stream than [`random_problems`]' for the same seed.
 pub fn near_contact_problems(kind: ProblemKind, count: usize, seed: u64) -> ProblemFile {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xc0_47ac_7000);
@@ -458,42 +470,18 @@ pub fn near_contact_problems(kind: ProblemKind, count: usize, seed: u64) -> Prob
                     [p[0] + beyond * dir[0], p[1] + beyond * dir[1]]
                 }
                 ProblemKind::Shield => {
-                    // Full acceleration at the obstacle (or outward), held over the horizon.
+                    // 70-100 % of the bound straight at the obstacle ahead, held over the horizon.
                     let to = [obstacle[0] - p[0], obstacle[1] - p[1]];
                     let n = to[0].hypot(to[1]).max(1e-9);
                     let a = d.u_max * rng.random_range(0.7..1.0);
                     let u = [a * to[0] / n, a * to[1] / n];
-                    [
-                        p[0] + 5.0 * v[0] + 12.5 * u[0],
-                        p[1] + 5.0 * v[1] + 12.5 * u[1],
-                    ]
+                    horizon_end(p, v, u)
                 }
             };
-            let along = |rng: &mut rand_chacha::ChaCha8Rng| {
-                let t: f64 = rng.random_range(0.15..1.0);
-                let jitter = in_disk(rng, 3.0);
-                let t = t
-                    .min(8.0 / ((goal[0] - p[0]).hypot(goal[1] - p[1])).max(1e-9))
-                    .max(0.1);
-                [
-                    p[0] + t * (goal[0] - p[0]) + jitter[0],
-                    p[1] + t * (goal[1] - p[1]) + jitter[1],
-                ]
-            };
-            let others = vec![along(&mut rng)];
+            let others = vec![along_the_way(&mut rng, p, goal)];
             let mut obstacles = vec![obstacle];
-            obstacles.extend((0..2).map(|_| along(&mut rng)));
-            let mut problem = Problem::of_kind(kind, [p[0], p[1], v[0], v[1]], others, obstacles);
-            match kind {
-                ProblemKind::Tracking => problem.target = Some(goal),
-                ProblemKind::Shield => {
-                    problem.u_ref = Some([
-                        (goal[0] - p[0] - 5.0 * v[0]) / 12.5,
-                        (goal[1] - p[1] - 5.0 * v[1]) / 12.5,
-                    ]);
-                }
-            }
-            problem
+            obstacles.extend((0..2).map(|_| along_the_way(&mut rng, p, goal)));
+            Problem::generated(kind, [p, v], goal, others, obstacles)
         })
         .collect();
     ProblemFile {
