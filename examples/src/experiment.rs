@@ -13,7 +13,7 @@
 //! [env]                 # PredatorPreyConfig fields overriding the layout's values
 //! [scheme_settings]     # SchemeSettings: roi (a typetag ROI design), mpc, backend, starts,
 //!                       # share_plans, action_repeat, roi_index, own_reference,
-//!                       # reference_lead, reference_goal
+//!                       # reference_lead, reference_goal, reference_group
 //! [mappo]               # MappoConfig fields overriding the preset
 //! ```
 //!

@@ -30,6 +30,9 @@ pub struct PredatorPrey {
     reference_lead: f64,
     /// Whether a prey's reference is the candidate it is heading for.
     reference_goal: bool,
+    /// Whether a last reference, the centroid of the uncaught prey's references, follows the
+    /// prey's.
+    reference_group: bool,
 }
 
 fn random_in_disk(rng: &mut ChaCha8Rng, radius: f64) -> Vec2 {
@@ -72,6 +75,7 @@ impl PredatorPrey {
             over: true,
             reference_lead: 0.0,
             reference_goal: false,
+            reference_group: false,
             config,
         };
         env.reset(0);
@@ -118,6 +122,22 @@ impl PredatorPrey {
     /// Whether the references are the prey's goals ([`with_reference_goal`](Self::with_reference_goal)).
     pub fn reference_goal(&self) -> bool {
         self.reference_goal
+    }
+
+    /// With `group`, one more reference follows the prey's: the centroid of the references of
+    /// the prey not yet caught (of all of them once every prey is caught), so that an
+    /// ROI-guided predator can aim at a point relative to the group rather than to one prey
+    /// (stand off from it, or go for its middle). [`Environment::n_references`] is then
+    /// `n_prey + 1`. Off by default (the paper: the prey only).
+    #[must_use]
+    pub fn with_reference_group(mut self, group: bool) -> Self {
+        self.reference_group = group;
+        self
+    }
+
+    /// Whether the group's centroid is a reference ([`with_reference_group`](Self::with_reference_group)).
+    pub fn reference_group(&self) -> bool {
+        self.reference_group
     }
 
     /// The configuration.
@@ -497,10 +517,20 @@ impl Environment for PredatorPrey {
                 _ => p.position,
             },
         ));
+        if self.reference_group {
+            let n_prey = self.config.n_prey;
+            let all = self.caught.iter().all(|c| *c);
+            let (sum, count) = out[..n_prey]
+                .iter()
+                .zip(&self.caught)
+                .filter(|(_, caught)| all || !**caught)
+                .fold((Vec2::zeros(), 0.0), |(sum, n), (r, _)| (sum + r, n + 1.0));
+            out.push(if count > 0.0 { sum / count } else { sum });
+        }
     }
 
     fn n_references(&self) -> usize {
-        self.config.n_prey
+        self.config.n_prey + usize::from(self.reference_group)
     }
 
     fn control_limits(&self, _agent_idx: usize) -> ControlLimits {

@@ -197,6 +197,12 @@ pub struct SchemeSettings {
     /// for ([`PredatorPrey::with_reference_goal`]; a prey without one keeps the
     /// `reference_lead` centre). Off by default (the paper: where the prey is).
     pub reference_goal: bool,
+    /// Whether an ROI-guided predator may also aim into an ROI around the centroid of the prey
+    /// not yet caught: one more reference after the prey (before the predator's own, when
+    /// `own_reference` adds it; [`PredatorPrey::with_reference_group`]), never masked, so that
+    /// it can stand off from the group or go for its middle. Off by default (the paper: the
+    /// prey only).
+    pub reference_group: bool,
 }
 
 /// Who picks the prey whose ROI an ROI-guided predator aims into.
@@ -219,6 +225,10 @@ pub enum RoiIndex {
     /// policy then only places a point in an ROI around itself, an end-to-end scheme through
     /// the tracking MPC (an ablation of issue 20).
     Own,
+    /// Always the centroid of the prey not yet caught (the reference after the prey, which
+    /// `reference_group = true` adds; refused without it), whatever the policy chose: the
+    /// policy then only places a point in an ROI around the group (an ablation of issue 20).
+    Group,
 }
 
 impl RoiIndex {
@@ -227,7 +237,8 @@ impl RoiIndex {
     pub fn reference(self, env: &PredatorPrey, agent_idx: usize, chosen: usize) -> usize {
         match self {
             RoiIndex::Policy => chosen,
-            RoiIndex::Own => env.prey().len(),
+            RoiIndex::Own => env.prey().len() + usize::from(env.reference_group()),
+            RoiIndex::Group => env.prey().len(),
             RoiIndex::PolicyUncaught => match env.caught().get(chosen) {
                 Some(true) => RoiIndex::NearestUncaught.reference(env, agent_idx, chosen),
                 _ => chosen,
@@ -262,6 +273,7 @@ impl Default for SchemeSettings {
             own_reference: false,
             reference_lead: 0.0,
             reference_goal: false,
+            reference_group: false,
         }
     }
 }
@@ -308,7 +320,8 @@ impl SchemeEnv {
         // Only the ROI-guided scheme has references; checked for every scheme all the same.
         let env = env
             .with_reference_lead(settings.reference_lead)?
-            .with_reference_goal(settings.reference_goal);
+            .with_reference_goal(settings.reference_goal)
+            .with_reference_group(settings.reference_group);
         let c = env.config().clone();
         let params = DoubleIntegratorParams {
             dt: c.dt,
@@ -323,6 +336,13 @@ impl SchemeEnv {
             return Err(EnvError::InvalidConfig(
                 "roi_index = \"own\" needs own_reference = true (the predator's own position \
                  is the reference it picks)"
+                    .into(),
+            ));
+        }
+        if roi_index == RoiIndex::Group && !settings.reference_group {
+            return Err(EnvError::InvalidConfig(
+                "roi_index = \"group\" needs reference_group = true (the prey's centroid is \
+                 the reference it picks)"
                     .into(),
             ));
         }
@@ -385,13 +405,17 @@ impl SchemeEnv {
                     .enumerate()
                     .map(|(agent_idx, a)| {
                         let index = rule.reference(env, agent_idx, a.index);
-                        // Past the prey: the predator's own reference, when it has one.
+                        // Past the prey: the group's and the predator's own reference.
                         let centre = match env.prey().get(index) {
                             Some(p) => p.position,
-                            None if e.has_own_reference() => {
-                                env.predators().get(agent_idx)?.position
+                            None => {
+                                let mut refs = Vec::new();
+                                hrl_core::Environment::references(env, agent_idx, &mut refs);
+                                if e.has_own_reference() {
+                                    refs.push(env.predators().get(agent_idx)?.position);
+                                }
+                                *refs.get(index)?
                             }
-                            None => return None,
                         };
                         Some(([centre.x, centre.y], radius?))
                     })
@@ -454,7 +478,7 @@ impl MultiAgentEnv for SchemeEnv {
             SchemeEnv::Roi(e, _) => {
                 let caught = e.env().caught();
                 let all = caught.iter().all(|c| *c);
-                // The own reference, after the prey, when there is one, is always available.
+                // The group's and the own reference, after the prey, are always available.
                 out.fill(true);
                 for (flag, c) in out.iter_mut().zip(caught) {
                     *flag = all || !*c;
@@ -467,7 +491,10 @@ impl MultiAgentEnv for SchemeEnv {
         match self {
             SchemeEnv::Roi(
                 e,
-                rule @ (RoiIndex::NearestUncaught | RoiIndex::PolicyUncaught | RoiIndex::Own),
+                rule @ (RoiIndex::NearestUncaught
+                | RoiIndex::PolicyUncaught
+                | RoiIndex::Own
+                | RoiIndex::Group),
             ) => {
                 let rule = *rule;
                 let env = e.env();
@@ -832,6 +859,93 @@ mod tests {
                 break;
             }
         }
+    }
+
+    /// The centroid of the uncaught prey's positions in `env`.
+    fn uncaught_centroid(env: &PredatorPrey) -> Vec2 {
+        let uncaught: Vec<Vec2> = env
+            .prey()
+            .iter()
+            .zip(env.caught())
+            .filter(|(_, c)| !**c)
+            .map(|(p, _)| p.position)
+            .collect();
+        uncaught.iter().sum::<Vec2>() / uncaught.len() as f64
+    }
+
+    /// Issue 20: `reference_group` adds the uncaught prey's centroid as a reference after the
+    /// prey and before the predator's own; `roi_index = "group"` always picks it.
+    #[test]
+    fn reference_group_is_the_uncaught_prey_centroid() {
+        let config = PredatorPreyConfig::layout(super::super::Layout::One);
+        let settings: SchemeSettings =
+            toml::from_str("reference_group = true\nown_reference = true").unwrap();
+        let mut env = SchemeEnv::new(Scheme::Roi, config.clone(), settings).unwrap();
+        assert_eq!(env.action_spec().n_choices, Some(5));
+        env.reset(3);
+        // Predator 0 aims at the group's centroid, predator 1 at its own position (r' = 0).
+        let actions = [
+            HybridAction::new(3, [0.0, 0.0]),
+            HybridAction::new(4, [0.0, 0.0]),
+        ];
+        let mut saw_a_capture = false;
+        for _ in 0..400 {
+            let before = env.env().clone();
+            saw_a_capture |= before.caught().iter().any(|c| *c);
+            if before.caught().iter().all(|c| *c) {
+                break;
+            }
+            let out = env.step(&actions).unwrap();
+            let SchemeEnv::Roi(e, _) = &env else {
+                panic!("built as the ROI scheme");
+            };
+            let centroid = uncaught_centroid(&before);
+            let hrl_core::Command::Target(target) = e.last_commands()[0] else {
+                panic!("a target command");
+            };
+            assert!((target - centroid).norm() < 1e-12, "{target} vs {centroid}");
+            let own = before.predators()[1].position;
+            assert_eq!(e.last_commands()[1], hrl_core::Command::Target(own));
+            let mut available = [false; 5];
+            env.available_indices(0, &mut available);
+            assert!(available[3] && available[4]);
+            if out.done() {
+                break;
+            }
+        }
+        assert!(
+            saw_a_capture,
+            "the test should cover a caught prey leaving the centroid"
+        );
+
+        // `roi_index = "group"`: every predator aims at the centroid, whatever it chose.
+        let settings: SchemeSettings =
+            toml::from_str("reference_group = true\nroi_index = \"group\"").unwrap();
+        let mut env = SchemeEnv::new(Scheme::Roi, config.clone(), settings).unwrap();
+        env.reset(5);
+        let before = env.env().clone();
+        let actions = [
+            HybridAction::new(0, [0.0, 0.0]),
+            HybridAction::new(1, [0.0, 0.0]),
+        ];
+        env.step(&actions).unwrap();
+        let SchemeEnv::Roi(e, _) = &env else {
+            panic!("built as the ROI scheme");
+        };
+        let centroid = uncaught_centroid(&before);
+        for command in e.last_commands() {
+            let hrl_core::Command::Target(target) = command else {
+                panic!("a target command");
+            };
+            assert!((*target - centroid).norm() < 1e-12);
+        }
+        let err = SchemeEnv::new(
+            Scheme::Roi,
+            config,
+            toml::from_str("roi_index = \"group\"").unwrap(),
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("reference_group"), "{err}");
     }
 
     #[test]
