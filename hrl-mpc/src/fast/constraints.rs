@@ -1,0 +1,231 @@
+//! The hard constraints as the interior point sees them: their kinds, the planar-ball shape
+//! with precomputed indices, the slacks, their gradients and the constraint Jacobian.
+
+use super::{Dims, FastMpc, Work};
+
+/// What one inequality constraint `c(v) ≤ 0` bounds: `v` is the state `x_k` or the input `u_k`
+/// of its stage, and `c` is normalised to about distance units.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Kind {
+    /// `(‖v[idx] − centre‖² − r²) / (2r)`; `idx` and `centre` are `span` in the flat index and
+    /// centre arrays.
+    Ball {
+        radius: f64,
+        /// `1 / r` (divisions are slow, and this is the hot loop).
+        inv_radius: f64,
+    },
+    /// `sign · (v[idx] − bound)`, one index.
+    Linear { sign: f64, bound: f64 },
+}
+
+impl Kind {
+    pub(super) fn ball(radius: f64) -> Self {
+        Kind::Ball {
+            radius,
+            inv_radius: 1.0 / radius,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Constraint {
+    /// `k`: `x_k` (`1..=N`) for state constraints, `u_k` (`0..N`) for input constraints.
+    pub(super) stage: usize,
+    pub(super) on_state: bool,
+    pub(super) kind: Kind,
+    /// Range in `FastMpc::con_idx` / `con_centre` and in `Work::con_grad`.
+    pub(super) span: (usize, usize),
+}
+
+/// A hard constraint of the common shape, a norm ball on two entries of one stage's state or
+/// input (the paper's speed, arena and input bounds), with every index its hot loops need
+/// precomputed: [`FastMpc::planar`] holds one per constraint when all have this shape, and the
+/// loops over constraints then read them instead of the general spans (the same arithmetic in
+/// the same order, so the same iterates; fewer instructions).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct PlanarBall {
+    pub(super) on_state: bool,
+    /// The two entries in the flat stage arrays: `x` (`(N + 1) × n_x`) for a state constraint,
+    /// `u` (`N × n_u`) for an input constraint.
+    pub(super) at: [usize; 2],
+    /// Entries `(0, 0)`, `(0, 1)`, `(1, 0)`, `(1, 1)` of its block in the flat per-stage
+    /// matrices (`Work::stage_m` or `Work::input_m`).
+    pub(super) block_at: [usize; 4],
+    pub(super) centre: [f64; 2],
+    pub(super) inv_radius: f64,
+    /// `r²` and `1 / (2r)`, the factors of `c` (the same products as the general loop's).
+    pub(super) radius_sq: f64,
+    pub(super) half_inv_radius: f64,
+}
+
+impl FastMpc {
+    /// The constraints the general loops handle: none when [`Self::planar`] holds them all.
+    #[inline(always)]
+    pub(super) fn general_constraints(&self) -> &[Constraint] {
+        if self.planar.is_some() {
+            &[]
+        } else {
+            &self.constraints
+        }
+    }
+
+    /// [`Self::planar`]'s balls (all `d.m` constraints), or none.
+    #[inline(always)]
+    pub(super) fn planar_balls(&self, d: Dims) -> &[PlanarBall] {
+        match &self.planar {
+            Some(balls) => &balls[..d.m],
+            None => &[],
+        }
+    }
+
+    /// The local variable of constraint `con`: `x_k` or `u_k`.
+    #[inline(always)]
+    pub(super) fn local<'a>(
+        &self,
+        d: Dims,
+        con: &Constraint,
+        x: &'a [f64],
+        u: &'a [f64],
+    ) -> &'a [f64] {
+        let (nx, nu) = (d.nx, d.nu);
+        if con.on_state {
+            &x[con.stage * nx..(con.stage + 1) * nx]
+        } else {
+            &u[con.stage * nu..(con.stage + 1) * nu]
+        }
+    }
+
+    /// Slacks `s = −c − backoff` at `(u, x)`; with `grad`, also the local constraint gradients.
+    #[inline(always)]
+    pub(super) fn slacks(
+        &self,
+        d: Dims,
+        u: &[f64],
+        x: &[f64],
+        backoff: &[f64],
+        s: &mut [f64],
+        mut grad: Option<&mut [f64]>,
+    ) {
+        if let Some(balls) = &self.planar {
+            let (balls, s, backoff) = (&balls[..d.m], &mut s[..d.m], &backoff[..d.m]);
+            // The offsets from the centre and the slack (`c` as in the general loop below).
+            let slack = |ball: &PlanarBall, b: f64| {
+                let v = if ball.on_state { x } else { u };
+                let d0 = v[ball.at[0]] - ball.centre[0];
+                let d1 = v[ball.at[1]] - ball.centre[1];
+                let c = (d0 * d0 + d1 * d1 - ball.radius_sq) * ball.half_inv_radius;
+                (d0, d1, -(c + b))
+            };
+            match grad {
+                Some(g) => {
+                    let g = &mut g[..2 * d.m];
+                    for (((ball, s), b), g) in
+                        balls.iter().zip(s).zip(backoff).zip(g.chunks_exact_mut(2))
+                    {
+                        let (d0, d1, slack) = slack(ball, *b);
+                        g[0] = d0 * ball.inv_radius;
+                        g[1] = d1 * ball.inv_radius;
+                        *s = slack;
+                    }
+                }
+                None => {
+                    for ((ball, s), b) in balls.iter().zip(s).zip(backoff) {
+                        *s = slack(ball, *b).2;
+                    }
+                }
+            }
+            return;
+        }
+        for (i, con) in self.constraints.iter().enumerate() {
+            let v = self.local(d, con, x, u);
+            let (lo, hi) = con.span;
+            let c = match con.kind {
+                Kind::Ball { radius, inv_radius } => {
+                    let mut sq = 0.0;
+                    for j in lo..hi {
+                        let d = v[self.con_idx[j]] - self.con_centre[j];
+                        sq += d * d;
+                        if let Some(g) = grad.as_deref_mut() {
+                            g[j] = d * inv_radius;
+                        }
+                    }
+                    (sq - radius * radius) * (0.5 * inv_radius)
+                }
+                Kind::Linear { sign, bound } => {
+                    if let Some(g) = grad.as_deref_mut() {
+                        g[lo] = sign;
+                    }
+                    sign * (v[self.con_idx[lo]] - bound)
+                }
+            };
+            s[i] = -(c + backoff[i]);
+        }
+    }
+
+    /// The full constraint Jacobian at the current point into `w.jac` (`m × nv`, row-major).
+    pub(super) fn jacobian(&self, w: &mut Work) {
+        let (nx, nu, nv) = (self.model.nx, self.model.nu, self.nv);
+        w.jac.fill(0.0);
+        for (i, con) in self.constraints.iter().enumerate() {
+            let row = &mut w.jac[i * nv..(i + 1) * nv];
+            for j in con.span.0..con.span.1 {
+                let (idx, g) = (self.con_idx[j], w.con_grad[j]);
+                if con.on_state {
+                    let sk = &self.sens_flat[con.stage * nx * nv..(con.stage + 1) * nx * nv];
+                    for (o, s) in row.iter_mut().zip(&sk[idx * nv..(idx + 1) * nv]) {
+                        *o += g * s;
+                    }
+                } else {
+                    row[con.stage * nu + idx] += g;
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::fast::FastMpc;
+    use crate::{DoubleIntegratorParams, MpcInput, WarmStart};
+
+    /// The planar-ball loops against the general ones: the same iterates to the bit, on
+    /// tracking and shielding problems, cold and warm.
+    #[test]
+    fn planar_ball_loops_match_the_general_ones() {
+        use crate::problem_file::{ProblemKind, random_problems};
+        let params = DoubleIntegratorParams::predator();
+        for kind in [ProblemKind::Tracking, ProblemKind::Shield] {
+            let spec = match kind {
+                ProblemKind::Tracking => params.tracking_spec(1, 3),
+                ProblemKind::Shield => params.shielding_spec(1, 3),
+            }
+            .unwrap();
+            let mut planar = FastMpc::new(spec).unwrap();
+            assert!(
+                planar.planar.as_ref().is_some_and(|b| b.len() == 15),
+                "the paper's 15 hard constraints are planar balls"
+            );
+            let mut general = planar.clone();
+            general.planar = None;
+            for problem in random_problems(kind, 40, 11).problems {
+                let reference = problem.reference().unwrap();
+                let keep_outs = problem.keep_outs();
+                for warm_start in [WarmStart::Cold, WarmStart::ShiftPrevious] {
+                    let input = MpcInput {
+                        initial_state: &problem.x0,
+                        reference: &reference,
+                        keep_outs: &keep_outs,
+                        warm_start,
+                    };
+                    let (a, b) = (
+                        planar.solve(&input).unwrap(),
+                        general.solve(&input).unwrap(),
+                    );
+                    assert_eq!(a.inputs, b.inputs, "{kind:?}, {warm_start:?}");
+                    assert_eq!(a.solver_iterations, b.solver_iterations);
+                    assert_eq!(a.status, b.status);
+                }
+            }
+        }
+    }
+}

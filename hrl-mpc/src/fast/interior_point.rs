@@ -1,0 +1,481 @@
+//! The feasible primal–dual interior-point iteration: the dual residual, the Newton matrix with
+//! inertia correction, the line search on the barrier function and the barrier update.
+
+use super::constraints::Kind;
+use super::kernels::{cholesky_solve, cholesky_solve_fixed, dot, log_sum, mat_vec, max_abs};
+use super::{Dims, FastMpc, PAPER_DIMS, Work};
+use crate::problem::{KeepOut, SubproblemStatus};
+
+/// How far each `λ_i s_i` may stray from `μ` (IPOPT's value; a tight band of 10 was measured to
+/// fail twice as often on the paper's problems).
+const KAPPA: f64 = 1e10;
+
+/// The first barrier parameter. The cost gradient is scaled to at most 100, so this keeps the
+/// first iterates well inside (measured on the paper's problems: 0.1 took 27 % more Newton
+/// iterations and ended 32 of 1000 solves in a fallback, 1–10 none or one; 0.01 and less fail
+/// often).
+const MU0: f64 = 3.0;
+
+/// Below this barrier parameter the line search starts from the fraction-to-boundary step
+/// (`FINAL_FRACTION_TO_BOUNDARY`) instead of α = 1. From the start (every μ) it made iterates
+/// hug the boundary in the early, non-convex phase (docs/mpc.md); in the final phase it saves
+/// the halvings that the superlinear μ update otherwise costs (tracking: 26.3 → 25.5 mean Newton
+/// iterations, quality unchanged; 1e-2 and 1e-6 measured the same).
+const FINAL_PHASE_MU: f64 = 1e-4;
+/// The fraction of each slack's distance to its bound that the final phase's first trial may
+/// take (the line search still checks the true slacks).
+const FINAL_FRACTION_TO_BOUNDARY: f64 = 0.99;
+
+/// The duality gap `Σ λ_i s_i / γ`, relative to the objective, at which the interior point may
+/// stop (with the dual tolerance met) before every `λ_i s_i` is below the absolute tolerance
+/// (clarabel's `tol_gap_rel`). A constraint only just active at the optimum (its multiplier
+/// tends to zero with its slack) halves both per Newton step, and the absolute test alone spent
+/// ~1.5 of tracking's ~26 iterations on it. On the eight problem files the same number of plans
+/// reach the best known; cold plans moved by at most 2.5e-9 (tracking) and 1e-7 (shielding)
+/// relative, or 3e-13 absolute on objectives below 1e-10 (docs/mpc.md).
+const GAP_TOLERANCE_REL: f64 = 1e-8;
+
+/// Iterations allowed past the scaled dual tolerance towards the stricter one (see
+/// `interior_point_in`).
+const EXTRA_ITERATIONS: u32 = 10;
+/// The most the dual tolerance is tightened for a start deep in a keep-out (see
+/// `interior_point_in`): 1e-3 gave 482 of 500 shielding problems within 1e-3 of the best known
+/// (465 untightened, 484 unlimited) for 9 % more instructions (unlimited: 15 %).
+const DUAL_TIGHTENING_LIMIT: f64 = 1e-3;
+
+impl FastMpc {
+    /// In one pass over the constraints: the dual residual `w.rhs = γ ∇J + Σ_i λ_i ∇c_i`, and
+    /// `w.grad_b = Σ_i ∇c_i / s_i` (the barrier's gradient is `γ ∇J + μ w.grad_b`).
+    #[inline(always)]
+    pub(super) fn dual_combinations(&self, d: Dims, gamma: f64, w: &mut Work) {
+        let (nx, nu) = (d.nx, d.nu);
+        w.stage_y.fill(0.0);
+        w.stage_y_barrier.fill(0.0);
+        w.input_y.fill(0.0);
+        w.grad_b.fill(0.0);
+        for (i, ball) in self.planar_balls(d).iter().enumerate() {
+            let (y, y_barrier) = (w.lambda[i], w.inv_s[i]);
+            let (target, target_barrier) = if ball.on_state {
+                (&mut w.stage_y, &mut w.stage_y_barrier)
+            } else {
+                (&mut w.input_y, &mut w.grad_b)
+            };
+            for (at, g) in ball.at.into_iter().zip(&w.con_grad[2 * i..2 * i + 2]) {
+                target[at] += y * g;
+                target_barrier[at] += y_barrier * g;
+            }
+        }
+        for (i, con) in self.general_constraints().iter().enumerate() {
+            let (y, y_barrier) = (w.lambda[i], w.inv_s[i]);
+            let (lo, hi) = con.span;
+            let (base, target, target_barrier) = if con.on_state {
+                (con.stage * nx, &mut w.stage_y, &mut w.stage_y_barrier)
+            } else {
+                (con.stage * nu, &mut w.input_y, &mut w.grad_b)
+            };
+            for j in lo..hi {
+                let at = base + self.con_idx[j];
+                target[at] += y * w.con_grad[j];
+                target_barrier[at] += y_barrier * w.con_grad[j];
+            }
+        }
+        for j in 0..d.nv {
+            w.rhs[j] = gamma * w.grad[j] + w.input_y[j];
+        }
+        let (y, y_barrier) = (
+            std::mem::take(&mut w.stage_y),
+            std::mem::take(&mut w.stage_y_barrier),
+        );
+        self.map_stages(d, &y, &mut w.rhs);
+        self.map_stages(d, &y_barrier, &mut w.grad_b);
+        (w.stage_y, w.stage_y_barrier) = (y, y_barrier);
+    }
+
+    /// The Newton matrix into `w.factor` (lower triangle):
+    /// `γ ∇²J + Σ λ_i ∇²c_i + Jᵀ diag(λ/s) J`, with the penalties' negative curvature unless
+    /// `convex`.
+    #[inline(always)]
+    pub(super) fn newton_matrix(&self, d: Dims, gamma: f64, convex: bool, w: &mut Work) {
+        let (nx, nu, n, nv) = (d.nx, d.nu, d.n, d.nv);
+        let nn = nx * nx;
+        // The penalties' Hessians live in the position block; the rest of `M_k` starts at 0.
+        // (The position indices differ whenever there are keep-outs: `MpcSpec::validate`.)
+        let [px, py] = self.model.spec.position;
+        let block = [px * nx + px, px * nx + py, py * nx + px, py * nx + py];
+        w.stage_m.fill(0.0);
+        for k in 0..=n {
+            let (h, hn) = (&w.stage_hess[k * 4..], &w.stage_hess_neg[k * 4..]);
+            for (e, at) in block.into_iter().enumerate() {
+                w.stage_m[k * nn + at] = if convex {
+                    gamma * h[e]
+                } else {
+                    gamma * (h[e] + hn[e])
+                };
+            }
+        }
+        w.input_m.fill(0.0);
+        for (i, ball) in self.planar_balls(d).iter().enumerate() {
+            let block = if ball.on_state {
+                &mut w.stage_m
+            } else {
+                &mut w.input_m
+            };
+            let (ratio, curvature) = (w.lambda[i] * w.inv_s[i], w.lambda[i] * ball.inv_radius);
+            let (g0, g1) = (w.con_grad[2 * i], w.con_grad[2 * i + 1]);
+            let [a00, a01, a10, a11] = ball.block_at;
+            block[a00] += ratio * g0 * g0;
+            block[a01] += ratio * g0 * g1;
+            block[a00] += curvature;
+            block[a10] += ratio * g1 * g0;
+            block[a11] += ratio * g1 * g1;
+            block[a11] += curvature;
+        }
+        for (i, con) in self.general_constraints().iter().enumerate() {
+            let (lo, hi) = con.span;
+            let (dim, block) = if con.on_state {
+                (nx, &mut w.stage_m[con.stage * nn..(con.stage + 1) * nn])
+            } else {
+                (
+                    nu,
+                    &mut w.input_m[con.stage * nu * nu..(con.stage + 1) * nu * nu],
+                )
+            };
+            let ratio = w.lambda[i] * w.inv_s[i];
+            for a in lo..hi {
+                let ia = self.con_idx[a];
+                for b in lo..hi {
+                    block[ia * dim + self.con_idx[b]] += ratio * w.con_grad[a] * w.con_grad[b];
+                }
+                if let Kind::Ball { inv_radius, .. } = con.kind {
+                    block[ia * dim + ia] += w.lambda[i] * inv_radius;
+                }
+            }
+        }
+        if let Some(di) = &self.double_integrator {
+            self.stage_products_double_integrator(di, d.n, gamma, w);
+        } else if d == PAPER_DIMS {
+            self.stage_products_fixed::<4, 2>(d.n, gamma, w);
+        } else {
+            self.stage_products(d, gamma, w);
+        }
+        let k_mat = &mut w.factor;
+        for k in 0..n {
+            let block = &w.input_m[k * nu * nu..(k + 1) * nu * nu];
+            for a in 0..nu {
+                for b in 0..=a {
+                    k_mat[(k * nu + a) * nv + k * nu + b] += block[a * nu + b];
+                }
+            }
+        }
+    }
+
+    /// `w.du ← K⁻¹ w.du` with `K` in `w.factor` (overwritten by its factor); `false` if `K` is
+    /// not numerically positive definite.
+    #[inline(always)]
+    pub(super) fn newton_solve(&self, d: Dims, w: &mut Work) -> bool {
+        if d == PAPER_DIMS {
+            cholesky_solve_fixed::<10>(&mut w.factor, &mut w.du)
+        } else {
+            cholesky_solve(&mut w.factor, d.nv, &mut w.du)
+        }
+    }
+
+    /// The feasible primal–dual iteration from the strictly feasible `work.u`: every iterate keeps
+    /// `c(U) + backoff < 0`, the line search is on the barrier function
+    /// `B(U) = γ J(U) − μ Σ ln(−c(U) − backoff)` (γ scales the cost's gradient to at most 100, as
+    /// IPOPT does), and the Newton direction with the primal–dual matrix is `−K⁻¹ ∇B`.
+    pub(super) fn interior_point(
+        &self,
+        keep_outs: &[KeepOut],
+        incumbent: Option<(&[f64], f64)>,
+        w: &mut Work,
+    ) -> Result<u32, (SubproblemStatus, u32)> {
+        let d = self.dims();
+        if d == PAPER_DIMS {
+            self.interior_point_in(PAPER_DIMS, keep_outs, incumbent, w)
+        } else {
+            self.interior_point_in(d, keep_outs, incumbent, w)
+        }
+    }
+
+    #[inline(always)]
+    pub(super) fn interior_point_in(
+        &self,
+        d: Dims,
+        keep_outs: &[KeepOut],
+        incumbent: Option<(&[f64], f64)>,
+        w: &mut Work,
+    ) -> Result<u32, (SubproblemStatus, u32)> {
+        let (nx, nv, m) = (d.nx, d.nv, d.m);
+        // Scaled dual residual (the cost gradient is scaled to at most 100, so this is 1e-8
+        // relative) and complementarity.
+        let (tol_dual, tol) = (1e-6, 1e-8);
+        let (mut u, mut x) = (std::mem::take(&mut w.u), std::mem::take(&mut w.x));
+        let (mut u_try, mut x_try) = (std::mem::take(&mut w.u_try), std::mem::take(&mut w.x_try));
+        self.simulate(d, &u, &mut x, &w.x0);
+        // The quadratic cost's gradient at the start, for the dual tolerance below.
+        let mut quad = self.quadratic(nv, &u, w);
+        let quad_grad = max_abs(&w.quad_grad);
+        let mut cost = self.cost(d, keep_outs, &x, w, true, quad);
+        let gamma = 100.0 / max_abs(&w.grad).max(100.0);
+        w.gamma = gamma;
+        // The dual tolerance in the scale of the quadratic cost: when the keep-out penalties'
+        // gradient at the start is orders larger (a start deep in a keep-out), γ is as much
+        // smaller, and `tol_dual` on γ∇J alone would accept points far from stationary once the
+        // penalty has vanished.
+        let (tol_dual_loose, tol_dual) = (
+            tol_dual,
+            tol_dual * (gamma * quad_grad.max(100.0) / 100.0).clamp(DUAL_TIGHTENING_LIMIT, 1.0),
+        );
+        // The first iteration that met the scaled tolerance: the stricter one gets a few more.
+        let mut loosely_converged_at = None;
+        let mut mu: f64 = MU0;
+        let mut grads = std::mem::take(&mut w.con_grad);
+        self.slacks(d, &u, &x, &w.backoff, &mut w.s, Some(&mut grads));
+        w.con_grad = grads;
+        // Initial duals: the least-squares multipliers of the scaled cost gradient
+        // (argmin ‖γ∇J + Jᵀλ‖), kept at least μ/s, so that the first Newton matrices already
+        // carry the curvature of the constraints the cost pushes against.
+        // λ = (J Jᵀ + 1e-8 I)⁻¹ J (−γ∇J), in the preallocated buffers.
+        self.jacobian(w);
+        for i in 0..m {
+            let row_i = &w.jac[i * nv..(i + 1) * nv];
+            w.multipliers[i] = -gamma * dot(row_i, &w.grad);
+            for j in 0..=i {
+                let v = dot(row_i, &w.jac[j * nv..(j + 1) * nv]);
+                w.gram[i * m + j] = if i == j { v + 1e-8 } else { v };
+            }
+        }
+        let least_squares = if d == PAPER_DIMS {
+            cholesky_solve_fixed::<15>(&mut w.gram, &mut w.multipliers)
+        } else {
+            cholesky_solve(&mut w.gram, m, &mut w.multipliers)
+        };
+        for i in 0..m {
+            w.inv_s[i] = 1.0 / w.s[i];
+            let floor = mu * w.inv_s[i];
+            let l = w.multipliers[i];
+            w.lambda[i] = if least_squares && l.is_finite() {
+                l.max(floor)
+            } else {
+                floor
+            };
+        }
+        let mut iterations = 0;
+        let result = loop {
+            if iterations >= self.max_iterations {
+                // The stricter tolerance out of reach: a point that meets the scaled one is
+                // still a solution.
+                break if loosely_converged_at.is_some() {
+                    Ok(iterations)
+                } else {
+                    Err((SubproblemStatus::MaxIterations, iterations))
+                };
+            }
+            iterations += 1;
+            // Dual residual γ∇J + Jᵀλ and complementarity.
+            self.dual_combinations(d, gamma, w);
+            let dual_err = max_abs(&w.rhs[..nv]);
+            let (comp, comp_sum) = (w.s[..m].iter().zip(&w.lambda[..m]))
+                .fold((0.0_f64, 0.0), |(a, sum), (s, l)| {
+                    (a.max(s * l), sum + s * l)
+                });
+            // Complementarity met in absolute terms, or the duality gap `Σ λ s / γ` small
+            // relative to the objective.
+            let gap_met = comp <= tol || comp_sum <= GAP_TOLERANCE_REL * gamma * cost.abs();
+            if gap_met && dual_err <= tol_dual {
+                break Ok(iterations);
+            }
+            if comp <= tol && dual_err <= tol_dual_loose {
+                match loosely_converged_at {
+                    Some(first) if iterations >= first + EXTRA_ITERATIONS => break Ok(iterations),
+                    Some(_) => {}
+                    None => loosely_converged_at = Some(iterations),
+                }
+            }
+            // Monotone barrier update once the barrier problem is solved well enough.
+            loop {
+                let comp_mu = (w.s[..m].iter().zip(&w.lambda[..m]))
+                    .fold(0.0_f64, |a, (s, l)| a.max((s * l - mu).abs()));
+                if dual_err.max(comp_mu) <= 10.0 * mu && mu > tol / 10.0 {
+                    mu = (0.1 * mu).min(mu.powf(1.5)).max(tol / 10.0);
+                } else {
+                    break;
+                }
+            }
+            // ∇B = γ∇J + Jᵀ(μ/s); K = γ∇²J + Σ λ_i ∇²c_i + Jᵀ diag(λ/s) J.
+            for j in 0..nv {
+                w.grad_b[j] = gamma * w.grad[j] + mu * w.grad_b[j];
+            }
+            // Inertia correction: the exact Newton matrix if it is positive definite, else the
+            // matrix without the penalties' negative curvature (Gauss–Newton in the keep-outs,
+            // positive semidefinite), regularised only if that still fails.
+            let mut solved = false;
+            self.newton_matrix(d, gamma, false, w);
+            w.du.copy_from_slice(&w.grad_b);
+            if self.newton_solve(d, w) {
+                solved = true;
+            } else {
+                self.newton_matrix(d, gamma, true, w);
+                w.kkt.copy_from_slice(&w.factor);
+                let diag_max = (0..nv).fold(1.0_f64, |a, j| a.max(w.kkt[j * nv + j].abs()));
+                let mut delta = 0.0;
+                for _ in 0..8 {
+                    w.factor.copy_from_slice(&w.kkt);
+                    for j in 0..nv {
+                        w.factor[j * nv + j] += delta;
+                    }
+                    w.du.copy_from_slice(&w.grad_b);
+                    if self.newton_solve(d, w) {
+                        solved = true;
+                        break;
+                    }
+                    delta = if delta == 0.0 {
+                        1e-8 * diag_max
+                    } else {
+                        delta * 100.0
+                    };
+                }
+            }
+            if !solved {
+                break Err((SubproblemStatus::NumericalError, iterations));
+            }
+            for v in w.du.iter_mut() {
+                *v = -*v;
+            }
+            let slope = dot(&w.grad_b, &w.du);
+            // The quadratic cost along the line: q(α) = q + α gᵀΔu + α² ΔuᵀHΔu / 2.
+            mat_vec(&self.hess_quad, nv, &w.du[..nv], &mut w.hdu[..nv]);
+            let (quad_slope, quad_curv) = (dot(&w.quad_grad, &w.du), dot(&w.du, &w.hdu));
+            let quad_at = |alpha: f64| quad + alpha * quad_slope + 0.5 * alpha * alpha * quad_curv;
+            // The direction's states, and the dual direction Δλ = diag(λ/s) J Δu + μ/s − λ.
+            w.dx[..nx].fill(0.0);
+            self.simulate_from(d, &w.du, &mut w.dx);
+            // Near the solution (small μ) the first trial is the largest step that keeps every
+            // linearised slack at least `1 − FINAL_FRACTION_TO_BOUNDARY` of its value: the μ
+            // update there asks active slacks to shrink by up to ~1000×, which halving from
+            // α = 1 reaches one halving per iteration.
+            let mut alpha_max = 1.0_f64;
+            // Per constraint, from its slope along the direction `∇c_i · Δ`.
+            let mut dual_step = |i: usize, jd: f64, w: &mut Work| {
+                w.dlambda[i] = (w.lambda[i] * jd + mu) * w.inv_s[i] - w.lambda[i];
+                // Only where the slope is positive; branch-free (its sign is data, and a third
+                // of the branches on it were mispredicted): a slope ≤ 0 (never −0.0: the sums
+                // start from +0.0) or NaN divides by +0.0, giving +∞.
+                alpha_max = alpha_max.min(FINAL_FRACTION_TO_BOUNDARY * w.s[i] / jd.max(0.0));
+            };
+            if let Some(balls) = &self.planar {
+                for (i, ball) in balls[..m].iter().enumerate() {
+                    let dv = if ball.on_state { &w.dx } else { &w.du };
+                    let mut jd = 0.0;
+                    jd += w.con_grad[2 * i] * dv[ball.at[0]];
+                    jd += w.con_grad[2 * i + 1] * dv[ball.at[1]];
+                    dual_step(i, jd, w);
+                }
+            } else {
+                for (i, con) in self.constraints.iter().enumerate() {
+                    let dv = self.local(d, con, &w.dx, &w.du);
+                    let mut jd = 0.0;
+                    for j in con.span.0..con.span.1 {
+                        jd += w.con_grad[j] * dv[self.con_idx[j]];
+                    }
+                    dual_step(i, jd, w);
+                }
+            }
+            let b0 = gamma * cost - mu * log_sum(&w.s[..m]);
+            let mut alpha = if mu <= FINAL_PHASE_MU {
+                alpha_max
+            } else {
+                1.0_f64
+            };
+            let mut accepted = None;
+            for _ in 0..40 {
+                for ((t, v), dv) in u_try.iter_mut().zip(&u).zip(&w.du) {
+                    *t = v + alpha * dv;
+                }
+                for ((t, v), dv) in x_try.iter_mut().zip(&x).zip(&w.dx) {
+                    *t = v + alpha * dv;
+                }
+                // With the gradients: the accepted trial's are the next iterate's.
+                let (mut s_try, mut grad_try) = (
+                    std::mem::take(&mut w.s_try),
+                    std::mem::take(&mut w.con_grad_try),
+                );
+                self.slacks(
+                    d,
+                    &u_try,
+                    &x_try,
+                    &w.backoff,
+                    &mut s_try,
+                    Some(&mut grad_try),
+                );
+                // Every slack keeps 0.5 % of its value (a fold, not an early exit: no
+                // data-dependent branch per constraint).
+                let interior = (s_try[..m].iter().zip(&w.s[..m]))
+                    .fold(true, |all, (t, s)| all & (*t >= 0.005 * s));
+                if interior {
+                    let c_try = self.cost(d, keep_outs, &x_try, w, false, quad_at(alpha));
+                    if gamma * c_try - mu * log_sum(&s_try[..m])
+                        <= b0 + 1e-4 * alpha * slope.min(0.0)
+                    {
+                        accepted = Some(c_try);
+                    }
+                }
+                (w.s_try, w.con_grad_try) = (s_try, grad_try);
+                if accepted.is_some() {
+                    break;
+                }
+                alpha *= 0.5;
+            }
+            if accepted.is_none() {
+                break Err((SubproblemStatus::InsufficientProgress, iterations));
+            }
+            let step = alpha * max_abs(&w.du[..nv]);
+            std::mem::swap(&mut u, &mut u_try);
+            std::mem::swap(&mut x, &mut x_try);
+            // An extra start whose iterate has come within the merge distance of the best plan
+            // so far, input by input, is taken to end there: stop it, returning that plan.
+            if let Some((inc, distance)) = incumbent {
+                let within = (u[..nv].iter().zip(&inc[..nv]))
+                    .fold(true, |all, (a, b)| all & ((a - b).abs() <= distance));
+                if within {
+                    u.copy_from_slice(inc);
+                    break Ok(iterations);
+                }
+            }
+            // Stagnation at the smallest barrier parameter: converged to what double precision
+            // resolves.
+            if step <= 1e-13 * max_abs(&u[..nv]).max(1.0)
+                && mu <= tol
+                && dual_err <= 100.0 * tol_dual_loose
+            {
+                break Ok(iterations);
+            }
+            // The largest dual step keeping 0.5 % of every decreasing multiplier, branch-free:
+            // `0.995 λ / (−Δλ)` is `−0.995 λ / Δλ` to the bit, and a Δλ ≥ 0 divides by a
+            // positive floor (the ratio is then above 1: λ ≥ μ / (κ s) is far above the floor).
+            let alpha_d = (w.lambda[..m].iter().zip(&w.dlambda[..m]))
+                .map(|(l, dl)| 0.995 * l / (-dl).max(f64::MIN_POSITIVE))
+                .fold(1.0_f64, f64::min);
+            for (l, dl) in w.lambda[..m].iter_mut().zip(&w.dlambda[..m]) {
+                *l += alpha_d * dl;
+            }
+            quad = quad_at(alpha);
+            for (g, h) in w.quad_grad.iter_mut().zip(&w.hdu) {
+                *g += alpha * h;
+            }
+            cost = self.cost(d, keep_outs, &x, w, true, quad);
+            std::mem::swap(&mut w.s, &mut w.s_try);
+            std::mem::swap(&mut w.con_grad, &mut w.con_grad_try);
+            for ((inv_s, s), l) in (w.inv_s[..m].iter_mut().zip(&w.s[..m])).zip(&mut w.lambda[..m])
+            {
+                *inv_s = 1.0 / s;
+                // Keep each λ_i s_i within a factor of μ (IPOPT's safeguard).
+                let mu_s = mu * *inv_s;
+                *l = l.clamp(mu_s * (1.0 / KAPPA), KAPPA * mu_s);
+            }
+        };
+        (w.u, w.x, w.u_try, w.x_try) = (u, x, u_try, x_try);
+        result
+    }
+}

@@ -1,0 +1,538 @@
+//! The fast path for small problems: a condensed primal–dual interior-point method on the
+//! original (non-convex) problem.
+//!
+//! The states are eliminated (`x_k = A^k x_0 + S_k U`, `U = (u_0, …, u_{N−1})`), so the unknowns
+//! are the `N·n_u` inputs alone (10 for the paper's problem). For a penalty power `q > 1` the
+//! optimal slack of a keep-out is `ξ = max(0, margin² − f(p_k))` in closed form, so every soft
+//! keep-out becomes the smooth hinge-power penalty `w·(ξ/ε)^q` of the inputs. Hard norm balls
+//! `‖v − c‖ ≤ r` and boxes on one stage's state or input are inequality constraints handled by a
+//! feasible primal–dual barrier method: exact Hessians, a dense Cholesky of the small Newton
+//! matrix with inertia correction (the penalties are non-convex), a backtracking line search on
+//! the barrier function, and a monotone barrier-parameter update.
+//!
+//! Every per-iteration quantity is computed stage-wise in state space and mapped to the inputs
+//! once: the states by simulation (`x_{k+1} = A x_k + B u_k`), the direction's states likewise
+//! (so a line-search trial is `x + α Δx`, no products with `S_k`), gradients as `Σ S_kᵀ g_k` and
+//! the Newton matrix as `Σ S_kᵀ M_k S_k` with one `n_x × n_x` matrix `M_k` per stage that sums
+//! every keep-out and state-constraint term of that stage. Everything after construction works
+//! in preallocated buffers. Two shapes of the paper's problem get their own loops, chosen at
+//! construction and computing the same operations in the same order on fewer entries (so the
+//! same iterates): hard constraints that are all balls on two entries ([`PlanarBall`]), and the
+//! planar double integrator's sparsity in `A` and `B` ([`DoubleIntegrator`]).
+//!
+//! It returns the same [`MpcSolution`] as [`ClarabelMpc`](crate::ClarabelMpc) and keeps the same
+//! guarantees: plans are re-simulated exactly and checked against every hard constraint; a solve
+//! that does not converge, or whose plan fails the check, is a [`MpcStatus::Fallback`] (the
+//! [`Mpc`](crate::Mpc) front end then hands it to clarabel). When no start candidate is strictly
+//! feasible (an agent at the world's edge moving out: braking still crosses it), the last one is
+//! first moved into the hard constraints' interior by Gauss–Newton on their shortfall (convex,
+//! so it finds the interior when there is one; [`MpcStats::restored`]), inside the state
+//! bounds' back-off or, where that has none, inside the true bounds.
+//!
+//! With [`Starts::Sidesteps`](crate::Starts::Sidesteps) in the spec's settings a solve runs from
+//! its usual start and from two sidestep starts (`starts.rs`) and keeps the plan of least
+//! objective; an extra start stops as soon as its iterate is within the merge distance of the
+//! best plan so far.
+//!
+//! Every plan comes with an upper bound on its distance to the global optimum
+//! ([`MpcSolution::optimality_gap`]): the hard constraints are convex and the penalties
+//! non-negative, so the Lagrangian of the problem without keep-outs, at the interior-point
+//! multipliers, bounds every feasible plan's objective from below (`FastMpc::optimality_gap`).
+//! It is small when the keep-outs hardly bend the plan; the sidesteps are then skipped
+//! ([`ScpSettings::certified_gap`](crate::ScpSettings::certified_gap)).
+#![allow(clippy::needless_range_loop)] // step-indexed maths reads better with indices
+
+mod condense;
+mod constraints;
+mod cost;
+mod double_integrator;
+mod gap;
+mod interior_point;
+mod kernels;
+mod multistart;
+mod restore;
+
+use nalgebra::DMatrix;
+
+use crate::MpcStats;
+use crate::error::MpcError;
+use crate::plan::Model;
+use crate::spec::{HardConstraint, MpcSpec, Objective, Starts};
+use crate::starts::Sidesteps;
+use constraints::{Constraint, Kind, PlanarBall};
+use double_integrator::DoubleIntegrator;
+use kernels::{cholesky_solve, to_flat};
+
+/// Why a spec cannot use the fast path.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Unsupported(pub String);
+
+/// The problem's sizes. The paper's (`n_x = 4`, `n_u = 2`, `N = 5`, 15 constraints) are passed as
+/// a constant into an inlined copy of the iteration, so that its small loops have known trip
+/// counts (unrolled, no bounds checks).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Dims {
+    nx: usize,
+    nu: usize,
+    n: usize,
+    nv: usize,
+    /// The number of inequality constraints.
+    m: usize,
+}
+
+/// The planar double integrator with `N = 5` and the predator–prey bounds (input, speed and
+/// arena balls at every stage: 15 constraints).
+const PAPER_DIMS: Dims = Dims {
+    nx: 4,
+    nu: 2,
+    n: 5,
+    nv: 10,
+    m: 15,
+};
+
+/// Preallocated buffers of one solve.
+#[derive(Debug, Clone, Default)]
+struct Work {
+    x0: Vec<f64>,
+    u: Vec<f64>,
+    u_try: Vec<f64>,
+    du: Vec<f64>,
+    /// States of `u`, flat `(N + 1) × n_x`, and of the trial and the direction.
+    x: Vec<f64>,
+    x_try: Vec<f64>,
+    dx: Vec<f64>,
+    /// Gradient of the cost in `U`.
+    grad: Vec<f64>,
+    /// Per-stage state-space gradient of the penalties, `(N + 1) × n_x`.
+    stage_grad: Vec<f64>,
+    /// Per-stage Hessians of the penalties in the position `(p_x, p_y)`, the only states they
+    /// depend on: `(N + 1) × 4` (row-major 2 × 2 blocks), their convex part (`γ` not applied)
+    /// and their negative curvature.
+    stage_hess: Vec<f64>,
+    stage_hess_neg: Vec<f64>,
+    /// Per-stage matrices `M_k` of the Newton matrix, and the input-stage ones `N × n_u × n_u`.
+    stage_m: Vec<f64>,
+    input_m: Vec<f64>,
+    /// Per-stage constraint gradients (state space) weighted by the multipliers, and by `1 / s`
+    /// (the barrier's); the multipliers' input part.
+    stage_y: Vec<f64>,
+    stage_y_barrier: Vec<f64>,
+    input_y: Vec<f64>,
+    /// `n_x × nv` scratch for `M_k S_k`.
+    ms: Vec<f64>,
+    kkt: Vec<f64>,
+    factor: Vec<f64>,
+    rhs: Vec<f64>,
+    grad_b: Vec<f64>,
+    /// Constraint gradients in the local variable (`x_k` or `u_k`), flat by `span`.
+    con_grad: Vec<f64>,
+    /// The same at the line search's trial point.
+    con_grad_try: Vec<f64>,
+    s: Vec<f64>,
+    /// `1 / s` at the iterate.
+    inv_s: Vec<f64>,
+    s_try: Vec<f64>,
+    lambda: Vec<f64>,
+    dlambda: Vec<f64>,
+    backoff: Vec<f64>,
+    tmp: Vec<f64>,
+    /// Gradient of the quadratic cost at `U = 0`.
+    grad0: Vec<f64>,
+    /// Gradient of the quadratic cost at the iterate, and its Hessian times the direction (the
+    /// quadratic cost along the line is then closed-form: no product per trial).
+    quad_grad: Vec<f64>,
+    hdu: Vec<f64>,
+    /// The constraint Jacobian `m × nv`, its Gram matrix `m × m` and the least-squares
+    /// multipliers, for the initial duals.
+    jac: Vec<f64>,
+    gram: Vec<f64>,
+    multipliers: Vec<f64>,
+    /// The last interior-point solve's cost scale γ (its multipliers are those of `γ J`).
+    gamma: f64,
+}
+
+/// The fast backend for one spec. Build once, solve many times.
+#[derive(Debug, Clone)]
+pub struct FastMpc {
+    model: Model,
+    nv: usize,
+    /// The quadratic cost's gradient at `U = 0` is linear in the data:
+    /// `grad0_state · x_0 + grad0_reference · reference` (row-major `nv × n_x`, `nv × n_ref`).
+    grad0_state: Vec<f64>,
+    grad0_reference: Vec<f64>,
+    /// `S_k` row-major, flat `(N + 1) × n_x × nv` (columns `k·n_u..` are zero).
+    sens_flat: Vec<f64>,
+    /// `A` and `B` row-major.
+    a: Vec<f64>,
+    /// `A^d B`, d = 0..N−1, row-major `n_x × n_u` each.
+    powers_b: Vec<f64>,
+    b: Vec<f64>,
+    /// Hessian of the quadratic cost (constant), `nv × nv`.
+    hess_quad: Vec<f64>,
+    /// Its Cholesky factor ([`cholesky_solve`]'s layout), for the optimality-gap bound; `None`
+    /// when the quadratic cost is not strictly convex (then no bound is given).
+    hess_quad_factor: Option<Vec<f64>>,
+    constraints: Vec<Constraint>,
+    con_idx: Vec<usize>,
+    con_centre: Vec<f64>,
+    /// `constraints` as [`PlanarBall`]s, when every one is a ball on two entries.
+    planar: Option<Vec<PlanarBall>>,
+    /// The dynamics' sparsity, when they are the planar double integrator.
+    double_integrator: Option<DoubleIntegrator>,
+    work: Work,
+    previous_inputs: Option<Vec<f64>>,
+    /// The extra starts of [`Starts::Sidesteps`], `None` for [`Starts::One`].
+    sidesteps: Option<Sidesteps>,
+    stats: MpcStats,
+    max_iterations: u32,
+}
+
+impl FastMpc {
+    /// Builds the fast backend, or says why `spec` does not fit it (then use
+    /// [`ClarabelMpc`](crate::ClarabelMpc)): every keep-out power must be ≥ 2 (smooth penalties).
+    ///
+    /// # Errors
+    /// An invalid spec; [`MpcError::InvalidSpec`] with the reason for an unsupported one.
+    pub fn new(spec: MpcSpec) -> Result<Self, MpcError> {
+        if let Err(Unsupported(why)) = Self::supports(&spec) {
+            return Err(MpcError::InvalidSpec(format!(
+                "the fast path does not support this spec: {why}"
+            )));
+        }
+        let model = Model::new(spec)?;
+        // After the spec's validation: the sidesteps index its matrices by its velocity.
+        let sidesteps = match model.spec.settings.starts {
+            Starts::One => None,
+            Starts::Sidesteps => Some(Sidesteps::new(&model.spec).map_err(|why| {
+                MpcError::InvalidSpec(format!(
+                    "starts = sidesteps does not fit this spec: {why} (use starts = one)"
+                ))
+            })?),
+        };
+        let (nx, nu, n) = (model.nx, model.nu, model.n);
+        let nv = n * nu;
+        let a = model.spec.dynamics.state_matrix().clone();
+        let b = model.spec.dynamics.input_matrix().clone();
+        let mut powers = vec![DMatrix::identity(nx, nx)];
+        for k in 1..=n {
+            let next = &a * &powers[k - 1];
+            powers.push(next);
+        }
+        let mut sens = vec![DMatrix::zeros(nx, nv)];
+        for k in 1..=n {
+            // S_k = A S_{k−1} + B E_{k−1}.
+            let mut s = &a * &sens[k - 1];
+            for i in 0..nx {
+                for j in 0..nu {
+                    s[(i, (k - 1) * nu + j)] += b[(i, j)];
+                }
+            }
+            sens.push(s);
+        }
+        let mut hess_quad = DMatrix::zeros(nv, nv);
+        // grad0 = Σ_k 2 S_kᵀ Cᵀ W_k (C A^k x_0 − τ) (tracking), −2 W_0 u_ref in the first input
+        // (shielding).
+        let n_ref = model.spec.objective.reference_len(nu);
+        let mut grad0_state = DMatrix::zeros(nv, nx);
+        let mut grad0_reference = DMatrix::zeros(nv, n_ref);
+        let add_input_block = |h: &mut DMatrix<f64>, k: usize, w: &DMatrix<f64>| {
+            let mut blk = h.view_mut((k * nu, k * nu), (nu, nu));
+            blk += 2.0 * w;
+        };
+        match &model.spec.objective {
+            Objective::Tracking {
+                output,
+                output_weight,
+                input_weight,
+                terminal_weight,
+            } => {
+                for k in 0..n {
+                    add_input_block(&mut hess_quad, k, input_weight);
+                }
+                let mut add_stage = |k: usize, weight: &DMatrix<f64>| {
+                    let weighted = 2.0 * sens[k].transpose() * output.transpose() * weight;
+                    hess_quad += &weighted * output * &sens[k];
+                    grad0_state += &weighted * output * &powers[k];
+                    grad0_reference -= weighted;
+                };
+                for k in 1..n {
+                    add_stage(k, output_weight);
+                }
+                if let Some(t) = terminal_weight {
+                    add_stage(n, t);
+                }
+            }
+            Objective::Shielding {
+                first_input_weight,
+                input_weight,
+            } => {
+                add_input_block(&mut hess_quad, 0, first_input_weight);
+                grad0_reference
+                    .view_mut((0, 0), (nu, nu))
+                    .copy_from(&(-2.0 * first_input_weight));
+                for k in 1..n {
+                    add_input_block(&mut hess_quad, k, input_weight);
+                }
+            }
+        }
+        let mut constraints = Vec::new();
+        let (mut con_idx, mut con_centre) = (Vec::new(), Vec::new());
+        let mut push = |stage: usize, on_state: bool, kind: Kind, idx: &[usize], centre: &[f64]| {
+            let start = con_idx.len();
+            con_idx.extend_from_slice(idx);
+            con_centre.extend_from_slice(centre);
+            constraints.push(Constraint {
+                stage,
+                on_state,
+                kind,
+                span: (start, con_idx.len()),
+            });
+        };
+        for h in &model.spec.hard {
+            match h {
+                HardConstraint::InputNorm { max } => {
+                    let idx: Vec<usize> = (0..nu).collect();
+                    for k in 0..n {
+                        push(k, false, Kind::ball(*max), &idx, &vec![0.0; nu]);
+                    }
+                }
+                HardConstraint::StateNorm {
+                    indices,
+                    center,
+                    radius,
+                } => {
+                    for k in 1..=n {
+                        push(k, true, Kind::ball(*radius), indices, center);
+                    }
+                }
+                HardConstraint::InputBox { lower, upper } => {
+                    for k in 0..n {
+                        for (i, (lo, hi)) in lower.iter().zip(upper).enumerate() {
+                            for (finite, sign, bound) in
+                                [(hi.is_finite(), 1.0, *hi), (lo.is_finite(), -1.0, *lo)]
+                            {
+                                if finite {
+                                    push(k, false, Kind::Linear { sign, bound }, &[i], &[0.0]);
+                                }
+                            }
+                        }
+                    }
+                }
+                HardConstraint::StateBox { lower, upper } => {
+                    for k in 1..=n {
+                        for (i, (lo, hi)) in lower.iter().zip(upper).enumerate() {
+                            for (finite, sign, bound) in
+                                [(hi.is_finite(), 1.0, *hi), (lo.is_finite(), -1.0, *lo)]
+                            {
+                                if finite {
+                                    push(k, true, Kind::Linear { sign, bound }, &[i], &[0.0]);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let planar = constraints
+            .iter()
+            .map(|con| match con.kind {
+                Kind::Ball { radius, inv_radius } if con.span.1 - con.span.0 == 2 => {
+                    let (lo, dim) = (con.span.0, if con.on_state { nx } else { nu });
+                    let idx = [con_idx[lo], con_idx[lo + 1]];
+                    let block = con.stage * dim * dim;
+                    Some(PlanarBall {
+                        on_state: con.on_state,
+                        at: idx.map(|i| con.stage * dim + i),
+                        block_at: [
+                            block + idx[0] * dim + idx[0],
+                            block + idx[0] * dim + idx[1],
+                            block + idx[1] * dim + idx[0],
+                            block + idx[1] * dim + idx[1],
+                        ],
+                        centre: [con_centre[lo], con_centre[lo + 1]],
+                        inv_radius,
+                        radius_sq: radius * radius,
+                        half_inv_radius: 0.5 * inv_radius,
+                    })
+                }
+                _ => None,
+            })
+            .collect::<Option<Vec<_>>>();
+        let m = constraints.len();
+        let hard_backoff = model.spec.settings.hard_backoff;
+        let sens_flat = sens.iter().flat_map(to_flat).collect();
+        let stage_len = (n + 1) * nx;
+        let work = Work {
+            x0: vec![0.0; nx],
+            u: vec![0.0; nv],
+            u_try: vec![0.0; nv],
+            du: vec![0.0; nv],
+            x: vec![0.0; stage_len],
+            x_try: vec![0.0; stage_len],
+            dx: vec![0.0; stage_len],
+            grad: vec![0.0; nv],
+            stage_grad: vec![0.0; stage_len],
+            stage_hess: vec![0.0; (n + 1) * 4],
+            stage_hess_neg: vec![0.0; (n + 1) * 4],
+            stage_m: vec![0.0; stage_len * nx],
+            input_m: vec![0.0; n * nu * nu],
+            stage_y: vec![0.0; stage_len],
+            stage_y_barrier: vec![0.0; stage_len],
+            input_y: vec![0.0; nv],
+            ms: vec![0.0; nx * nv],
+            kkt: vec![0.0; nv * nv],
+            factor: vec![0.0; nv * nv],
+            rhs: vec![0.0; nv],
+            grad_b: vec![0.0; nv],
+            con_grad: vec![0.0; con_idx.len()],
+            con_grad_try: vec![0.0; con_idx.len()],
+            s: vec![0.0; m],
+            inv_s: vec![0.0; m],
+            s_try: vec![0.0; m],
+            lambda: vec![0.0; m],
+            dlambda: vec![0.0; m],
+            // State constraints are tightened by the back-off; input constraints are met exactly
+            // by projecting the inputs afterwards.
+            backoff: constraints
+                .iter()
+                .map(|c| if c.on_state { hard_backoff } else { 0.0 })
+                .collect(),
+            tmp: vec![0.0; nv.max(nx).max(4)],
+            grad0: vec![0.0; nv],
+            quad_grad: vec![0.0; nv],
+            hdu: vec![0.0; nv],
+            jac: vec![0.0; m * nv],
+            gram: vec![0.0; m * m],
+            multipliers: vec![0.0; m],
+            gamma: 1.0,
+        };
+        let max_iterations = model.spec.settings.solver_max_iterations.max(50);
+        let (a, b, powers_b) = (
+            to_flat(&a),
+            to_flat(&b),
+            powers[..n]
+                .iter()
+                .flat_map(|p| to_flat(&(p * &b)))
+                .collect::<Vec<_>>(),
+        );
+        let double_integrator = DoubleIntegrator::detect(&a, &b, &powers_b);
+        let hess_quad = to_flat(&hess_quad);
+        let hess_quad_factor = {
+            let mut factor = hess_quad.clone();
+            cholesky_solve(&mut factor, nv, &mut vec![0.0; nv]).then_some(factor)
+        };
+        Ok(Self {
+            nv,
+            a,
+            powers_b,
+            b,
+            double_integrator,
+            grad0_state: to_flat(&grad0_state),
+            grad0_reference: to_flat(&grad0_reference),
+            sens_flat,
+            hess_quad,
+            hess_quad_factor,
+            constraints,
+            con_idx,
+            con_centre,
+            planar,
+            work,
+            previous_inputs: None,
+            sidesteps,
+            stats: MpcStats::default(),
+            max_iterations,
+            model,
+        })
+    }
+
+    /// Whether `spec` fits the fast path (smooth penalties: every keep-out power ≥ 2).
+    ///
+    /// # Errors
+    /// The reason it does not.
+    pub fn supports(spec: &MpcSpec) -> Result<(), Unsupported> {
+        match spec.keep_outs.iter().find(|c| c.penalty.power < 2.0) {
+            Some(c) => Err(Unsupported(format!(
+                "keep-out '{}' has power {} < 2 (its penalty is not smooth)",
+                c.name, c.penalty.power
+            ))),
+            None => Ok(()),
+        }
+    }
+
+    /// The spec this solver was built for.
+    pub fn spec(&self) -> &MpcSpec {
+        &self.model.spec
+    }
+
+    /// Lifetime counters (`solver_iterations` counts Newton iterations).
+    pub fn stats(&self) -> MpcStats {
+        self.stats
+    }
+
+    /// Forgets the previous plan.
+    pub fn reset(&mut self) {
+        self.previous_inputs = None;
+    }
+
+    fn dims(&self) -> Dims {
+        Dims {
+            nx: self.model.nx,
+            nu: self.model.nu,
+            n: self.model.n,
+            nv: self.nv,
+            m: self.constraints.len(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{
+        ClarabelMpc, DoubleIntegratorParams, KeepOut, KeepOutGeometry, MpcInput, OBSTACLE_CLASS,
+        SEPARATION_CLASS, WarmStart,
+    };
+
+    #[test]
+    fn fast_path_matches_clarabel_on_a_keep_out_instance() {
+        let spec = DoubleIntegratorParams::predator()
+            .tracking_spec(1, 3)
+            .unwrap();
+        let mut fast = FastMpc::new(spec.clone()).unwrap();
+        let mut reference = ClarabelMpc::new(spec).unwrap();
+        let keep_outs = [
+            KeepOut {
+                class: SEPARATION_CLASS,
+                geometry: KeepOutGeometry::Point([-4.0, 2.0]),
+            },
+            KeepOut {
+                class: OBSTACLE_CLASS,
+                geometry: KeepOutGeometry::Point([0.0, 0.5]),
+            },
+            KeepOut {
+                class: OBSTACLE_CLASS,
+                geometry: KeepOutGeometry::Point([4.0, -4.0]),
+            },
+            KeepOut {
+                class: OBSTACLE_CLASS,
+                geometry: KeepOutGeometry::Point([-3.0, -5.0]),
+            },
+        ];
+        let input = MpcInput {
+            initial_state: &[-5.0, 0.0, 1.0, 0.0],
+            reference: &[6.0, 0.0],
+            keep_outs: &keep_outs,
+            warm_start: WarmStart::Cold,
+        };
+        let a = fast.solve(&input).unwrap();
+        let b = reference.solve(&input).unwrap();
+        assert!(a.status.has_plan(), "{:?}", a.status);
+        let rel = (a.objective - b.objective).abs() / b.objective.abs().max(1.0);
+        assert!(
+            rel < 1e-3,
+            "fast {} vs clarabel {}",
+            a.objective,
+            b.objective
+        );
+    }
+}

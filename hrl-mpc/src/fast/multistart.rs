@@ -1,0 +1,205 @@
+//! One solve: the start candidates, the attempts from them (the sidesteps' extra starts
+//! included) and the plan kept.
+
+use super::{FastMpc, Work};
+use crate::error::MpcError;
+use crate::problem::{
+    Convergence, MpcInput, MpcSolution, MpcStatus, SolveFailure, SubproblemStatus,
+};
+
+/// One interior-point solve's outcome ([`FastMpc::attempt`]).
+struct Attempt {
+    status: MpcStatus,
+    inputs: Vec<f64>,
+    states: Vec<f64>,
+    /// Infinite without a plan.
+    objective: f64,
+    max_slack: f64,
+    iterations: u32,
+    /// [`FastMpc::optimality_gap`] of the plan; infinite without one or without a bound.
+    gap: f64,
+    /// Whether its start was restored to the hard constraints' interior.
+    restored: bool,
+}
+
+impl FastMpc {
+    /// Solves one MPC problem.
+    ///
+    /// # Errors
+    /// Bad input only, as [`ClarabelMpc::solve`](crate::ClarabelMpc::solve).
+    pub fn solve(&mut self, input: &MpcInput<'_>) -> Result<MpcSolution, MpcError> {
+        self.model.check_input(input)?;
+        let n = self.model.n;
+        self.stats.solves += 1;
+        self.prepare(input);
+        // The first strictly feasible start among: the warm start, the same shrunk into the
+        // input constraints' interior, the braking plan shrunk likewise. Without a warm start,
+        // the braking plan (shrunk) comes first, then zero inputs: coasting from a moving start
+        // runs deep into the keep-outs ahead, and the iteration started there ends in a worse
+        // local optimum far more often (measured in docs/mpc.md).
+        let brake = self.model.fallback_inputs(input.initial_state);
+        let shrunk_brake: Vec<f64> = brake.iter().map(|v| 0.98 * v).collect();
+        let candidates = match self
+            .model
+            .warm_inputs(input.warm_start, self.previous_inputs.as_deref())
+        {
+            Some(warm) => {
+                let shrunk = warm.iter().map(|v| 0.98 * v).collect();
+                vec![warm, shrunk, shrunk_brake]
+            }
+            None => vec![shrunk_brake, vec![0.0; n * self.model.nu]],
+        };
+        let mut work = std::mem::take(&mut self.work);
+        let mut best = self.attempt(input, candidates, None, f64::INFINITY, &mut work);
+        let mut iterations = best.iterations;
+        let mut restored = best.restored;
+        if let Some(sidesteps) = &self.sidesteps {
+            let certified_gap = self.model.spec.settings.certified_gap;
+            for side in [1.0, -1.0] {
+                // A plan no other start can improve on by more than the tolerance.
+                if best.status.has_plan() && best.gap <= certified_gap * best.objective.abs() {
+                    if side == 1.0 {
+                        self.stats.certified += 1;
+                    }
+                    break;
+                }
+                let start =
+                    sidesteps.inputs(&self.model, input.initial_state, input.reference, side);
+                let shrunk = start.iter().map(|v| 0.98 * v).collect();
+                let incumbent = best
+                    .status
+                    .has_plan()
+                    .then_some((best.inputs.as_slice(), sidesteps.merge_distance));
+                let other = self.attempt(
+                    input,
+                    vec![start, shrunk],
+                    incumbent,
+                    best.objective,
+                    &mut work,
+                );
+                iterations += other.iterations;
+                restored |= other.restored;
+                // Without a plan an attempt's objective is infinite.
+                if other.objective < best.objective {
+                    best = other;
+                }
+            }
+        }
+        self.work = work;
+        let Attempt {
+            status,
+            mut inputs,
+            mut states,
+            objective,
+            max_slack,
+            gap,
+            ..
+        } = best;
+        let (objective, max_slack) = if status.has_plan() {
+            self.stats.solved += 1;
+            (objective, max_slack)
+        } else {
+            inputs = brake;
+            self.model
+                .simulate(input.initial_state, &inputs, &mut states);
+            self.stats.fallbacks += 1;
+            self.model.true_objective(input, &inputs, &states)
+        };
+        self.stats.solver_iterations += u64::from(iterations);
+        self.stats.restored += u64::from(restored);
+        self.previous_inputs = status.has_plan().then(|| inputs.clone());
+        Ok(MpcSolution {
+            status,
+            inputs,
+            states,
+            objective,
+            max_slack,
+            linearisations: 0,
+            solver_iterations: iterations,
+            retries: 0,
+            tightenings: 0,
+            horizon: n,
+            converged_by: status.has_plan().then_some(Convergence::Kkt),
+            optimality_gap: (status.has_plan() && gap.is_finite()).then_some(gap),
+        })
+    }
+
+    /// One interior-point solve from the first strictly feasible of `candidates`, its plan
+    /// checked against the hard constraints (a status without a plan when none is feasible,
+    /// the iteration fails or the check does), and its optimality-gap bound if its objective
+    /// is below `gap_below` (an extra start's plan is kept only then).
+    fn attempt(
+        &self,
+        input: &MpcInput<'_>,
+        mut candidates: Vec<Vec<f64>>,
+        incumbent: Option<(&[f64], f64)>,
+        gap_below: f64,
+        work: &mut Work,
+    ) -> Attempt {
+        let nx = self.model.nx;
+        let mut restored = false;
+        // The back-off, while this attempt runs without it.
+        let mut backoff = None;
+        let start = candidates
+            .iter()
+            .position(|candidate| self.strictly_feasible(candidate, work))
+            .map(|i| candidates.swap_remove(i))
+            .or_else(|| {
+                // None is: restore the hard constraints' interior from the last candidate (a
+                // start near the world's edge, moving out, where every candidate crosses a
+                // bound).
+                let mut u = candidates.pop()?;
+                restored = self.restore_feasibility(&mut u, work);
+                if !restored {
+                    // No interior inside the back-off (the best plan presses against a bound:
+                    // clarabel's own sits on the backed-off one): the true bounds' interior
+                    // (the plan is still checked against them).
+                    let zeros = vec![0.0; work.backoff.len()];
+                    backoff = Some(std::mem::replace(&mut work.backoff, zeros));
+                    restored = self.restore_feasibility(&mut u, work);
+                }
+                restored.then_some(u)
+            });
+        let outcome = match start {
+            Some(u) => {
+                work.u.copy_from_slice(&u);
+                self.interior_point(input.keep_outs, incumbent, work)
+            }
+            None => Err((SubproblemStatus::PrimalInfeasible, 0)),
+        };
+        let (mut status, iterations) = match outcome {
+            Ok(its) => (MpcStatus::Solved, its),
+            Err((sub, its)) => (MpcStatus::Fallback(SolveFailure::Subproblem(sub)), its),
+        };
+        let mut inputs = work.u.clone();
+        let mut states = Vec::with_capacity((self.model.n + 1) * nx);
+        let (mut objective, mut max_slack, mut gap) = (f64::INFINITY, 0.0, f64::INFINITY);
+        if status.has_plan() {
+            self.model.project_inputs(&mut inputs);
+            self.model
+                .simulate(input.initial_state, &inputs, &mut states);
+            let violation = self.model.hard_violation(&inputs, &states);
+            if violation > self.model.spec.settings.feasibility_check_tolerance {
+                status = MpcStatus::Fallback(SolveFailure::HardConstraintViolation { violation });
+            } else {
+                (objective, max_slack) = self.model.true_objective(input, &inputs, &states);
+                if objective < gap_below {
+                    gap = self.optimality_gap(input.keep_outs, &inputs, &states, work);
+                }
+            }
+        }
+        if let Some(backoff) = backoff {
+            work.backoff = backoff;
+        }
+        Attempt {
+            status,
+            inputs,
+            states,
+            objective,
+            max_slack,
+            iterations,
+            gap,
+            restored,
+        }
+    }
+}
