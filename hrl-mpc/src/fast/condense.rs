@@ -12,9 +12,10 @@ impl FastMpc {
         let nv = self.nv;
         let w = &mut self.work;
         w.x0.copy_from_slice(input.initial_state);
-        mat_vec(&self.grad0_state, nv, input.initial_state, &mut w.grad0);
-        mat_vec(&self.grad0_reference, nv, input.reference, &mut w.tmp[..nv]);
-        for (g, r) in w.grad0.iter_mut().zip(&w.tmp) {
+        let c = &mut w.cost;
+        mat_vec(&self.grad0_state, nv, input.initial_state, &mut c.grad0);
+        mat_vec(&self.grad0_reference, nv, input.reference, &mut c.tmp[..nv]);
+        for (g, r) in c.grad0.iter_mut().zip(&c.tmp) {
             *g += r;
         }
     }

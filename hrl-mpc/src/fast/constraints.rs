@@ -1,7 +1,7 @@
 //! The hard constraints as the interior point sees them: their kinds, the planar-ball shape
 //! with precomputed indices, the slacks, their gradients and the constraint Jacobian.
 
-use super::{Dims, FastMpc, Work};
+use super::{Dims, FastMpc};
 
 /// What one inequality constraint `c(v) ≤ 0` bounds: `v` is the state `x_k` or the input `u_k`
 /// of its stage, and `c` is normalised to about distance units.
@@ -162,14 +162,15 @@ impl FastMpc {
         }
     }
 
-    /// The full constraint Jacobian at the current point into `w.jac` (`m × nv`, row-major).
-    pub(super) fn jacobian(&self, w: &mut Work) {
+    /// The full constraint Jacobian into `jac` (`m × nv`, row-major) from the local constraint
+    /// gradients `con_grad` (flat by span).
+    pub(super) fn jacobian(&self, con_grad: &[f64], jac: &mut [f64]) {
         let (nx, nu, nv) = (self.model.nx, self.model.nu, self.nv);
-        w.jac.fill(0.0);
+        jac.fill(0.0);
         for (i, con) in self.constraints.iter().enumerate() {
-            let row = &mut w.jac[i * nv..(i + 1) * nv];
+            let row = &mut jac[i * nv..(i + 1) * nv];
             for j in con.span.0..con.span.1 {
-                let (idx, g) = (self.con_idx[j], w.con_grad[j]);
+                let (idx, g) = (self.con_idx[j], con_grad[j]);
                 if con.on_state {
                     let sk = &self.sens_flat[con.stage * nx * nv..(con.stage + 1) * nx * nv];
                     for (o, s) in row.iter_mut().zip(&sk[idx * nv..(idx + 1) * nv]) {

@@ -2,7 +2,7 @@
 //! their gradients and per-stage Hessians.
 
 use super::kernels::{dot, mat_vec, pow_small};
-use super::{Dims, FastMpc, Work};
+use super::{Dims, FastMpc};
 use crate::problem::{KeepOut, KeepOutGeometry};
 
 /// One keep-out class's penalty `weight · (ξ / scale)^power` on `ξ = margin² − f`.
@@ -14,11 +14,32 @@ struct Penalty {
     margin2: f64,
 }
 
+/// The buffers of [`FastMpc::cost`] and [`FastMpc::quadratic`]: what they write, apart from the
+/// states and inputs they read (so that both can be borrowed at once).
+#[derive(Debug, Clone, Default)]
+pub(super) struct CostBuffers {
+    /// Gradient of the cost in `U`.
+    pub(super) grad: Vec<f64>,
+    /// Per-stage state-space gradient of the penalties, `(N + 1) × n_x`.
+    pub(super) stage_grad: Vec<f64>,
+    /// Per-stage Hessians of the penalties in the position `(p_x, p_y)`, the only states they
+    /// depend on: `(N + 1) × 4` (row-major 2 × 2 blocks), their convex part (`γ` not applied)
+    /// and their negative curvature.
+    pub(super) stage_hess: Vec<f64>,
+    pub(super) stage_hess_neg: Vec<f64>,
+    /// Scratch of at least `max(nv, n_x, 4)` entries.
+    pub(super) tmp: Vec<f64>,
+    /// Gradient of the quadratic cost at `U = 0`.
+    pub(super) grad0: Vec<f64>,
+    /// Gradient of the quadratic cost at the iterate.
+    pub(super) quad_grad: Vec<f64>,
+}
+
 impl FastMpc {
     /// The quadratic part of the cost at `u` (without constants), and its gradient into
     /// `w.quad_grad`.
     #[inline(always)]
-    pub(super) fn quadratic(&self, nv: usize, u: &[f64], w: &mut Work) -> f64 {
+    pub(super) fn quadratic(&self, nv: usize, u: &[f64], w: &mut CostBuffers) -> f64 {
         mat_vec(&self.hess_quad, nv, u, &mut w.tmp[..nv]);
         for i in 0..nv {
             w.quad_grad[i] = w.tmp[i] + w.grad0[i];
@@ -35,7 +56,7 @@ impl FastMpc {
         d: Dims,
         keep_outs: &[KeepOut],
         x: &[f64],
-        w: &mut Work,
+        w: &mut CostBuffers,
         derivatives: bool,
         quad: f64,
     ) -> f64 {
@@ -76,9 +97,7 @@ impl FastMpc {
             };
         }
         if derivatives {
-            let g = std::mem::take(&mut w.stage_grad);
-            self.map_stages(d, &g, &mut w.grad);
-            w.stage_grad = g;
+            self.map_stages(d, &w.stage_grad, &mut w.grad);
         }
         cost
     }
@@ -92,7 +111,7 @@ impl FastMpc {
         &self,
         d: Dims,
         x: &[f64],
-        w: &mut Work,
+        w: &mut CostBuffers,
         derivatives: bool,
         mut cost: f64,
         penalty: Penalty,

@@ -50,21 +50,13 @@ impl FastMpc {
         let (nv, m) = (d.nv, d.m);
         // ∇Q, the penalties on k = 1..N, the slacks (into `w.s_try`: `w.s` and `w.inv_s` stay
         // the iterate's) and the constraint gradients at the plan.
-        self.quadratic(nv, inputs, w);
-        let penalties = self.cost(d, keep_outs, states, w, false, 0.0);
-        let mut grads = std::mem::take(&mut w.con_grad);
-        self.slacks(
-            d,
-            inputs,
-            states,
-            &w.backoff,
-            &mut w.s_try,
-            Some(&mut grads),
-        );
-        w.con_grad = grads;
+        self.quadratic(nv, inputs, &mut w.cost);
+        let penalties = self.cost(d, keep_outs, states, &mut w.cost, false, 0.0);
+        let grads = Some(&mut w.con_grad[..]);
+        self.slacks(d, inputs, states, &w.backoff, &mut w.s_try, grads);
         // ∇L = ∇Q + Jᵀλ̃ = (γ ∇Q + Jᵀλ) / γ, by the dual residual's pass with ∇J = ∇Q.
         let gamma = w.gamma;
-        w.grad.copy_from_slice(&w.quad_grad);
+        w.cost.grad.copy_from_slice(&w.cost.quad_grad);
         self.dual_combinations(d, gamma, w);
         let scale = 1.0 / gamma;
         let grad_l = &mut w.rhs[..nv];

@@ -80,15 +80,10 @@ impl FastMpc {
             }
         }
         for j in 0..d.nv {
-            w.rhs[j] = gamma * w.grad[j] + w.input_y[j];
+            w.rhs[j] = gamma * w.cost.grad[j] + w.input_y[j];
         }
-        let (y, y_barrier) = (
-            std::mem::take(&mut w.stage_y),
-            std::mem::take(&mut w.stage_y_barrier),
-        );
-        self.map_stages(d, &y, &mut w.rhs);
-        self.map_stages(d, &y_barrier, &mut w.grad_b);
-        (w.stage_y, w.stage_y_barrier) = (y, y_barrier);
+        self.map_stages(d, &w.stage_y, &mut w.rhs);
+        self.map_stages(d, &w.stage_y_barrier, &mut w.grad_b);
     }
 
     /// The Newton matrix into `w.factor` (lower triangle):
@@ -104,7 +99,7 @@ impl FastMpc {
         let block = [px * nx + px, px * nx + py, py * nx + px, py * nx + py];
         w.stage_m.fill(0.0);
         for k in 0..=n {
-            let (h, hn) = (&w.stage_hess[k * 4..], &w.stage_hess_neg[k * 4..]);
+            let (h, hn) = (&w.cost.stage_hess[k * 4..], &w.cost.stage_hess_neg[k * 4..]);
             for (e, at) in block.into_iter().enumerate() {
                 w.stage_m[k * nn + at] = if convex {
                     gamma * h[e]
@@ -210,14 +205,12 @@ impl FastMpc {
         // Scaled dual residual (the cost gradient is scaled to at most 100, so this is 1e-8
         // relative) and complementarity.
         let (tol_dual, tol) = (1e-6, 1e-8);
-        let (mut u, mut x) = (std::mem::take(&mut w.u), std::mem::take(&mut w.x));
-        let (mut u_try, mut x_try) = (std::mem::take(&mut w.u_try), std::mem::take(&mut w.x_try));
-        self.simulate(d, &u, &mut x, &w.x0);
+        self.simulate(d, &w.u, &mut w.x, &w.x0);
         // The quadratic cost's gradient at the start, for the dual tolerance below.
-        let mut quad = self.quadratic(nv, &u, w);
-        let quad_grad = max_abs(&w.quad_grad);
-        let mut cost = self.cost(d, keep_outs, &x, w, true, quad);
-        let gamma = 100.0 / max_abs(&w.grad).max(100.0);
+        let mut quad = self.quadratic(nv, &w.u, &mut w.cost);
+        let quad_grad = max_abs(&w.cost.quad_grad);
+        let mut cost = self.cost(d, keep_outs, &w.x, &mut w.cost, true, quad);
+        let gamma = 100.0 / max_abs(&w.cost.grad).max(100.0);
         w.gamma = gamma;
         // The dual tolerance in the scale of the quadratic cost: when the keep-out penalties'
         // gradient at the start is orders larger (a start deep in a keep-out), γ is as much
@@ -230,17 +223,16 @@ impl FastMpc {
         // The first iteration that met the scaled tolerance: the stricter one gets a few more.
         let mut loosely_converged_at = None;
         let mut mu: f64 = MU0;
-        let mut grads = std::mem::take(&mut w.con_grad);
-        self.slacks(d, &u, &x, &w.backoff, &mut w.s, Some(&mut grads));
-        w.con_grad = grads;
+        let grads = Some(&mut w.con_grad[..]);
+        self.slacks(d, &w.u, &w.x, &w.backoff, &mut w.s, grads);
         // Initial duals: the least-squares multipliers of the scaled cost gradient
         // (argmin ‖γ∇J + Jᵀλ‖), kept at least μ/s, so that the first Newton matrices already
         // carry the curvature of the constraints the cost pushes against.
         // λ = (J Jᵀ + 1e-8 I)⁻¹ J (−γ∇J), in the preallocated buffers.
-        self.jacobian(w);
+        self.jacobian(&w.con_grad, &mut w.jac);
         for i in 0..m {
             let row_i = &w.jac[i * nv..(i + 1) * nv];
-            w.multipliers[i] = -gamma * dot(row_i, &w.grad);
+            w.multipliers[i] = -gamma * dot(row_i, &w.cost.grad);
             for j in 0..=i {
                 let v = dot(row_i, &w.jac[j * nv..(j + 1) * nv]);
                 w.gram[i * m + j] = if i == j { v + 1e-8 } else { v };
@@ -305,7 +297,7 @@ impl FastMpc {
             }
             // ∇B = γ∇J + Jᵀ(μ/s); K = γ∇²J + Σ λ_i ∇²c_i + Jᵀ diag(λ/s) J.
             for j in 0..nv {
-                w.grad_b[j] = gamma * w.grad[j] + mu * w.grad_b[j];
+                w.grad_b[j] = gamma * w.cost.grad[j] + mu * w.grad_b[j];
             }
             // Inertia correction: the exact Newton matrix if it is positive definite, else the
             // matrix without the penalties' negative curvature (Gauss–Newton in the keep-outs,
@@ -346,7 +338,7 @@ impl FastMpc {
             let slope = dot(&w.grad_b, &w.du);
             // The quadratic cost along the line: q(α) = q + α gᵀΔu + α² ΔuᵀHΔu / 2.
             mat_vec(&self.hess_quad, nv, &w.du[..nv], &mut w.hdu[..nv]);
-            let (quad_slope, quad_curv) = (dot(&w.quad_grad, &w.du), dot(&w.du, &w.hdu));
+            let (quad_slope, quad_curv) = (dot(&w.cost.quad_grad, &w.du), dot(&w.du, &w.hdu));
             let quad_at = |alpha: f64| quad + alpha * quad_slope + 0.5 * alpha * alpha * quad_curv;
             // The direction's states, and the dual direction Δλ = diag(λ/s) J Δu + μ/s − λ.
             w.dx[..nx].fill(0.0);
@@ -390,38 +382,28 @@ impl FastMpc {
             };
             let mut accepted = None;
             for _ in 0..40 {
-                for ((t, v), dv) in u_try.iter_mut().zip(&u).zip(&w.du) {
+                for ((t, v), dv) in w.u_try.iter_mut().zip(&w.u).zip(&w.du) {
                     *t = v + alpha * dv;
                 }
-                for ((t, v), dv) in x_try.iter_mut().zip(&x).zip(&w.dx) {
+                for ((t, v), dv) in w.x_try.iter_mut().zip(&w.x).zip(&w.dx) {
                     *t = v + alpha * dv;
                 }
                 // With the gradients: the accepted trial's are the next iterate's.
-                let (mut s_try, mut grad_try) = (
-                    std::mem::take(&mut w.s_try),
-                    std::mem::take(&mut w.con_grad_try),
-                );
-                self.slacks(
-                    d,
-                    &u_try,
-                    &x_try,
-                    &w.backoff,
-                    &mut s_try,
-                    Some(&mut grad_try),
-                );
+                let grads = Some(&mut w.con_grad_try[..]);
+                self.slacks(d, &w.u_try, &w.x_try, &w.backoff, &mut w.s_try, grads);
                 // Every slack keeps 0.5 % of its value (a fold, not an early exit: no
                 // data-dependent branch per constraint).
-                let interior = (s_try[..m].iter().zip(&w.s[..m]))
+                let interior = (w.s_try[..m].iter().zip(&w.s[..m]))
                     .fold(true, |all, (t, s)| all & (*t >= 0.005 * s));
                 if interior {
-                    let c_try = self.cost(d, keep_outs, &x_try, w, false, quad_at(alpha));
-                    if gamma * c_try - mu * log_sum(&s_try[..m])
+                    let c_try =
+                        self.cost(d, keep_outs, &w.x_try, &mut w.cost, false, quad_at(alpha));
+                    if gamma * c_try - mu * log_sum(&w.s_try[..m])
                         <= b0 + 1e-4 * alpha * slope.min(0.0)
                     {
                         accepted = Some(c_try);
                     }
                 }
-                (w.s_try, w.con_grad_try) = (s_try, grad_try);
                 if accepted.is_some() {
                     break;
                 }
@@ -431,21 +413,21 @@ impl FastMpc {
                 break Err((SubproblemStatus::InsufficientProgress, iterations));
             }
             let step = alpha * max_abs(&w.du[..nv]);
-            std::mem::swap(&mut u, &mut u_try);
-            std::mem::swap(&mut x, &mut x_try);
+            std::mem::swap(&mut w.u, &mut w.u_try);
+            std::mem::swap(&mut w.x, &mut w.x_try);
             // An extra start whose iterate has come within the merge distance of the best plan
             // so far, input by input, is taken to end there: stop it, returning that plan.
             if let Some((inc, distance)) = incumbent {
-                let within = (u[..nv].iter().zip(&inc[..nv]))
+                let within = (w.u[..nv].iter().zip(&inc[..nv]))
                     .fold(true, |all, (a, b)| all & ((a - b).abs() <= distance));
                 if within {
-                    u.copy_from_slice(inc);
+                    w.u.copy_from_slice(inc);
                     break Ok(iterations);
                 }
             }
             // Stagnation at the smallest barrier parameter: converged to what double precision
             // resolves.
-            if step <= 1e-13 * max_abs(&u[..nv]).max(1.0)
+            if step <= 1e-13 * max_abs(&w.u[..nv]).max(1.0)
                 && mu <= tol
                 && dual_err <= 100.0 * tol_dual_loose
             {
@@ -461,10 +443,10 @@ impl FastMpc {
                 *l += alpha_d * dl;
             }
             quad = quad_at(alpha);
-            for (g, h) in w.quad_grad.iter_mut().zip(&w.hdu) {
+            for (g, h) in w.cost.quad_grad.iter_mut().zip(&w.hdu) {
                 *g += alpha * h;
             }
-            cost = self.cost(d, keep_outs, &x, w, true, quad);
+            cost = self.cost(d, keep_outs, &w.x, &mut w.cost, true, quad);
             std::mem::swap(&mut w.s, &mut w.s_try);
             std::mem::swap(&mut w.con_grad, &mut w.con_grad_try);
             for ((inv_s, s), l) in (w.inv_s[..m].iter_mut().zip(&w.s[..m])).zip(&mut w.lambda[..m])
@@ -475,7 +457,6 @@ impl FastMpc {
                 *l = l.clamp(mu_s * (1.0 / KAPPA), KAPPA * mu_s);
             }
         };
-        (w.u, w.x, w.u_try, w.x_try) = (u, x, u_try, x_try);
         result
     }
 }

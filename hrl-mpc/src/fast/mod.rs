@@ -60,6 +60,7 @@ use crate::plan::Model;
 use crate::spec::{HardConstraint, MpcSpec, Objective, Starts};
 use crate::starts::Sidesteps;
 use constraints::{Constraint, Kind, PlanarBall};
+use cost::CostBuffers;
 use double_integrator::DoubleIntegrator;
 use kernels::{cholesky_solve, to_flat};
 
@@ -101,15 +102,9 @@ struct Work {
     x: Vec<f64>,
     x_try: Vec<f64>,
     dx: Vec<f64>,
-    /// Gradient of the cost in `U`.
-    grad: Vec<f64>,
-    /// Per-stage state-space gradient of the penalties, `(N + 1) × n_x`.
-    stage_grad: Vec<f64>,
-    /// Per-stage Hessians of the penalties in the position `(p_x, p_y)`, the only states they
-    /// depend on: `(N + 1) × 4` (row-major 2 × 2 blocks), their convex part (`γ` not applied)
-    /// and their negative curvature.
-    stage_hess: Vec<f64>,
-    stage_hess_neg: Vec<f64>,
+    /// The cost's gradients and Hessians ([`FastMpc::cost`]'s, borrowed apart from the points
+    /// it is evaluated at).
+    cost: CostBuffers,
     /// Per-stage matrices `M_k` of the Newton matrix, and the input-stage ones `N × n_u × n_u`.
     stage_m: Vec<f64>,
     input_m: Vec<f64>,
@@ -135,12 +130,8 @@ struct Work {
     lambda: Vec<f64>,
     dlambda: Vec<f64>,
     backoff: Vec<f64>,
-    tmp: Vec<f64>,
-    /// Gradient of the quadratic cost at `U = 0`.
-    grad0: Vec<f64>,
-    /// Gradient of the quadratic cost at the iterate, and its Hessian times the direction (the
-    /// quadratic cost along the line is then closed-form: no product per trial).
-    quad_grad: Vec<f64>,
+    /// The quadratic cost's Hessian times the direction (the quadratic cost along the line is
+    /// then closed-form: no product per trial).
     hdu: Vec<f64>,
     /// The constraint Jacobian `m × nv`, its Gram matrix `m × m` and the least-squares
     /// multipliers, for the initial duals.
@@ -370,10 +361,15 @@ impl FastMpc {
             x: vec![0.0; stage_len],
             x_try: vec![0.0; stage_len],
             dx: vec![0.0; stage_len],
-            grad: vec![0.0; nv],
-            stage_grad: vec![0.0; stage_len],
-            stage_hess: vec![0.0; (n + 1) * 4],
-            stage_hess_neg: vec![0.0; (n + 1) * 4],
+            cost: CostBuffers {
+                grad: vec![0.0; nv],
+                stage_grad: vec![0.0; stage_len],
+                stage_hess: vec![0.0; (n + 1) * 4],
+                stage_hess_neg: vec![0.0; (n + 1) * 4],
+                tmp: vec![0.0; nv.max(nx).max(4)],
+                grad0: vec![0.0; nv],
+                quad_grad: vec![0.0; nv],
+            },
             stage_m: vec![0.0; stage_len * nx],
             input_m: vec![0.0; n * nu * nu],
             stage_y: vec![0.0; stage_len],
@@ -397,9 +393,6 @@ impl FastMpc {
                 .iter()
                 .map(|c| if c.on_state { hard_backoff } else { 0.0 })
                 .collect(),
-            tmp: vec![0.0; nv.max(nx).max(4)],
-            grad0: vec![0.0; nv],
-            quad_grad: vec![0.0; nv],
             hdu: vec![0.0; nv],
             jac: vec![0.0; m * nv],
             gram: vec![0.0; m * m],

@@ -16,10 +16,8 @@ const FEASIBILITY_HALVINGS: usize = 8;
 impl FastMpc {
     /// Whether every constraint holds strictly (with its back-off) at `u`.
     pub(super) fn strictly_feasible(&self, u: &[f64], w: &mut Work) -> bool {
-        let mut x = std::mem::take(&mut w.x);
-        self.simulate(self.dims(), u, &mut x, &w.x0);
-        self.slacks(self.dims(), u, &x, &w.backoff, &mut w.s, None);
-        w.x = x;
+        self.simulate(self.dims(), u, &mut w.x, &w.x0);
+        self.slacks(self.dims(), u, &w.x, &w.backoff, &mut w.s, None);
         w.s.iter().all(|s| *s > 1e-12)
     }
 
@@ -32,28 +30,30 @@ impl FastMpc {
     pub(super) fn restore_feasibility(&self, u: &mut [f64], w: &mut Work) -> bool {
         let d = self.dims();
         let (nv, m) = (d.nv, d.m);
-        let shortfall = |this: &Self, u: &[f64], w: &mut Work, margin: f64, grads: bool| {
-            let mut x = std::mem::take(&mut w.x);
-            this.simulate(d, u, &mut x, &w.x0);
-            let mut g = std::mem::take(&mut w.con_grad);
-            this.slacks(d, u, &x, &w.backoff, &mut w.s, grads.then_some(&mut g[..]));
-            (w.x, w.con_grad) = (x, g);
-            w.s[..m]
-                .iter()
-                .map(|s| (margin - s).max(0.0).powi(2))
-                .sum::<f64>()
-        };
-        let interior = |w: &Work| w.s[..m].iter().all(|s| *s > 1e-12);
+        // The shortfall at `u` (its states into `x`, its slacks into `s`, with `grad` their
+        // gradients).
+        let (x0, backoff) = (&w.x0, &w.backoff);
+        let shortfall =
+            |u: &[f64], x: &mut [f64], s: &mut [f64], grad: Option<&mut [f64]>, margin: f64| {
+                self.simulate(d, u, x, x0);
+                self.slacks(d, u, x, backoff, s, grad);
+                s[..m]
+                    .iter()
+                    .map(|s| (margin - s).max(0.0).powi(2))
+                    .sum::<f64>()
+            };
+        let interior = |s: &[f64]| s[..m].iter().all(|s| *s > 1e-12);
         // A smaller margin where the interior is too thin for the larger (a plan that must turn
         // at full input).
         for margin in FEASIBILITY_MARGINS {
-            let mut merit = shortfall(self, u, w, margin, true);
+            let grad = Some(&mut w.con_grad[..]);
+            let mut merit = shortfall(u, &mut w.x, &mut w.s, grad, margin);
             for _ in 0..FEASIBILITY_ITERATIONS {
-                if interior(w) {
+                if interior(&w.s) {
                     return true;
                 }
                 // (Jₐᵀ Jₐ + ε I) Δ = Jₐᵀ r on the constraints short of the margin (∇s = −∇c).
-                self.jacobian(w);
+                self.jacobian(&w.con_grad, &mut w.jac);
                 w.factor.fill(0.0);
                 w.du.fill(0.0);
                 for i in 0..m {
@@ -85,9 +85,7 @@ impl FastMpc {
                     for ((t, v), dv) in w.u_try.iter_mut().zip(u.iter()).zip(&w.du) {
                         *t = v + alpha * dv;
                     }
-                    let trial = std::mem::take(&mut w.u_try);
-                    let value = shortfall(self, &trial, w, margin, false);
-                    w.u_try = trial;
+                    let value = shortfall(&w.u_try, &mut w.x, &mut w.s, None, margin);
                     if value <= merit + 1e-4 * alpha * slope && value < merit {
                         u.copy_from_slice(&w.u_try);
                         merit = value;
@@ -97,12 +95,12 @@ impl FastMpc {
                     alpha *= 0.5;
                 }
                 // The slacks and gradients at `u` (a trial's came without gradients).
-                shortfall(self, u, w, margin, true);
+                shortfall(u, &mut w.x, &mut w.s, Some(&mut w.con_grad), margin);
                 if !improved {
                     break;
                 }
             }
-            if interior(w) {
+            if interior(&w.s) {
                 return true;
             }
         }
