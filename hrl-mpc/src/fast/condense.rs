@@ -2,9 +2,127 @@
 //! simulation, the map of per-stage gradients to the inputs (`Σ S_kᵀ g_k`) and the Newton
 //! matrix's sum `Σ S_kᵀ M_k S_k`.
 
-use super::kernels::{mat_vec, simulate_into};
+use nalgebra::DMatrix;
+
+use super::kernels::{mat_vec, simulate_into, to_flat};
 use super::{Dims, FastMpc, PAPER_DIMS, Work};
+use crate::plan::Model;
 use crate::problem::MpcInput;
+use crate::spec::Objective;
+
+/// The condensed problem's matrices, flat row-major, built once per spec.
+pub(super) struct Condensed {
+    /// `A` and `B`.
+    pub(super) a: Vec<f64>,
+    pub(super) b: Vec<f64>,
+    /// `A^d B`, `d = 0..N−1`, `n_x × n_u` each.
+    pub(super) powers_b: Vec<f64>,
+    /// `S_k`, flat `(N + 1) × n_x × nv`.
+    pub(super) sens_flat: Vec<f64>,
+    /// The quadratic cost's Hessian in `U`, `nv × nv`.
+    pub(super) hess_quad: Vec<f64>,
+    /// Its gradient at `U = 0` as the linear map `grad0_state · x_0 + grad0_reference ·
+    /// reference` (`nv × n_x`, `nv × n_ref`).
+    pub(super) grad0_state: Vec<f64>,
+    pub(super) grad0_reference: Vec<f64>,
+}
+
+impl Condensed {
+    /// The condensed form of `model`'s dynamics and quadratic cost.
+    pub(super) fn new(model: &Model) -> Self {
+        let (nx, nu, n) = (model.nx, model.nu, model.n);
+        let nv = n * nu;
+        let a = model.spec.dynamics.state_matrix().clone();
+        let b = model.spec.dynamics.input_matrix().clone();
+        let mut powers = vec![DMatrix::identity(nx, nx)];
+        for k in 1..=n {
+            let next = &a * &powers[k - 1];
+            powers.push(next);
+        }
+        let mut sens = vec![DMatrix::zeros(nx, nv)];
+        for k in 1..=n {
+            // S_k = A S_{k−1} + B E_{k−1}.
+            let mut s = &a * &sens[k - 1];
+            for i in 0..nx {
+                for j in 0..nu {
+                    s[(i, (k - 1) * nu + j)] += b[(i, j)];
+                }
+            }
+            sens.push(s);
+        }
+        let (hess_quad, grad0_state, grad0_reference) = quadratic_cost(model, &powers, &sens);
+        Self {
+            a: to_flat(&a),
+            b: to_flat(&b),
+            powers_b: powers[..n]
+                .iter()
+                .flat_map(|p| to_flat(&(p * &b)))
+                .collect(),
+            sens_flat: sens.iter().flat_map(to_flat).collect(),
+            hess_quad: to_flat(&hess_quad),
+            grad0_state: to_flat(&grad0_state),
+            grad0_reference: to_flat(&grad0_reference),
+        }
+    }
+}
+
+/// The quadratic cost's Hessian in `U`, and its gradient at `U = 0` as maps of `x_0` and of the
+/// reference, from the powers `A^k` and the sensitivities `S_k`, `k = 0..=N`.
+fn quadratic_cost(
+    model: &Model,
+    powers: &[DMatrix<f64>],
+    sens: &[DMatrix<f64>],
+) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+    let (nx, nu, n) = (model.nx, model.nu, model.n);
+    let nv = n * nu;
+    let mut hess_quad = DMatrix::zeros(nv, nv);
+    // grad0 = Σ_k 2 S_kᵀ Cᵀ W_k (C A^k x_0 − τ) (tracking), −2 W_0 u_ref in the first input
+    // (shielding).
+    let n_ref = model.spec.objective.reference_len(nu);
+    let mut grad0_state = DMatrix::zeros(nv, nx);
+    let mut grad0_reference = DMatrix::zeros(nv, n_ref);
+    let add_input_block = |h: &mut DMatrix<f64>, k: usize, w: &DMatrix<f64>| {
+        let mut blk = h.view_mut((k * nu, k * nu), (nu, nu));
+        blk += 2.0 * w;
+    };
+    match &model.spec.objective {
+        Objective::Tracking {
+            output,
+            output_weight,
+            input_weight,
+            terminal_weight,
+        } => {
+            for k in 0..n {
+                add_input_block(&mut hess_quad, k, input_weight);
+            }
+            let mut add_stage = |k: usize, weight: &DMatrix<f64>| {
+                let weighted = 2.0 * sens[k].transpose() * output.transpose() * weight;
+                hess_quad += &weighted * output * &sens[k];
+                grad0_state += &weighted * output * &powers[k];
+                grad0_reference -= weighted;
+            };
+            for k in 1..n {
+                add_stage(k, output_weight);
+            }
+            if let Some(t) = terminal_weight {
+                add_stage(n, t);
+            }
+        }
+        Objective::Shielding {
+            first_input_weight,
+            input_weight,
+        } => {
+            add_input_block(&mut hess_quad, 0, first_input_weight);
+            grad0_reference
+                .view_mut((0, 0), (nu, nu))
+                .copy_from(&(-2.0 * first_input_weight));
+            for k in 1..n {
+                add_input_block(&mut hess_quad, k, input_weight);
+            }
+        }
+    }
+    (hess_quad, grad0_state, grad0_reference)
+}
 
 impl FastMpc {
     /// The initial state and the cost gradient at zero for this solve.

@@ -1,7 +1,10 @@
 //! The hard constraints as the interior point sees them: their kinds, the planar-ball shape
 //! with precomputed indices, the slacks, their gradients and the constraint Jacobian.
 
+use std::ops::Range;
+
 use super::{Dims, FastMpc};
+use crate::spec::HardConstraint;
 
 /// What one inequality constraint `c(v) ≤ 0` bounds: `v` is the state `x_k` or the input `u_k`
 /// of its stage, and `c` is normalised to about distance units.
@@ -56,6 +59,113 @@ pub(super) struct PlanarBall {
     /// `r²` and `1 / (2r)`, the factors of `c` (the same products as the general loop's).
     pub(super) radius_sq: f64,
     pub(super) half_inv_radius: f64,
+}
+
+/// The hard constraints of a spec, stage by stage: `c(v) ≤ 0` with the indices and centres of
+/// each one's entries in `con_idx` and `con_centre` (its `span`).
+#[derive(Debug, Default)]
+pub(super) struct ConstraintSet {
+    pub(super) constraints: Vec<Constraint>,
+    pub(super) con_idx: Vec<usize>,
+    pub(super) con_centre: Vec<f64>,
+}
+
+impl ConstraintSet {
+    /// One constraint per hard constraint and stage (inputs `0..N`, states `1..=N`), one per
+    /// finite bound for the boxes.
+    pub(super) fn new(hard: &[HardConstraint], nu: usize, n: usize) -> Self {
+        let mut set = Self::default();
+        for h in hard {
+            match h {
+                HardConstraint::InputNorm { max } => {
+                    let idx: Vec<usize> = (0..nu).collect();
+                    for k in 0..n {
+                        set.push(k, false, Kind::ball(*max), &idx, &vec![0.0; nu]);
+                    }
+                }
+                HardConstraint::StateNorm {
+                    indices,
+                    center,
+                    radius,
+                } => {
+                    for k in 1..=n {
+                        set.push(k, true, Kind::ball(*radius), indices, center);
+                    }
+                }
+                HardConstraint::InputBox { lower, upper } => {
+                    set.push_box(0..n, false, lower, upper);
+                }
+                HardConstraint::StateBox { lower, upper } => {
+                    set.push_box(1..n + 1, true, lower, upper);
+                }
+            }
+        }
+        set
+    }
+
+    fn push(&mut self, stage: usize, on_state: bool, kind: Kind, idx: &[usize], centre: &[f64]) {
+        let start = self.con_idx.len();
+        self.con_idx.extend_from_slice(idx);
+        self.con_centre.extend_from_slice(centre);
+        self.constraints.push(Constraint {
+            stage,
+            on_state,
+            kind,
+            span: (start, self.con_idx.len()),
+        });
+    }
+
+    /// A box's finite bounds on every stage of `stages`, entry by entry, the upper bound first.
+    fn push_box(&mut self, stages: Range<usize>, on_state: bool, lower: &[f64], upper: &[f64]) {
+        for k in stages {
+            for (i, (lo, hi)) in lower.iter().zip(upper).enumerate() {
+                for (finite, sign, bound) in
+                    [(hi.is_finite(), 1.0, *hi), (lo.is_finite(), -1.0, *lo)]
+                {
+                    if finite {
+                        self.push(k, on_state, Kind::Linear { sign, bound }, &[i], &[0.0]);
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl PlanarBall {
+    /// `constraints` as planar balls, when every one is a ball on two entries.
+    pub(super) fn all_of(
+        constraints: &[Constraint],
+        con_idx: &[usize],
+        con_centre: &[f64],
+        nx: usize,
+        nu: usize,
+    ) -> Option<Vec<Self>> {
+        constraints
+            .iter()
+            .map(|con| match con.kind {
+                Kind::Ball { radius, inv_radius } if con.span.1 - con.span.0 == 2 => {
+                    let (lo, dim) = (con.span.0, if con.on_state { nx } else { nu });
+                    let idx = [con_idx[lo], con_idx[lo + 1]];
+                    let block = con.stage * dim * dim;
+                    Some(PlanarBall {
+                        on_state: con.on_state,
+                        at: idx.map(|i| con.stage * dim + i),
+                        block_at: [
+                            block + idx[0] * dim + idx[0],
+                            block + idx[0] * dim + idx[1],
+                            block + idx[1] * dim + idx[0],
+                            block + idx[1] * dim + idx[1],
+                        ],
+                        centre: [con_centre[lo], con_centre[lo + 1]],
+                        inv_radius,
+                        radius_sq: radius * radius,
+                        half_inv_radius: 0.5 * inv_radius,
+                    })
+                }
+                _ => None,
+            })
+            .collect::<Option<Vec<_>>>()
+    }
 }
 
 impl FastMpc {

@@ -6,21 +6,17 @@ use super::kernels::{cholesky_solve, cholesky_solve_fixed, dot, log_sum, mat_vec
 use super::{Dims, FastMpc, PAPER_DIMS, Work};
 use crate::problem::{KeepOut, SubproblemStatus};
 
-/// How far each `λ_i s_i` may stray from `μ` (IPOPT's value; a tight band of 10 was measured to
-/// fail twice as often on the paper's problems).
+/// How far each `λ_i s_i` may stray from `μ` (IPOPT's value).
 const KAPPA: f64 = 1e10;
 
-/// The first barrier parameter. The cost gradient is scaled to at most 100, so this keeps the
-/// first iterates well inside (measured on the paper's problems: 0.1 took 27 % more Newton
-/// iterations and ended 32 of 1000 solves in a fallback, 1–10 none or one; 0.01 and less fail
-/// often).
+/// The first barrier parameter. The cost gradient is scaled to at most `GRADIENT_SCALE`, so
+/// this keeps the first iterates well inside.
 const MU0: f64 = 3.0;
 
 /// Below this barrier parameter the line search starts from the fraction-to-boundary step
-/// (`FINAL_FRACTION_TO_BOUNDARY`) instead of α = 1. From the start (every μ) it made iterates
-/// hug the boundary in the early, non-convex phase (docs/mpc.md); in the final phase it saves
-/// the halvings that the superlinear μ update otherwise costs (tracking: 26.3 → 25.5 mean Newton
-/// iterations, quality unchanged; 1e-2 and 1e-6 measured the same).
+/// (`FINAL_FRACTION_TO_BOUNDARY`) instead of α = 1, saving the halvings that the superlinear μ
+/// update otherwise costs. (From the start, at every μ, it made iterates hug the boundary in the
+/// early, non-convex phase: docs/mpc.md.)
 const FINAL_PHASE_MU: f64 = 1e-4;
 /// The fraction of each slack's distance to its bound that the final phase's first trial may
 /// take (the line search still checks the true slacks).
@@ -28,20 +24,127 @@ const FINAL_FRACTION_TO_BOUNDARY: f64 = 0.99;
 
 /// The duality gap `Σ λ_i s_i / γ`, relative to the objective, at which the interior point may
 /// stop (with the dual tolerance met) before every `λ_i s_i` is below the absolute tolerance
-/// (clarabel's `tol_gap_rel`). A constraint only just active at the optimum (its multiplier
-/// tends to zero with its slack) halves both per Newton step, and the absolute test alone spent
-/// ~1.5 of tracking's ~26 iterations on it. On the eight problem files the same number of plans
-/// reach the best known; cold plans moved by at most 2.5e-9 (tracking) and 1e-7 (shielding)
-/// relative, or 3e-13 absolute on objectives below 1e-10 (docs/mpc.md).
+/// (clarabel's `tol_gap_rel`): a constraint only just active at the optimum (its multiplier
+/// tends to zero with its slack) halves both per Newton step, and the absolute test alone waits
+/// for it.
 const GAP_TOLERANCE_REL: f64 = 1e-8;
 
 /// Iterations allowed past the scaled dual tolerance towards the stricter one (see
 /// `interior_point_in`).
 const EXTRA_ITERATIONS: u32 = 10;
 /// The most the dual tolerance is tightened for a start deep in a keep-out (see
-/// `interior_point_in`): 1e-3 gave 482 of 500 shielding problems within 1e-3 of the best known
-/// (465 untightened, 484 unlimited) for 9 % more instructions (unlimited: 15 %).
+/// `interior_point_in`).
 const DUAL_TIGHTENING_LIMIT: f64 = 1e-3;
+
+/// The tolerance on the scaled dual residual `max |γ∇J + Jᵀλ|` (the cost gradient is scaled to
+/// at most `GRADIENT_SCALE`, so this is 1e-8 relative).
+const DUAL_TOLERANCE: f64 = 1e-6;
+/// The tolerance on every complementarity product `λ_i s_i`; a tenth of it is the smallest
+/// barrier parameter.
+const COMPLEMENTARITY_TOLERANCE: f64 = 1e-8;
+/// The largest entry of the cost's gradient at the start after scaling by γ (IPOPT's gradient
+/// scaling).
+const GRADIENT_SCALE: f64 = 100.0;
+/// The regularisation added to the diagonal of `J Jᵀ` for the initial duals' least squares.
+const GRAM_REGULARISATION: f64 = 1e-8;
+
+/// The barrier problem counts as solved, and μ is decreased, when the dual residual and every
+/// `|λ_i s_i − μ|` are at most this many μ.
+const BARRIER_SOLVED: f64 = 10.0;
+/// The barrier update `μ ← min(MU_FACTOR μ, μ^MU_POWER)`.
+const MU_FACTOR: f64 = 0.1;
+const MU_POWER: f64 = 1.5;
+
+/// The most diagonal shifts the inertia correction tries on the convexified Newton matrix: none
+/// first, then `FIRST_SHIFT` times its largest diagonal entry, growing `SHIFT_GROWTH`-fold.
+const INERTIA_CORRECTIONS: usize = 8;
+const FIRST_SHIFT: f64 = 1e-8;
+const SHIFT_GROWTH: f64 = 100.0;
+
+/// The most line-search trials (each halves the step).
+const LINE_SEARCH_TRIALS: usize = 40;
+/// The fraction of its value every slack must keep at a line-search trial.
+const SLACK_KEPT: f64 = 0.005;
+/// The Armijo test's fraction of the predicted decrease (the line search and the feasibility
+/// restoration).
+pub(super) const ARMIJO_FRACTION: f64 = 1e-4;
+/// A step at most this, relative to the largest input (at least 1), at the smallest μ counts as
+/// stagnation: converged to what double precision resolves.
+const STAGNATION_STEP: f64 = 1e-13;
+/// How far past the scaled dual tolerance the dual residual may be at a stagnated iterate.
+const STAGNATION_DUAL_FACTOR: f64 = 100.0;
+/// The fraction of its distance to zero each decreasing multiplier may move in one dual step.
+const DUAL_FRACTION_TO_BOUNDARY: f64 = 0.995;
+
+/// The stopping test: its dual tolerances and the first iteration that met the looser.
+struct Stopping {
+    /// `DUAL_TOLERANCE` on the scaled dual residual.
+    dual_loose: f64,
+    /// The same in the scale of the quadratic cost (see `interior_point_in`): at most as large.
+    dual: f64,
+    /// The first iteration that met the looser tolerance: the stricter one gets
+    /// `EXTRA_ITERATIONS` more.
+    loosely_converged_at: Option<u32>,
+}
+
+impl Stopping {
+    /// Whether the iterate with the dual residual `dual_err`, the slacks `s` and the multipliers
+    /// `lambda` is converged (`gamma` the cost scale, `cost` the cost): complementarity met in absolute
+    /// terms, or the duality gap `Σ λ s / γ` small relative to the objective, with the stricter
+    /// dual tolerance; or the looser one met for `EXTRA_ITERATIONS` iterations.
+    #[inline(always)]
+    fn converged(
+        &mut self,
+        iterations: u32,
+        dual_err: f64,
+        gamma: f64,
+        cost: f64,
+        s: &[f64],
+        lambda: &[f64],
+    ) -> bool {
+        let tol = COMPLEMENTARITY_TOLERANCE;
+        let (comp, comp_sum) = (s.iter().zip(lambda)).fold((0.0_f64, 0.0), |(a, sum), (s, l)| {
+            (a.max(s * l), sum + s * l)
+        });
+        let gap_met = comp <= tol || comp_sum <= GAP_TOLERANCE_REL * gamma * cost.abs();
+        if gap_met && dual_err <= self.dual {
+            return true;
+        }
+        if comp <= tol && dual_err <= self.dual_loose {
+            match self.loosely_converged_at {
+                Some(first) if iterations >= first + EXTRA_ITERATIONS => return true,
+                Some(_) => {}
+                None => self.loosely_converged_at = Some(iterations),
+            }
+        }
+        false
+    }
+}
+
+/// The quadratic cost along the Newton direction, closed-form:
+/// `q(α) = q + α gᵀΔu + α² ΔuᵀHΔu / 2`.
+struct QuadraticAlong {
+    value: f64,
+    slope: f64,
+    curvature: f64,
+}
+
+impl QuadraticAlong {
+    #[inline(always)]
+    fn at(&self, alpha: f64) -> f64 {
+        self.value + alpha * self.slope + 0.5 * alpha * alpha * self.curvature
+    }
+}
+
+/// The barrier function `B = γ J − μ Σ ln s` along the Newton direction: its value and slope at
+/// `α = 0`, and the quadratic cost along the line.
+struct BarrierLine {
+    gamma: f64,
+    mu: f64,
+    value: f64,
+    slope: f64,
+    quadratic: QuadraticAlong,
+}
 
 impl FastMpc {
     /// In one pass over the constraints: the dual residual `w.rhs = γ ∇J + Σ_i λ_i ∇c_i`, and
@@ -193,6 +296,7 @@ impl FastMpc {
         }
     }
 
+    /// [`Self::interior_point`] for the sizes `d` (inlined, so that the paper's are constants).
     #[inline(always)]
     pub(super) fn interior_point_in(
         &self,
@@ -202,40 +306,128 @@ impl FastMpc {
         w: &mut Work,
     ) -> Result<u32, (SubproblemStatus, u32)> {
         let (nx, nv, m) = (d.nx, d.nv, d.m);
-        // Scaled dual residual (the cost gradient is scaled to at most 100, so this is 1e-8
-        // relative) and complementarity.
-        let (tol_dual, tol) = (1e-6, 1e-8);
+        let tol = COMPLEMENTARITY_TOLERANCE;
         self.simulate(d, &w.u, &mut w.x, &w.x0);
         // The quadratic cost's gradient at the start, for the dual tolerance below.
         let mut quad = self.quadratic(nv, &w.u, &mut w.cost);
         let quad_grad = max_abs(&w.cost.quad_grad);
         let mut cost = self.cost(d, keep_outs, &w.x, &mut w.cost, true, quad);
-        let gamma = 100.0 / max_abs(&w.cost.grad).max(100.0);
+        let gamma = GRADIENT_SCALE / max_abs(&w.cost.grad).max(GRADIENT_SCALE);
         w.gamma = gamma;
         // The dual tolerance in the scale of the quadratic cost: when the keep-out penalties'
         // gradient at the start is orders larger (a start deep in a keep-out), γ is as much
-        // smaller, and `tol_dual` on γ∇J alone would accept points far from stationary once the
-        // penalty has vanished.
-        let (tol_dual_loose, tol_dual) = (
-            tol_dual,
-            tol_dual * (gamma * quad_grad.max(100.0) / 100.0).clamp(DUAL_TIGHTENING_LIMIT, 1.0),
-        );
-        // The first iteration that met the scaled tolerance: the stricter one gets a few more.
-        let mut loosely_converged_at = None;
+        // smaller, and `DUAL_TOLERANCE` on γ∇J alone would accept points far from stationary
+        // once the penalty has vanished.
+        let tightening = gamma * quad_grad.max(GRADIENT_SCALE) / GRADIENT_SCALE;
+        let mut stopping = Stopping {
+            dual_loose: DUAL_TOLERANCE,
+            dual: DUAL_TOLERANCE * tightening.clamp(DUAL_TIGHTENING_LIMIT, 1.0),
+            loosely_converged_at: None,
+        };
         let mut mu: f64 = MU0;
         let grads = Some(&mut w.con_grad[..]);
         self.slacks(d, &w.u, &w.x, &w.backoff, &mut w.s, grads);
-        // Initial duals: the least-squares multipliers of the scaled cost gradient
-        // (argmin ‖γ∇J + Jᵀλ‖), kept at least μ/s, so that the first Newton matrices already
-        // carry the curvature of the constraints the cost pushes against.
-        // λ = (J Jᵀ + 1e-8 I)⁻¹ J (−γ∇J), in the preallocated buffers.
+        self.initial_duals(d, gamma, mu, w);
+        let mut iterations = 0;
+        loop {
+            if iterations >= self.max_iterations {
+                // The stricter tolerance out of reach: a point that meets the scaled one is
+                // still a solution.
+                return if stopping.loosely_converged_at.is_some() {
+                    Ok(iterations)
+                } else {
+                    Err((SubproblemStatus::MaxIterations, iterations))
+                };
+            }
+            iterations += 1;
+            // Dual residual γ∇J + Jᵀλ and complementarity.
+            self.dual_combinations(d, gamma, w);
+            let dual_err = max_abs(&w.rhs[..nv]);
+            if stopping.converged(iterations, dual_err, gamma, cost, &w.s[..m], &w.lambda[..m]) {
+                return Ok(iterations);
+            }
+            mu = barrier_update(mu, dual_err, &w.s[..m], &w.lambda[..m]);
+            // ∇B = γ∇J + Jᵀ(μ/s); K = γ∇²J + Σ λ_i ∇²c_i + Jᵀ diag(λ/s) J.
+            for j in 0..nv {
+                w.grad_b[j] = gamma * w.cost.grad[j] + mu * w.grad_b[j];
+            }
+            if !self.newton_direction(d, gamma, w) {
+                return Err((SubproblemStatus::NumericalError, iterations));
+            }
+            for v in w.du.iter_mut() {
+                *v = -*v;
+            }
+            mat_vec(&self.hess_quad, nv, &w.du[..nv], &mut w.hdu[..nv]);
+            let quadratic = QuadraticAlong {
+                value: quad,
+                slope: dot(&w.cost.quad_grad, &w.du),
+                curvature: dot(&w.du, &w.hdu),
+            };
+            // The direction's states, and the dual direction.
+            w.dx[..nx].fill(0.0);
+            self.simulate_from(d, &w.du, &mut w.dx);
+            let alpha_max = self.dual_direction(d, mu, w);
+            let line = BarrierLine {
+                gamma,
+                mu,
+                value: gamma * cost - mu * log_sum(&w.s[..m]),
+                slope: dot(&w.grad_b, &w.du),
+                quadratic,
+            };
+            let first_trial = if mu <= FINAL_PHASE_MU {
+                alpha_max
+            } else {
+                1.0_f64
+            };
+            let Some(alpha) = self.line_search(d, keep_outs, &line, first_trial, w) else {
+                return Err((SubproblemStatus::InsufficientProgress, iterations));
+            };
+            let step = alpha * max_abs(&w.du[..nv]);
+            std::mem::swap(&mut w.u, &mut w.u_try);
+            std::mem::swap(&mut w.x, &mut w.x_try);
+            // An extra start whose iterate has come within the merge distance of the best plan
+            // so far, input by input, is taken to end there: stop it, returning that plan.
+            if let Some((inc, distance)) = incumbent {
+                let within = (w.u[..nv].iter().zip(&inc[..nv]))
+                    .fold(true, |all, (a, b)| all & ((a - b).abs() <= distance));
+                if within {
+                    w.u.copy_from_slice(inc);
+                    return Ok(iterations);
+                }
+            }
+            // Stagnation at the smallest barrier parameter.
+            if step <= STAGNATION_STEP * max_abs(&w.u[..nv]).max(1.0)
+                && mu <= tol
+                && dual_err <= STAGNATION_DUAL_FACTOR * stopping.dual_loose
+            {
+                return Ok(iterations);
+            }
+            dual_step(m, w);
+            quad = line.quadratic.at(alpha);
+            for (g, h) in w.cost.quad_grad.iter_mut().zip(&w.hdu) {
+                *g += alpha * h;
+            }
+            cost = self.cost(d, keep_outs, &w.x, &mut w.cost, true, quad);
+            std::mem::swap(&mut w.s, &mut w.s_try);
+            std::mem::swap(&mut w.con_grad, &mut w.con_grad_try);
+            safeguard_multipliers(m, mu, w);
+        }
+    }
+
+    /// The initial duals: the least-squares multipliers of the scaled cost gradient
+    /// (argmin ‖γ∇J + Jᵀλ‖), kept at least μ/s, so that the first Newton matrices already
+    /// carry the curvature of the constraints the cost pushes against:
+    /// `λ = (J Jᵀ + GRAM_REGULARISATION I)⁻¹ J (−γ∇J)`, in the preallocated buffers; and `1 / s`.
+    #[inline(always)]
+    fn initial_duals(&self, d: Dims, gamma: f64, mu: f64, w: &mut Work) {
+        let (nv, m) = (d.nv, d.m);
         self.jacobian(&w.con_grad, &mut w.jac);
         for i in 0..m {
             let row_i = &w.jac[i * nv..(i + 1) * nv];
             w.multipliers[i] = -gamma * dot(row_i, &w.cost.grad);
             for j in 0..=i {
                 let v = dot(row_i, &w.jac[j * nv..(j + 1) * nv]);
-                w.gram[i * m + j] = if i == j { v + 1e-8 } else { v };
+                w.gram[i * m + j] = if i == j { v + GRAM_REGULARISATION } else { v };
             }
         }
         let least_squares = if d == PAPER_DIMS {
@@ -253,210 +445,159 @@ impl FastMpc {
                 floor
             };
         }
-        let mut iterations = 0;
-        let result = loop {
-            if iterations >= self.max_iterations {
-                // The stricter tolerance out of reach: a point that meets the scaled one is
-                // still a solution.
-                break if loosely_converged_at.is_some() {
-                    Ok(iterations)
-                } else {
-                    Err((SubproblemStatus::MaxIterations, iterations))
-                };
-            }
-            iterations += 1;
-            // Dual residual γ∇J + Jᵀλ and complementarity.
-            self.dual_combinations(d, gamma, w);
-            let dual_err = max_abs(&w.rhs[..nv]);
-            let (comp, comp_sum) = (w.s[..m].iter().zip(&w.lambda[..m]))
-                .fold((0.0_f64, 0.0), |(a, sum), (s, l)| {
-                    (a.max(s * l), sum + s * l)
-                });
-            // Complementarity met in absolute terms, or the duality gap `Σ λ s / γ` small
-            // relative to the objective.
-            let gap_met = comp <= tol || comp_sum <= GAP_TOLERANCE_REL * gamma * cost.abs();
-            if gap_met && dual_err <= tol_dual {
-                break Ok(iterations);
-            }
-            if comp <= tol && dual_err <= tol_dual_loose {
-                match loosely_converged_at {
-                    Some(first) if iterations >= first + EXTRA_ITERATIONS => break Ok(iterations),
-                    Some(_) => {}
-                    None => loosely_converged_at = Some(iterations),
-                }
-            }
-            // Monotone barrier update once the barrier problem is solved well enough.
-            loop {
-                let comp_mu = (w.s[..m].iter().zip(&w.lambda[..m]))
-                    .fold(0.0_f64, |a, (s, l)| a.max((s * l - mu).abs()));
-                if dual_err.max(comp_mu) <= 10.0 * mu && mu > tol / 10.0 {
-                    mu = (0.1 * mu).min(mu.powf(1.5)).max(tol / 10.0);
-                } else {
-                    break;
-                }
-            }
-            // ∇B = γ∇J + Jᵀ(μ/s); K = γ∇²J + Σ λ_i ∇²c_i + Jᵀ diag(λ/s) J.
+    }
+
+    /// The Newton direction `w.du = K⁻¹ ∇B` (`∇B` in `w.grad_b`) with inertia correction: the
+    /// exact Newton matrix if it is positive definite, else the matrix without the penalties'
+    /// negative curvature (Gauss–Newton in the keep-outs, positive semidefinite), regularised
+    /// only if that still fails. `false` when every try failed.
+    #[inline(always)]
+    fn newton_direction(&self, d: Dims, gamma: f64, w: &mut Work) -> bool {
+        let nv = d.nv;
+        self.newton_matrix(d, gamma, false, w);
+        w.du.copy_from_slice(&w.grad_b);
+        if self.newton_solve(d, w) {
+            return true;
+        }
+        self.newton_matrix(d, gamma, true, w);
+        w.kkt.copy_from_slice(&w.factor);
+        let diag_max = (0..nv).fold(1.0_f64, |a, j| a.max(w.kkt[j * nv + j].abs()));
+        let mut delta = 0.0;
+        for _ in 0..INERTIA_CORRECTIONS {
+            w.factor.copy_from_slice(&w.kkt);
             for j in 0..nv {
-                w.grad_b[j] = gamma * w.cost.grad[j] + mu * w.grad_b[j];
+                w.factor[j * nv + j] += delta;
             }
-            // Inertia correction: the exact Newton matrix if it is positive definite, else the
-            // matrix without the penalties' negative curvature (Gauss–Newton in the keep-outs,
-            // positive semidefinite), regularised only if that still fails.
-            let mut solved = false;
-            self.newton_matrix(d, gamma, false, w);
             w.du.copy_from_slice(&w.grad_b);
             if self.newton_solve(d, w) {
-                solved = true;
+                return true;
+            }
+            delta = if delta == 0.0 {
+                FIRST_SHIFT * diag_max
             } else {
-                self.newton_matrix(d, gamma, true, w);
-                w.kkt.copy_from_slice(&w.factor);
-                let diag_max = (0..nv).fold(1.0_f64, |a, j| a.max(w.kkt[j * nv + j].abs()));
-                let mut delta = 0.0;
-                for _ in 0..8 {
-                    w.factor.copy_from_slice(&w.kkt);
-                    for j in 0..nv {
-                        w.factor[j * nv + j] += delta;
-                    }
-                    w.du.copy_from_slice(&w.grad_b);
-                    if self.newton_solve(d, w) {
-                        solved = true;
-                        break;
-                    }
-                    delta = if delta == 0.0 {
-                        1e-8 * diag_max
-                    } else {
-                        delta * 100.0
-                    };
-                }
-            }
-            if !solved {
-                break Err((SubproblemStatus::NumericalError, iterations));
-            }
-            for v in w.du.iter_mut() {
-                *v = -*v;
-            }
-            let slope = dot(&w.grad_b, &w.du);
-            // The quadratic cost along the line: q(α) = q + α gᵀΔu + α² ΔuᵀHΔu / 2.
-            mat_vec(&self.hess_quad, nv, &w.du[..nv], &mut w.hdu[..nv]);
-            let (quad_slope, quad_curv) = (dot(&w.cost.quad_grad, &w.du), dot(&w.du, &w.hdu));
-            let quad_at = |alpha: f64| quad + alpha * quad_slope + 0.5 * alpha * alpha * quad_curv;
-            // The direction's states, and the dual direction Δλ = diag(λ/s) J Δu + μ/s − λ.
-            w.dx[..nx].fill(0.0);
-            self.simulate_from(d, &w.du, &mut w.dx);
-            // Near the solution (small μ) the first trial is the largest step that keeps every
-            // linearised slack at least `1 − FINAL_FRACTION_TO_BOUNDARY` of its value: the μ
-            // update there asks active slacks to shrink by up to ~1000×, which halving from
-            // α = 1 reaches one halving per iteration.
-            let mut alpha_max = 1.0_f64;
-            // Per constraint, from its slope along the direction `∇c_i · Δ`.
-            let mut dual_step = |i: usize, jd: f64, w: &mut Work| {
-                w.dlambda[i] = (w.lambda[i] * jd + mu) * w.inv_s[i] - w.lambda[i];
-                // Only where the slope is positive; branch-free (its sign is data, and a third
-                // of the branches on it were mispredicted): a slope ≤ 0 (never −0.0: the sums
-                // start from +0.0) or NaN divides by +0.0, giving +∞.
-                alpha_max = alpha_max.min(FINAL_FRACTION_TO_BOUNDARY * w.s[i] / jd.max(0.0));
+                delta * SHIFT_GROWTH
             };
-            if let Some(balls) = &self.planar {
-                for (i, ball) in balls[..m].iter().enumerate() {
-                    let dv = if ball.on_state { &w.dx } else { &w.du };
-                    let mut jd = 0.0;
-                    jd += w.con_grad[2 * i] * dv[ball.at[0]];
-                    jd += w.con_grad[2 * i + 1] * dv[ball.at[1]];
-                    dual_step(i, jd, w);
-                }
-            } else {
-                for (i, con) in self.constraints.iter().enumerate() {
-                    let dv = self.local(d, con, &w.dx, &w.du);
-                    let mut jd = 0.0;
-                    for j in con.span.0..con.span.1 {
-                        jd += w.con_grad[j] * dv[self.con_idx[j]];
-                    }
-                    dual_step(i, jd, w);
-                }
-            }
-            let b0 = gamma * cost - mu * log_sum(&w.s[..m]);
-            let mut alpha = if mu <= FINAL_PHASE_MU {
-                alpha_max
-            } else {
-                1.0_f64
-            };
-            let mut accepted = None;
-            for _ in 0..40 {
-                for ((t, v), dv) in w.u_try.iter_mut().zip(&w.u).zip(&w.du) {
-                    *t = v + alpha * dv;
-                }
-                for ((t, v), dv) in w.x_try.iter_mut().zip(&w.x).zip(&w.dx) {
-                    *t = v + alpha * dv;
-                }
-                // With the gradients: the accepted trial's are the next iterate's.
-                let grads = Some(&mut w.con_grad_try[..]);
-                self.slacks(d, &w.u_try, &w.x_try, &w.backoff, &mut w.s_try, grads);
-                // Every slack keeps 0.5 % of its value (a fold, not an early exit: no
-                // data-dependent branch per constraint).
-                let interior = (w.s_try[..m].iter().zip(&w.s[..m]))
-                    .fold(true, |all, (t, s)| all & (*t >= 0.005 * s));
-                if interior {
-                    let c_try =
-                        self.cost(d, keep_outs, &w.x_try, &mut w.cost, false, quad_at(alpha));
-                    if gamma * c_try - mu * log_sum(&w.s_try[..m])
-                        <= b0 + 1e-4 * alpha * slope.min(0.0)
-                    {
-                        accepted = Some(c_try);
-                    }
-                }
-                if accepted.is_some() {
-                    break;
-                }
-                alpha *= 0.5;
-            }
-            if accepted.is_none() {
-                break Err((SubproblemStatus::InsufficientProgress, iterations));
-            }
-            let step = alpha * max_abs(&w.du[..nv]);
-            std::mem::swap(&mut w.u, &mut w.u_try);
-            std::mem::swap(&mut w.x, &mut w.x_try);
-            // An extra start whose iterate has come within the merge distance of the best plan
-            // so far, input by input, is taken to end there: stop it, returning that plan.
-            if let Some((inc, distance)) = incumbent {
-                let within = (w.u[..nv].iter().zip(&inc[..nv]))
-                    .fold(true, |all, (a, b)| all & ((a - b).abs() <= distance));
-                if within {
-                    w.u.copy_from_slice(inc);
-                    break Ok(iterations);
-                }
-            }
-            // Stagnation at the smallest barrier parameter: converged to what double precision
-            // resolves.
-            if step <= 1e-13 * max_abs(&w.u[..nv]).max(1.0)
-                && mu <= tol
-                && dual_err <= 100.0 * tol_dual_loose
-            {
-                break Ok(iterations);
-            }
-            // The largest dual step keeping 0.5 % of every decreasing multiplier, branch-free:
-            // `0.995 λ / (−Δλ)` is `−0.995 λ / Δλ` to the bit, and a Δλ ≥ 0 divides by a
-            // positive floor (the ratio is then above 1: λ ≥ μ / (κ s) is far above the floor).
-            let alpha_d = (w.lambda[..m].iter().zip(&w.dlambda[..m]))
-                .map(|(l, dl)| 0.995 * l / (-dl).max(f64::MIN_POSITIVE))
-                .fold(1.0_f64, f64::min);
-            for (l, dl) in w.lambda[..m].iter_mut().zip(&w.dlambda[..m]) {
-                *l += alpha_d * dl;
-            }
-            quad = quad_at(alpha);
-            for (g, h) in w.cost.quad_grad.iter_mut().zip(&w.hdu) {
-                *g += alpha * h;
-            }
-            cost = self.cost(d, keep_outs, &w.x, &mut w.cost, true, quad);
-            std::mem::swap(&mut w.s, &mut w.s_try);
-            std::mem::swap(&mut w.con_grad, &mut w.con_grad_try);
-            for ((inv_s, s), l) in (w.inv_s[..m].iter_mut().zip(&w.s[..m])).zip(&mut w.lambda[..m])
-            {
-                *inv_s = 1.0 / s;
-                // Keep each λ_i s_i within a factor of μ (IPOPT's safeguard).
-                let mu_s = mu * *inv_s;
-                *l = l.clamp(mu_s * (1.0 / KAPPA), KAPPA * mu_s);
-            }
+        }
+        false
+    }
+
+    /// The dual direction `Δλ = diag(λ/s) J Δu + μ/s − λ` into `w.dlambda` (`Δu` in `w.du`, its
+    /// states in `w.dx`), and the final phase's first trial: the largest step that keeps every
+    /// linearised slack at least `1 − FINAL_FRACTION_TO_BOUNDARY` of its value (the μ update
+    /// there asks active slacks to shrink by up to ~1000×, which halving from α = 1 reaches one
+    /// halving per iteration).
+    #[inline(always)]
+    fn dual_direction(&self, d: Dims, mu: f64, w: &mut Work) -> f64 {
+        let m = d.m;
+        let mut alpha_max = 1.0_f64;
+        // Per constraint, from its slope along the direction `∇c_i · Δ`.
+        let mut dual_step = |i: usize, jd: f64, w: &mut Work| {
+            w.dlambda[i] = (w.lambda[i] * jd + mu) * w.inv_s[i] - w.lambda[i];
+            // Only where the slope is positive; branch-free (its sign is data): a slope ≤ 0
+            // (never −0.0: the sums start from +0.0) or NaN divides by +0.0, giving +∞.
+            alpha_max = alpha_max.min(FINAL_FRACTION_TO_BOUNDARY * w.s[i] / jd.max(0.0));
         };
-        result
+        if let Some(balls) = &self.planar {
+            for (i, ball) in balls[..m].iter().enumerate() {
+                let dv = if ball.on_state { &w.dx } else { &w.du };
+                let mut jd = 0.0;
+                jd += w.con_grad[2 * i] * dv[ball.at[0]];
+                jd += w.con_grad[2 * i + 1] * dv[ball.at[1]];
+                dual_step(i, jd, w);
+            }
+        } else {
+            for (i, con) in self.constraints.iter().enumerate() {
+                let dv = self.local(d, con, &w.dx, &w.du);
+                let mut jd = 0.0;
+                for j in con.span.0..con.span.1 {
+                    jd += w.con_grad[j] * dv[self.con_idx[j]];
+                }
+                dual_step(i, jd, w);
+            }
+        }
+        alpha_max
+    }
+
+    /// Backtracking from `alpha` on the barrier function along `line`: the first step whose
+    /// trial (into `w.u_try`, `w.x_try`, its slacks and their gradients into `w.s_try`,
+    /// `w.con_grad_try`) keeps `SLACK_KEPT` of every slack and passes the Armijo test; `None`
+    /// after `LINE_SEARCH_TRIALS` halvings.
+    #[inline(always)]
+    fn line_search(
+        &self,
+        d: Dims,
+        keep_outs: &[KeepOut],
+        line: &BarrierLine,
+        mut alpha: f64,
+        w: &mut Work,
+    ) -> Option<f64> {
+        let m = d.m;
+        for _ in 0..LINE_SEARCH_TRIALS {
+            for ((t, v), dv) in w.u_try.iter_mut().zip(&w.u).zip(&w.du) {
+                *t = v + alpha * dv;
+            }
+            for ((t, v), dv) in w.x_try.iter_mut().zip(&w.x).zip(&w.dx) {
+                *t = v + alpha * dv;
+            }
+            // With the gradients: the accepted trial's are the next iterate's.
+            let grads = Some(&mut w.con_grad_try[..]);
+            self.slacks(d, &w.u_try, &w.x_try, &w.backoff, &mut w.s_try, grads);
+            // Every slack keeps its fraction (a fold, not an early exit: no data-dependent
+            // branch per constraint).
+            let interior = (w.s_try[..m].iter().zip(&w.s[..m]))
+                .fold(true, |all, (t, s)| all & (*t >= SLACK_KEPT * s));
+            if interior {
+                let quad = line.quadratic.at(alpha);
+                let c_try = self.cost(d, keep_outs, &w.x_try, &mut w.cost, false, quad);
+                if line.gamma * c_try - line.mu * log_sum(&w.s_try[..m])
+                    <= line.value + ARMIJO_FRACTION * alpha * line.slope.min(0.0)
+                {
+                    return Some(alpha);
+                }
+            }
+            alpha *= 0.5;
+        }
+        None
+    }
+}
+
+/// The monotone barrier update: μ decreased (to at most a tenth of the complementarity
+/// tolerance) as long as the barrier problem counts as solved at the iterate (`s`, `λ`, the
+/// dual residual `dual_err`).
+#[inline(always)]
+fn barrier_update(mut mu: f64, dual_err: f64, s: &[f64], lambda: &[f64]) -> f64 {
+    let tol = COMPLEMENTARITY_TOLERANCE;
+    loop {
+        let comp_mu = (s.iter().zip(lambda)).fold(0.0_f64, |a, (s, l)| a.max((s * l - mu).abs()));
+        if dual_err.max(comp_mu) <= BARRIER_SOLVED * mu && mu > tol / 10.0 {
+            mu = (MU_FACTOR * mu).min(mu.powf(MU_POWER)).max(tol / 10.0);
+        } else {
+            return mu;
+        }
+    }
+}
+
+/// The dual step along `w.dlambda`: the largest keeping `1 − DUAL_FRACTION_TO_BOUNDARY` of
+/// every decreasing multiplier, branch-free: `0.995 λ / (−Δλ)` is `−0.995 λ / Δλ` to the bit,
+/// and a Δλ ≥ 0 divides by a positive floor (the ratio is then above 1: λ ≥ μ / (κ s) is far
+/// above the floor).
+#[inline(always)]
+fn dual_step(m: usize, w: &mut Work) {
+    let alpha_d = (w.lambda[..m].iter().zip(&w.dlambda[..m]))
+        .map(|(l, dl)| DUAL_FRACTION_TO_BOUNDARY * l / (-dl).max(f64::MIN_POSITIVE))
+        .fold(1.0_f64, f64::min);
+    for (l, dl) in w.lambda[..m].iter_mut().zip(&w.dlambda[..m]) {
+        *l += alpha_d * dl;
+    }
+}
+
+/// `1 / s` at the new iterate, and each `λ_i s_i` kept within a factor `KAPPA` of μ (IPOPT's
+/// safeguard).
+#[inline(always)]
+fn safeguard_multipliers(m: usize, mu: f64, w: &mut Work) {
+    for ((inv_s, s), l) in (w.inv_s[..m].iter_mut().zip(&w.s[..m])).zip(&mut w.lambda[..m]) {
+        *inv_s = 1.0 / s;
+        let mu_s = mu * *inv_s;
+        *l = l.clamp(mu_s * (1.0 / KAPPA), KAPPA * mu_s);
     }
 }

@@ -86,8 +86,8 @@ pub(super) fn cholesky_solve(k: &mut [f64], n: usize, b: &mut [f64]) -> bool {
 /// inverses of the diagonal on the diagonal): the forward and the back substitution.
 #[inline(always)]
 pub(super) fn cholesky_substitute(k: &[f64], n: usize, b: &mut [f64]) {
-    // The forward sums written out (from `−0.0`, as `dot`'s): with `n` a constant this
-    // measured 2 % faster than `dot` on sub-slices.
+    // The forward sums written out (from `−0.0`, as `dot`'s), for loops of constant trip count
+    // when `n` is a constant.
     for i in 0..n {
         let mut acc = -0.0;
         for q in 0..i {
@@ -106,7 +106,7 @@ pub(super) fn cholesky_substitute(k: &[f64], n: usize, b: &mut [f64]) {
 
 /// [`cholesky_solve`] for a compile-time size: the same operations in the same order (each
 /// sum from `−0.0`, as `dot`'s), the factorisation in loops of known trip counts on a slice of
-/// known length (the substitutions are shared: unrolled, they were no faster).
+/// known length (the substitutions are [`cholesky_substitute`]'s).
 #[inline(always)]
 pub(super) fn cholesky_solve_fixed<const N: usize>(k: &mut [f64], b: &mut [f64]) -> bool {
     let (k, b) = (&mut k[..N * N], &mut b[..N]);

@@ -52,17 +52,16 @@ mod kernels;
 mod multistart;
 mod restore;
 
-use nalgebra::DMatrix;
-
 use crate::MpcStats;
 use crate::error::MpcError;
 use crate::plan::Model;
-use crate::spec::{HardConstraint, MpcSpec, Objective, Starts};
+use crate::spec::{MpcSpec, Starts};
 use crate::starts::Sidesteps;
-use constraints::{Constraint, Kind, PlanarBall};
+use condense::Condensed;
+use constraints::{Constraint, ConstraintSet, PlanarBall};
 use cost::CostBuffers;
 use double_integrator::DoubleIntegrator;
-use kernels::{cholesky_solve, to_flat};
+use kernels::cholesky_solve;
 
 /// Why a spec cannot use the fast path.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -142,6 +141,56 @@ struct Work {
     gamma: f64,
 }
 
+impl Work {
+    /// Zeroed buffers for the sizes `d`, `con_len` local constraint-gradient entries and the
+    /// constraints' back-offs.
+    fn new(d: Dims, con_len: usize, backoff: Vec<f64>) -> Self {
+        let Dims { nx, nu, n, nv, m } = d;
+        let stage_len = (n + 1) * nx;
+        Self {
+            x0: vec![0.0; nx],
+            u: vec![0.0; nv],
+            u_try: vec![0.0; nv],
+            du: vec![0.0; nv],
+            x: vec![0.0; stage_len],
+            x_try: vec![0.0; stage_len],
+            dx: vec![0.0; stage_len],
+            cost: CostBuffers {
+                grad: vec![0.0; nv],
+                stage_grad: vec![0.0; stage_len],
+                stage_hess: vec![0.0; (n + 1) * 4],
+                stage_hess_neg: vec![0.0; (n + 1) * 4],
+                tmp: vec![0.0; nv.max(nx).max(4)],
+                grad0: vec![0.0; nv],
+                quad_grad: vec![0.0; nv],
+            },
+            stage_m: vec![0.0; stage_len * nx],
+            input_m: vec![0.0; n * nu * nu],
+            stage_y: vec![0.0; stage_len],
+            stage_y_barrier: vec![0.0; stage_len],
+            input_y: vec![0.0; nv],
+            ms: vec![0.0; nx * nv],
+            kkt: vec![0.0; nv * nv],
+            factor: vec![0.0; nv * nv],
+            rhs: vec![0.0; nv],
+            grad_b: vec![0.0; nv],
+            con_grad: vec![0.0; con_len],
+            con_grad_try: vec![0.0; con_len],
+            s: vec![0.0; m],
+            inv_s: vec![0.0; m],
+            s_try: vec![0.0; m],
+            lambda: vec![0.0; m],
+            dlambda: vec![0.0; m],
+            backoff,
+            hdu: vec![0.0; nv],
+            jac: vec![0.0; m * nv],
+            gram: vec![0.0; m * m],
+            multipliers: vec![0.0; m],
+            gamma: 1.0,
+        }
+    }
+}
+
 /// The fast backend for one spec. Build once, solve many times.
 #[derive(Debug, Clone)]
 pub struct FastMpc {
@@ -202,214 +251,38 @@ impl FastMpc {
         };
         let (nx, nu, n) = (model.nx, model.nu, model.n);
         let nv = n * nu;
-        let a = model.spec.dynamics.state_matrix().clone();
-        let b = model.spec.dynamics.input_matrix().clone();
-        let mut powers = vec![DMatrix::identity(nx, nx)];
-        for k in 1..=n {
-            let next = &a * &powers[k - 1];
-            powers.push(next);
-        }
-        let mut sens = vec![DMatrix::zeros(nx, nv)];
-        for k in 1..=n {
-            // S_k = A S_{k−1} + B E_{k−1}.
-            let mut s = &a * &sens[k - 1];
-            for i in 0..nx {
-                for j in 0..nu {
-                    s[(i, (k - 1) * nu + j)] += b[(i, j)];
-                }
-            }
-            sens.push(s);
-        }
-        let mut hess_quad = DMatrix::zeros(nv, nv);
-        // grad0 = Σ_k 2 S_kᵀ Cᵀ W_k (C A^k x_0 − τ) (tracking), −2 W_0 u_ref in the first input
-        // (shielding).
-        let n_ref = model.spec.objective.reference_len(nu);
-        let mut grad0_state = DMatrix::zeros(nv, nx);
-        let mut grad0_reference = DMatrix::zeros(nv, n_ref);
-        let add_input_block = |h: &mut DMatrix<f64>, k: usize, w: &DMatrix<f64>| {
-            let mut blk = h.view_mut((k * nu, k * nu), (nu, nu));
-            blk += 2.0 * w;
+        let Condensed {
+            a,
+            b,
+            powers_b,
+            sens_flat,
+            hess_quad,
+            grad0_state,
+            grad0_reference,
+        } = Condensed::new(&model);
+        let ConstraintSet {
+            constraints,
+            con_idx,
+            con_centre,
+        } = ConstraintSet::new(&model.spec.hard, nu, n);
+        let planar = PlanarBall::all_of(&constraints, &con_idx, &con_centre, nx, nu);
+        let d = Dims {
+            nx,
+            nu,
+            n,
+            nv,
+            m: constraints.len(),
         };
-        match &model.spec.objective {
-            Objective::Tracking {
-                output,
-                output_weight,
-                input_weight,
-                terminal_weight,
-            } => {
-                for k in 0..n {
-                    add_input_block(&mut hess_quad, k, input_weight);
-                }
-                let mut add_stage = |k: usize, weight: &DMatrix<f64>| {
-                    let weighted = 2.0 * sens[k].transpose() * output.transpose() * weight;
-                    hess_quad += &weighted * output * &sens[k];
-                    grad0_state += &weighted * output * &powers[k];
-                    grad0_reference -= weighted;
-                };
-                for k in 1..n {
-                    add_stage(k, output_weight);
-                }
-                if let Some(t) = terminal_weight {
-                    add_stage(n, t);
-                }
-            }
-            Objective::Shielding {
-                first_input_weight,
-                input_weight,
-            } => {
-                add_input_block(&mut hess_quad, 0, first_input_weight);
-                grad0_reference
-                    .view_mut((0, 0), (nu, nu))
-                    .copy_from(&(-2.0 * first_input_weight));
-                for k in 1..n {
-                    add_input_block(&mut hess_quad, k, input_weight);
-                }
-            }
-        }
-        let mut constraints = Vec::new();
-        let (mut con_idx, mut con_centre) = (Vec::new(), Vec::new());
-        let mut push = |stage: usize, on_state: bool, kind: Kind, idx: &[usize], centre: &[f64]| {
-            let start = con_idx.len();
-            con_idx.extend_from_slice(idx);
-            con_centre.extend_from_slice(centre);
-            constraints.push(Constraint {
-                stage,
-                on_state,
-                kind,
-                span: (start, con_idx.len()),
-            });
-        };
-        for h in &model.spec.hard {
-            match h {
-                HardConstraint::InputNorm { max } => {
-                    let idx: Vec<usize> = (0..nu).collect();
-                    for k in 0..n {
-                        push(k, false, Kind::ball(*max), &idx, &vec![0.0; nu]);
-                    }
-                }
-                HardConstraint::StateNorm {
-                    indices,
-                    center,
-                    radius,
-                } => {
-                    for k in 1..=n {
-                        push(k, true, Kind::ball(*radius), indices, center);
-                    }
-                }
-                HardConstraint::InputBox { lower, upper } => {
-                    for k in 0..n {
-                        for (i, (lo, hi)) in lower.iter().zip(upper).enumerate() {
-                            for (finite, sign, bound) in
-                                [(hi.is_finite(), 1.0, *hi), (lo.is_finite(), -1.0, *lo)]
-                            {
-                                if finite {
-                                    push(k, false, Kind::Linear { sign, bound }, &[i], &[0.0]);
-                                }
-                            }
-                        }
-                    }
-                }
-                HardConstraint::StateBox { lower, upper } => {
-                    for k in 1..=n {
-                        for (i, (lo, hi)) in lower.iter().zip(upper).enumerate() {
-                            for (finite, sign, bound) in
-                                [(hi.is_finite(), 1.0, *hi), (lo.is_finite(), -1.0, *lo)]
-                            {
-                                if finite {
-                                    push(k, true, Kind::Linear { sign, bound }, &[i], &[0.0]);
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        let planar = constraints
-            .iter()
-            .map(|con| match con.kind {
-                Kind::Ball { radius, inv_radius } if con.span.1 - con.span.0 == 2 => {
-                    let (lo, dim) = (con.span.0, if con.on_state { nx } else { nu });
-                    let idx = [con_idx[lo], con_idx[lo + 1]];
-                    let block = con.stage * dim * dim;
-                    Some(PlanarBall {
-                        on_state: con.on_state,
-                        at: idx.map(|i| con.stage * dim + i),
-                        block_at: [
-                            block + idx[0] * dim + idx[0],
-                            block + idx[0] * dim + idx[1],
-                            block + idx[1] * dim + idx[0],
-                            block + idx[1] * dim + idx[1],
-                        ],
-                        centre: [con_centre[lo], con_centre[lo + 1]],
-                        inv_radius,
-                        radius_sq: radius * radius,
-                        half_inv_radius: 0.5 * inv_radius,
-                    })
-                }
-                _ => None,
-            })
-            .collect::<Option<Vec<_>>>();
-        let m = constraints.len();
+        // State constraints are tightened by the back-off; input constraints are met exactly by
+        // projecting the inputs afterwards.
         let hard_backoff = model.spec.settings.hard_backoff;
-        let sens_flat = sens.iter().flat_map(to_flat).collect();
-        let stage_len = (n + 1) * nx;
-        let work = Work {
-            x0: vec![0.0; nx],
-            u: vec![0.0; nv],
-            u_try: vec![0.0; nv],
-            du: vec![0.0; nv],
-            x: vec![0.0; stage_len],
-            x_try: vec![0.0; stage_len],
-            dx: vec![0.0; stage_len],
-            cost: CostBuffers {
-                grad: vec![0.0; nv],
-                stage_grad: vec![0.0; stage_len],
-                stage_hess: vec![0.0; (n + 1) * 4],
-                stage_hess_neg: vec![0.0; (n + 1) * 4],
-                tmp: vec![0.0; nv.max(nx).max(4)],
-                grad0: vec![0.0; nv],
-                quad_grad: vec![0.0; nv],
-            },
-            stage_m: vec![0.0; stage_len * nx],
-            input_m: vec![0.0; n * nu * nu],
-            stage_y: vec![0.0; stage_len],
-            stage_y_barrier: vec![0.0; stage_len],
-            input_y: vec![0.0; nv],
-            ms: vec![0.0; nx * nv],
-            kkt: vec![0.0; nv * nv],
-            factor: vec![0.0; nv * nv],
-            rhs: vec![0.0; nv],
-            grad_b: vec![0.0; nv],
-            con_grad: vec![0.0; con_idx.len()],
-            con_grad_try: vec![0.0; con_idx.len()],
-            s: vec![0.0; m],
-            inv_s: vec![0.0; m],
-            s_try: vec![0.0; m],
-            lambda: vec![0.0; m],
-            dlambda: vec![0.0; m],
-            // State constraints are tightened by the back-off; input constraints are met exactly
-            // by projecting the inputs afterwards.
-            backoff: constraints
-                .iter()
-                .map(|c| if c.on_state { hard_backoff } else { 0.0 })
-                .collect(),
-            hdu: vec![0.0; nv],
-            jac: vec![0.0; m * nv],
-            gram: vec![0.0; m * m],
-            multipliers: vec![0.0; m],
-            gamma: 1.0,
-        };
+        let backoff = constraints
+            .iter()
+            .map(|c| if c.on_state { hard_backoff } else { 0.0 })
+            .collect();
+        let work = Work::new(d, con_idx.len(), backoff);
         let max_iterations = model.spec.settings.solver_max_iterations.max(50);
-        let (a, b, powers_b) = (
-            to_flat(&a),
-            to_flat(&b),
-            powers[..n]
-                .iter()
-                .flat_map(|p| to_flat(&(p * &b)))
-                .collect::<Vec<_>>(),
-        );
         let double_integrator = DoubleIntegrator::detect(&a, &b, &powers_b);
-        let hess_quad = to_flat(&hess_quad);
         let hess_quad_factor = {
             let mut factor = hess_quad.clone();
             cholesky_solve(&mut factor, nv, &mut vec![0.0; nv]).then_some(factor)
@@ -420,8 +293,8 @@ impl FastMpc {
             powers_b,
             b,
             double_integrator,
-            grad0_state: to_flat(&grad0_state),
-            grad0_reference: to_flat(&grad0_reference),
+            grad0_state,
+            grad0_reference,
             sens_flat,
             hess_quad,
             hess_quad_factor,

@@ -22,6 +22,15 @@ struct Attempt {
     restored: bool,
 }
 
+/// The factor by which a start candidate's inputs are shrunk for its second candidate: towards
+/// zero, into the input constraints' interior.
+const SHRINK: f64 = 0.98;
+
+/// `inputs` shrunk by `SHRINK`.
+fn shrunk(inputs: &[f64]) -> Vec<f64> {
+    inputs.iter().map(|v| SHRINK * v).collect()
+}
+
 impl FastMpc {
     /// Solves one MPC problem.
     ///
@@ -38,14 +47,14 @@ impl FastMpc {
         // runs deep into the keep-outs ahead, and the iteration started there ends in a worse
         // local optimum far more often (measured in docs/mpc.md).
         let brake = self.model.fallback_inputs(input.initial_state);
-        let shrunk_brake: Vec<f64> = brake.iter().map(|v| 0.98 * v).collect();
+        let shrunk_brake = shrunk(&brake);
         let candidates = match self
             .model
             .warm_inputs(input.warm_start, self.previous_inputs.as_deref())
         {
             Some(warm) => {
-                let shrunk = warm.iter().map(|v| 0.98 * v).collect();
-                vec![warm, shrunk, shrunk_brake]
+                let shrunk_warm = shrunk(&warm);
+                vec![warm, shrunk_warm, shrunk_brake]
             }
             None => vec![shrunk_brake, vec![0.0; n * self.model.nu]],
         };
@@ -65,14 +74,14 @@ impl FastMpc {
                 }
                 let start =
                     sidesteps.inputs(&self.model, input.initial_state, input.reference, side);
-                let shrunk = start.iter().map(|v| 0.98 * v).collect();
+                let shrunk_start = shrunk(&start);
                 let incumbent = best
                     .status
                     .has_plan()
                     .then_some((best.inputs.as_slice(), sidesteps.merge_distance));
                 let other = self.attempt(
                     input,
-                    vec![start, shrunk],
+                    vec![start, shrunk_start],
                     incumbent,
                     best.objective,
                     &mut work,

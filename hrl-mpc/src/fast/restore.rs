@@ -1,14 +1,14 @@
 //! Feasibility restoration: moving a start into the hard constraints' strict interior by
 //! Gauss–Newton on their shortfall.
 
+use super::interior_point::ARMIJO_FRACTION;
 use super::kernels::{cholesky_solve, dot};
 use super::{FastMpc, Work};
 
 /// The slacks (about distance units) a restored start aims for on every hard constraint, in
 /// turn, and the most Gauss–Newton steps for each ([`FastMpc::restore_feasibility`]), each
-/// with at most `FEASIBILITY_HALVINGS` halvings: an infeasible start costs at most a few hundred slack evaluations
-/// (30 steps and 30 halvings made the failed restorations 0.07 M instructions per solve of
-/// the sidesteps' 0.64 M on the shielding problems).
+/// with at most `FEASIBILITY_HALVINGS` halvings: an infeasible start costs at most a few hundred
+/// slack evaluations.
 const FEASIBILITY_MARGINS: [f64; 3] = [1e-3, 1e-5, 1e-7];
 const FEASIBILITY_ITERATIONS: usize = 30;
 const FEASIBILITY_HALVINGS: usize = 8;
@@ -86,7 +86,7 @@ impl FastMpc {
                         *t = v + alpha * dv;
                     }
                     let value = shortfall(&w.u_try, &mut w.x, &mut w.s, None, margin);
-                    if value <= merit + 1e-4 * alpha * slope && value < merit {
+                    if value <= merit + ARMIJO_FRACTION * alpha * slope && value < merit {
                         u.copy_from_slice(&w.u_try);
                         merit = value;
                         improved = true;
