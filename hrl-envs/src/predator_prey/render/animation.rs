@@ -1,0 +1,383 @@
+//! The animation and its stills: every agent moving frame by frame (SMIL `<animate>`), or the
+//! static attributes of one frame.
+
+use std::fmt::Write as _;
+
+use super::super::record::EpisodeRecord;
+use super::RenderOptions;
+use super::pieces::Icon;
+use super::style::{
+    CAUGHT_GREY, COLLISION_COLOUR, PREDATOR_STROKE, PREY_STROKE, TEXT_COLOUR, predator_colour,
+    prey_colour,
+};
+use super::svg::{
+    digit_at, digits, num_attr, push_flag, push_num, push_points, push_rounded, str_attr, visible,
+};
+use super::tracks::{PredatorTrack, PreyTrack, Scene, filled};
+
+impl Scene {
+    pub(super) fn episode(
+        &self,
+        record: &EpisodeRecord,
+        options: &RenderOptions,
+        mode: Mode,
+    ) -> String {
+        let n = self.frames();
+        let mut out =
+            String::with_capacity(4096 + n * (self.predators.len() + self.prey.len()) * 64);
+        self.open(&mut out, &record.title);
+        self.obstacles(&mut out, record);
+        if n == 0 {
+            self.no_frames(&mut out);
+        } else {
+            let base = mode.base();
+            self.paths(&mut out);
+            if options.trail_steps > 0 {
+                self.trail_windows(&mut out, options.trail_steps, mode);
+            }
+            self.rois(&mut out, mode);
+            for (j, prey) in self.prey.iter().enumerate() {
+                self.animated_prey(&mut out, j, prey, mode);
+            }
+            for (i, predator) in self.predators.iter().enumerate() {
+                self.animated_predator(&mut out, i, predator, mode);
+            }
+            self.targets(&mut out, mode);
+            self.step_counter(&mut out, mode, base);
+        }
+        self.legend(
+            &mut out,
+            &[
+                (Icon::Predator, "predator"),
+                (Icon::Prey, "prey"),
+                (Icon::Caught, "caught"),
+                (Icon::Obstacle, "obstacle"),
+                (Icon::Roi, "ROI"),
+                (Icon::Target, "target"),
+                (Icon::Collision, "collision"),
+            ],
+        );
+        out.push_str("</svg>\n");
+        out
+    }
+
+    /// The faint full path of every agent.
+    fn paths(&self, out: &mut String) {
+        out.push_str("<g fill=\"none\" stroke-width=\"1\" stroke-opacity=\"0.25\" stroke-linejoin=\"round\">");
+        for (colour, points) in self.agent_paths() {
+            out.push_str("<polyline class=\"path\"");
+            str_attr(out, "stroke", colour);
+            out.push_str(" points=\"");
+            push_points(out, points);
+            out.push_str("\"/>");
+        }
+        out.push_str("</g>\n");
+    }
+
+    /// The trail of the last `steps` steps of every agent: the full path, dashed so that only the
+    /// stretch between frame `f − steps` and frame `f` shows (an animated `stroke-dasharray`).
+    fn trail_windows(&self, out: &mut String, steps: usize, mode: Mode) {
+        let n = self.frames();
+        let dashes = |out: &mut String, arc: &[f64], f: usize| {
+            let start = arc[f.saturating_sub(steps)];
+            let end = arc[f];
+            let total = arc[n - 1];
+            out.push_str("0,");
+            push_num(out, start);
+            out.push(',');
+            push_num(out, end - start);
+            out.push(',');
+            push_num(out, total + 1.0);
+        };
+        out.push_str(
+            "<g fill=\"none\" stroke-width=\"2\" stroke-opacity=\"0.7\" stroke-linejoin=\"round\">",
+        );
+        let tracks = self
+            .predators
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (predator_colour(i), &p.position, &p.arc))
+            .chain(
+                self.prey
+                    .iter()
+                    .enumerate()
+                    .map(|(j, q)| (prey_colour(j), &q.position, &q.arc)),
+            );
+        for (colour, points, arc) in tracks {
+            out.push_str("<polyline class=\"trail\"");
+            str_attr(out, "stroke", colour);
+            out.push_str(" stroke-dasharray=\"");
+            dashes(out, arc, mode.base());
+            out.push_str("\" points=\"");
+            push_points(out, points);
+            out.push('"');
+            if mode.animated() {
+                out.push('>');
+                self.animate(out, "stroke-dasharray", |out, f| dashes(out, arc, f));
+                out.push_str("</polyline>");
+            } else {
+                out.push_str("/>");
+            }
+        }
+        out.push_str("</g>\n");
+    }
+
+    /// The ROI disk of every predator that has one in some frame, hidden where it has none.
+    fn rois(&self, out: &mut String, mode: Mode) {
+        let base = mode.base();
+        for (i, predator) in self.predators.iter().enumerate() {
+            let Some(roi) = filled(&predator.roi) else {
+                continue;
+            };
+            let colour = predator_colour(i);
+            out.push_str("<circle class=\"roi\"");
+            num_attr(out, "cx", roi[base].0[0]);
+            num_attr(out, "cy", roi[base].0[1]);
+            num_attr(out, "r", roi[base].1);
+            str_attr(out, "fill", colour);
+            str_attr(out, "stroke", colour);
+            out.push_str(
+                " fill-opacity=\"0.12\" stroke-opacity=\"0.7\" stroke-width=\"1.2\" stroke-dasharray=\"6,4\"",
+            );
+            num_attr(out, "opacity", visible(predator.roi[base].is_some()));
+            if mode.animated() {
+                out.push('>');
+                self.animate(out, "cx", |out, f| push_num(out, roi[f].0[0]));
+                self.animate(out, "cy", |out, f| push_num(out, roi[f].0[1]));
+                self.animate(out, "r", |out, f| push_num(out, roi[f].1));
+                self.animate(out, "opacity", |out, f| {
+                    push_flag(out, predator.roi[f].is_some());
+                });
+                out.push_str("</circle>\n");
+            } else {
+                out.push_str("/>\n");
+            }
+        }
+    }
+
+    /// One prey: a disk, hollow and grey once caught, and a cross at the capture position.
+    fn animated_prey(&self, out: &mut String, j: usize, prey: &PreyTrack, mode: Mode) {
+        let base = mode.base();
+        let colour = prey_colour(j);
+        let fill = |caught: bool| if caught { "none" } else { colour };
+        let stroke = |caught: bool| if caught { CAUGHT_GREY } else { PREY_STROKE };
+        out.push_str("<circle class=\"prey\"");
+        num_attr(out, "cx", prey.position[base][0]);
+        num_attr(out, "cy", prey.position[base][1]);
+        num_attr(out, "r", self.body);
+        str_attr(out, "fill", fill(prey.caught[base]));
+        str_attr(out, "stroke", stroke(prey.caught[base]));
+        out.push_str(" stroke-width=\"1.5\"");
+        if mode.animated() {
+            out.push('>');
+            self.animate(out, "cx", |out, f| push_num(out, prey.position[f][0]));
+            self.animate(out, "cy", |out, f| push_num(out, prey.position[f][1]));
+            if prey.capture().is_some() {
+                self.animate(out, "fill", |out, f| out.push_str(fill(prey.caught[f])));
+                self.animate(out, "stroke", |out, f| out.push_str(stroke(prey.caught[f])));
+            }
+            out.push_str("</circle>\n");
+        } else {
+            out.push_str("/>\n");
+        }
+        if let Some(c) = prey.capture() {
+            self.cross(out, prey.position[c], self.cross_half(), prey.caught[base]);
+            if mode.animated() {
+                out.push('>');
+                self.animate(out, "opacity", |out, f| push_flag(out, prey.caught[f]));
+                out.push_str("</path>\n");
+            } else {
+                out.push_str("/>\n");
+            }
+        }
+    }
+
+    /// One predator: its capture ring and its body, which flashes yellow on collisions.
+    fn animated_predator(&self, out: &mut String, i: usize, predator: &PredatorTrack, mode: Mode) {
+        let base = mode.base();
+        let colour = predator_colour(i);
+        let fill = |collided: bool| if collided { COLLISION_COLOUR } else { colour };
+        out.push_str("<circle class=\"capture\"");
+        num_attr(out, "cx", predator.position[base][0]);
+        num_attr(out, "cy", predator.position[base][1]);
+        num_attr(out, "r", self.capture);
+        str_attr(out, "stroke", colour);
+        out.push_str(
+            " fill=\"none\" stroke-width=\"1\" stroke-opacity=\"0.8\" stroke-dasharray=\"3,2\"",
+        );
+        if mode.animated() {
+            out.push('>');
+            self.animate(out, "cx", |out, f| push_num(out, predator.position[f][0]));
+            self.animate(out, "cy", |out, f| push_num(out, predator.position[f][1]));
+            out.push_str("</circle>\n");
+        } else {
+            out.push_str("/>\n");
+        }
+        out.push_str("<circle class=\"predator\"");
+        num_attr(out, "cx", predator.position[base][0]);
+        num_attr(out, "cy", predator.position[base][1]);
+        num_attr(out, "r", self.body);
+        str_attr(out, "fill", fill(predator.collided[base]));
+        str_attr(out, "stroke", PREDATOR_STROKE);
+        out.push_str(" stroke-width=\"2\"");
+        if mode.animated() {
+            out.push('>');
+            self.animate(out, "cx", |out, f| push_num(out, predator.position[f][0]));
+            self.animate(out, "cy", |out, f| push_num(out, predator.position[f][1]));
+            if predator.collided.iter().any(|&c| c) {
+                self.animate(out, "fill", |out, f| {
+                    out.push_str(fill(predator.collided[f]));
+                });
+            }
+            out.push_str("</circle>\n");
+        } else {
+            out.push_str("/>\n");
+        }
+    }
+
+    /// The current target of every predator that has one in some frame: a small square.
+    fn targets(&self, out: &mut String, mode: Mode) {
+        let base = mode.base();
+        let half = self.target_half();
+        for (i, predator) in self.predators.iter().enumerate() {
+            let Some(target) = filled(&predator.target) else {
+                continue;
+            };
+            let colour = predator_colour(i);
+            out.push_str("<rect class=\"target\"");
+            num_attr(out, "x", target[base][0] - half);
+            num_attr(out, "y", target[base][1] - half);
+            num_attr(out, "width", 2.0 * half);
+            num_attr(out, "height", 2.0 * half);
+            str_attr(out, "fill", colour);
+            str_attr(out, "stroke", PREDATOR_STROKE);
+            out.push_str(" fill-opacity=\"0.6\" stroke-width=\"1.5\"");
+            num_attr(out, "opacity", visible(predator.target[base].is_some()));
+            if mode.animated() {
+                out.push('>');
+                self.animate(out, "x", |out, f| push_num(out, target[f][0] - half));
+                self.animate(out, "y", |out, f| push_num(out, target[f][1] - half));
+                self.animate(out, "opacity", |out, f| {
+                    push_flag(out, predator.target[f].is_some());
+                });
+                out.push_str("</rect>\n");
+            } else {
+                out.push_str("/>\n");
+            }
+        }
+    }
+
+    /// "step k / last" in the top-left corner. Animated, each digit place is a set of digit glyphs
+    /// of which the one showing the current digit is visible (opacity with `keyTimes` at changes).
+    fn step_counter(&self, out: &mut String, mode: Mode, base: usize) {
+        let n = self.frames();
+        let size = self.layout.font * 0.9;
+        let x0 = self.layout.font * 0.6;
+        let y = self.layout.top + size * 1.4;
+        let cell = size * 0.62;
+        let last = self.steps.last().copied().unwrap_or(0);
+        let places = self.steps.iter().map(|&s| digits(s)).max().unwrap_or(1);
+        out.push_str("<g class=\"counter\" font-family=\"monospace\"");
+        num_attr(out, "font-size", size);
+        str_attr(out, "fill", TEXT_COLOUR);
+        out.push('>');
+        out.push_str("<text");
+        num_attr(out, "x", x0);
+        num_attr(out, "y", y);
+        out.push_str(">step</text>");
+        let digits_left = x0 + 5.0 * cell;
+        if mode.animated() {
+            for place in 0..places {
+                let x = digits_left + (places - 1 - place) as f64 * cell + cell / 2.0;
+                for d in 0..10u8 {
+                    let shown: Vec<bool> = self
+                        .steps
+                        .iter()
+                        .map(|&s| digit_at(s, place) == Some(d))
+                        .collect();
+                    if !shown.iter().any(|&s| s) {
+                        continue;
+                    }
+                    out.push_str("<text text-anchor=\"middle\"");
+                    num_attr(out, "x", x);
+                    num_attr(out, "y", y);
+                    num_attr(out, "opacity", visible(shown[base]));
+                    out.push('>');
+                    out.push(char::from(b'0' + d));
+                    let changes: Vec<usize> = (0..n)
+                        .filter(|&f| f == 0 || shown[f] != shown[f - 1])
+                        .collect();
+                    out.push_str("<animate attributeName=\"opacity\"");
+                    out.push_str(&self.timing);
+                    out.push_str(" values=\"");
+                    for (k, &f) in changes.iter().enumerate() {
+                        if k > 0 {
+                            out.push(';');
+                        }
+                        push_flag(out, shown[f]);
+                    }
+                    out.push_str("\" keyTimes=\"");
+                    for (k, &f) in changes.iter().enumerate() {
+                        if k > 0 {
+                            out.push(';');
+                        }
+                        push_rounded(out, f as f64 / n as f64, 6);
+                    }
+                    out.push_str("\"/></text>");
+                }
+            }
+        } else {
+            out.push_str("<text text-anchor=\"end\"");
+            num_attr(out, "x", digits_left + places as f64 * cell);
+            num_attr(out, "y", y);
+            let _ = write!(out, ">{}</text>", self.steps[base]);
+        }
+        out.push_str("<text");
+        num_attr(out, "x", digits_left + (places as f64 + 0.6) * cell);
+        num_attr(out, "y", y);
+        let _ = write!(out, ">/ {last}</text>");
+        out.push_str("</g>\n");
+    }
+
+    /// One `<animate>` of `attribute` with one value per frame.
+    fn animate(
+        &self,
+        out: &mut String,
+        attribute: &str,
+        mut value: impl FnMut(&mut String, usize),
+    ) {
+        out.push_str("<animate attributeName=\"");
+        out.push_str(attribute);
+        out.push('"');
+        out.push_str(&self.timing);
+        out.push_str(" values=\"");
+        for f in 0..self.frames() {
+            if f > 0 {
+                out.push(';');
+            }
+            value(out, f);
+        }
+        out.push_str("\"/>");
+    }
+}
+
+/// Animated, or a still of one frame.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Mode {
+    Animated,
+    Still(usize),
+}
+
+impl Mode {
+    /// The frame the static attribute values show.
+    fn base(self) -> usize {
+        match self {
+            Mode::Animated => 0,
+            Mode::Still(f) => f,
+        }
+    }
+
+    fn animated(self) -> bool {
+        matches!(self, Mode::Animated)
+    }
+}
