@@ -13,10 +13,10 @@ use super::style::{
 use super::svg::{
     digit_at, digits, num_attr, push_flag, push_num, push_points, push_rounded, str_attr, visible,
 };
-use super::tracks::{PredatorTrack, PreyTrack, Scene, filled};
+use super::tracks::{PixelEpisode, PredatorTrack, PreyTrack, filled};
 
-impl Scene {
-    pub(super) fn episode(
+impl PixelEpisode {
+    pub(super) fn animation(
         &self,
         record: &EpisodeRecord,
         options: &RenderOptions,
@@ -271,9 +271,9 @@ impl Scene {
     /// of which the one showing the current digit is visible (opacity with `keyTimes` at changes).
     fn step_counter(&self, out: &mut String, mode: Mode, base: usize) {
         let n = self.frames();
-        let size = self.layout.font * 0.9;
-        let x0 = self.layout.font * 0.6;
-        let y = self.layout.top + size * 1.4;
+        let size = self.canvas.font * 0.9;
+        let x0 = self.canvas.font * 0.6;
+        let y = self.canvas.top + size * 1.4;
         let cell = size * 0.62;
         let last = self.steps.last().copied().unwrap_or(0);
         let places = self.steps.iter().map(|&s| digits(s)).max().unwrap_or(1);

@@ -5,7 +5,7 @@ use super::RenderOptions;
 use super::style::MARGIN;
 
 /// Where things go in the image.
-pub(super) struct Layout {
+pub(super) struct Canvas {
     pub(super) width: f64,
     pub(super) height: f64,
     /// y of the top edge of the square the world is drawn in.
@@ -24,7 +24,7 @@ pub(super) struct Layout {
     pub(super) radius: f64,
 }
 
-impl Layout {
+impl Canvas {
     pub(super) fn new(record: &EpisodeRecord, options: &RenderOptions) -> Self {
         let side = f64::from(options.pixels.clamp(64, 8192));
         let radius = world_radius(record);

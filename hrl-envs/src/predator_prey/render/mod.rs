@@ -26,7 +26,7 @@ mod tracks;
 
 use super::record::EpisodeRecord;
 use animation::Mode;
-use tracks::Scene;
+use tracks::PixelEpisode;
 
 /// Options shared by the renderers.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -59,8 +59,8 @@ impl Default for RenderOptions {
 /// world, the obstacles and a "no frames" note.
 #[must_use]
 pub fn animated_svg(record: &EpisodeRecord, options: &RenderOptions) -> String {
-    let scene = Scene::new(record, options);
-    scene.episode(record, options, Mode::Animated)
+    let episode = PixelEpisode::new(record, options);
+    episode.animation(record, options, Mode::Animated)
 }
 
 /// One frame of the episode as a static SVG: what [`animated_svg`] shows at that frame, with the
@@ -70,9 +70,9 @@ pub fn animated_svg(record: &EpisodeRecord, options: &RenderOptions) -> String {
 /// drawn. A record without frames gives the world, the obstacles and a "no frames" note.
 #[must_use]
 pub fn frame_svg(record: &EpisodeRecord, options: &RenderOptions, frame: usize) -> String {
-    let scene = Scene::new(record, options);
-    let frame = frame.min(scene.frames().saturating_sub(1));
-    scene.episode(record, options, Mode::Still(frame))
+    let episode = PixelEpisode::new(record, options);
+    let frame = frame.min(episode.frames().saturating_sub(1));
+    episode.animation(record, options, Mode::Still(frame))
 }
 
 /// A static SVG of the whole episode.
@@ -83,14 +83,14 @@ pub fn frame_svg(record: &EpisodeRecord, options: &RenderOptions, frame: usize) 
 /// one-line statistics note, the title and a one-line legend.
 #[must_use]
 pub fn summary_svg(record: &EpisodeRecord, options: &RenderOptions) -> String {
-    let scene = Scene::new(record, options);
-    scene.summary(record)
+    let episode = PixelEpisode::new(record, options);
+    episode.summary(record)
 }
 
 #[cfg(test)]
 mod tests {
     use super::super::record::{EpisodeRecord, Frame, ObstacleRecord, PredatorFrame, PreyFrame};
-    use super::canvas::{Layout, round2};
+    use super::canvas::{Canvas, round2};
     use super::style::{COLLISION_COLOUR, MARGIN, PREDATOR_STROKE, prey_colour};
     use super::svg::{digit_at, push_num};
     use super::*;
@@ -493,9 +493,9 @@ mod tests {
         assert!(svg.contains("caught 1/3, collisions 1"));
         assert!(svg.contains("class=\"legend\""));
         // The cross is centred at the capture position (frame 3 of prey 1).
-        let layout = Layout::new(&record, &RenderOptions::default());
-        let p = layout.point([-4.0, 1.5]);
-        let half = (layout.length(0.5) * 1.1).max(3.0);
+        let canvas = Canvas::new(&record, &RenderOptions::default());
+        let p = canvas.point([-4.0, 1.5]);
+        let half = (canvas.length(0.5) * 1.1).max(3.0);
         let mut d = String::from("M");
         push_num(&mut d, p[0] - half);
         d.push(',');

@@ -8,12 +8,12 @@ use super::style::{
     PREY_STROKE, TEXT_COLOUR, WORLD_FILL, WORLD_STROKE, predator_colour, prey_colour,
 };
 use super::svg::{disk, escape, num_attr, push_cross, push_num, str_attr, triangle, visible};
-use super::tracks::Scene;
+use super::tracks::PixelEpisode;
 
-impl Scene {
+impl PixelEpisode {
     /// The opening tag, the background, the title and the world disk.
     pub(super) fn open(&self, out: &mut String, title: &str) {
-        let l = &self.layout;
+        let l = &self.canvas;
         out.push_str("<svg xmlns=\"http://www.w3.org/2000/svg\"");
         num_attr(out, "width", l.width);
         num_attr(out, "height", l.height);
@@ -55,18 +55,18 @@ impl Scene {
         str_attr(out, "stroke", OBSTACLE_STROKE);
         out.push_str(" stroke-width=\"1.5\">");
         for o in &record.obstacles {
-            let c = self.layout.point(o.center);
+            let c = self.canvas.point(o.center);
             out.push_str("<circle");
             num_attr(out, "cx", c[0]);
             num_attr(out, "cy", c[1]);
-            num_attr(out, "r", self.layout.length(o.radius));
+            num_attr(out, "r", self.canvas.length(o.radius));
             out.push_str("/>");
         }
         out.push_str("</g>\n");
     }
 
     pub(super) fn no_frames(&self, out: &mut String) {
-        let l = &self.layout;
+        let l = &self.canvas;
         out.push_str("<text class=\"note\" text-anchor=\"middle\"");
         num_attr(out, "x", l.origin[0]);
         num_attr(out, "y", l.origin[1]);
@@ -76,7 +76,7 @@ impl Scene {
 
     /// The legend line under the world.
     pub(super) fn legend(&self, out: &mut String, items: &[(Icon, &str)]) {
-        let l = &self.layout;
+        let l = &self.canvas;
         // Estimated widths (icon, gap, label, gap), in units of the font size; shrink to fit.
         let advance = |label: &str| 1.0 + 0.35 + 0.6 * label.chars().count() as f64 + 1.1;
         let total: f64 = items.iter().map(|(_, label)| advance(label)).sum();

@@ -9,9 +9,9 @@ use super::style::{
     predator_colour, prey_colour,
 };
 use super::svg::{disk, escape, num_attr, push_points, str_attr, triangle};
-use super::tracks::Scene;
+use super::tracks::PixelEpisode;
 
-impl Scene {
+impl PixelEpisode {
     pub(super) fn summary(&self, record: &EpisodeRecord) -> String {
         let n = self.frames();
         let mut out =
@@ -134,7 +134,7 @@ impl Scene {
                     out.push_str("<text");
                     num_attr(out, "x", p[0] + half + 2.0);
                     num_attr(out, "y", p[1] - half - 2.0);
-                    num_attr(out, "font-size", self.layout.font * 0.7);
+                    num_attr(out, "font-size", self.canvas.font * 0.7);
                     str_attr(out, "fill", TEXT_COLOUR);
                     let _ = writeln!(out, ">{}</text>", self.steps[c]);
                 }
@@ -169,7 +169,7 @@ impl Scene {
         let first = self.steps.first().copied().unwrap_or(0);
         let last = self.steps.last().copied().unwrap_or(0);
         // Two short lines, so that they stay in the corner outside the world disk.
-        let size = self.layout.font * 0.75;
+        let size = self.canvas.font * 0.75;
         let lines = [
             format!("{} frames, steps {first}–{last}", self.frames()),
             format!(
@@ -179,8 +179,8 @@ impl Scene {
         ];
         for (k, line) in lines.iter().enumerate() {
             out.push_str("<text class=\"stats\"");
-            num_attr(out, "x", self.layout.font * 0.6);
-            num_attr(out, "y", self.layout.top + size * (1.4 + 1.3 * k as f64));
+            num_attr(out, "x", self.canvas.font * 0.6);
+            num_attr(out, "y", self.canvas.top + size * (1.4 + 1.3 * k as f64));
             num_attr(out, "font-size", size);
             str_attr(out, "fill", TEXT_COLOUR);
             out.push('>');

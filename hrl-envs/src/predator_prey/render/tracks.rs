@@ -2,10 +2,11 @@
 
 use super::super::record::{EpisodeRecord, Frame};
 use super::RenderOptions;
-use super::canvas::Layout;
+use super::canvas::Canvas;
 use super::style::{predator_colour, prey_colour};
 use super::svg::push_rounded;
 
+/// One predator, per frame, in pixels.
 pub(super) struct PredatorTrack {
     pub(super) position: Vec<[f64; 2]>,
     /// Cumulative path length along `position` \[px\].
@@ -16,6 +17,7 @@ pub(super) struct PredatorTrack {
     pub(super) collided: Vec<bool>,
 }
 
+/// One prey, per frame, in pixels.
 pub(super) struct PreyTrack {
     pub(super) position: Vec<[f64; 2]>,
     pub(super) arc: Vec<f64>,
@@ -29,8 +31,10 @@ impl PreyTrack {
     }
 }
 
-pub(super) struct Scene {
-    pub(super) layout: Layout,
+/// The episode as both pictures draw it: the canvas, the step of every frame, every agent's
+/// track in pixels, and the sizes and timing shared by the elements.
+pub(super) struct PixelEpisode {
+    pub(super) canvas: Canvas,
     pub(super) steps: Vec<usize>,
     pub(super) predators: Vec<PredatorTrack>,
     pub(super) prey: Vec<PreyTrack>,
@@ -80,9 +84,9 @@ fn distance(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
-impl Scene {
+impl PixelEpisode {
     pub(super) fn new(record: &EpisodeRecord, options: &RenderOptions) -> Self {
-        let layout = Layout::new(record, options);
+        let canvas = Canvas::new(record, options);
         let frames = &record.frames;
         let steps = frames.iter().map(|f| f.step).collect();
         let n_predators = frames.iter().map(|f| f.predators.len()).max().unwrap_or(0);
@@ -91,7 +95,7 @@ impl Scene {
         let predators = (0..n_predators)
             .map(|i| {
                 let position: Vec<[f64; 2]> = column(frames, |f| {
-                    f.predators.get(i).map(|p| layout.point(p.position))
+                    f.predators.get(i).map(|p| canvas.point(p.position))
                 })
                 .unwrap_or_default();
                 PredatorTrack {
@@ -101,14 +105,14 @@ impl Scene {
                         .iter()
                         .map(|f| {
                             let p = f.predators.get(i)?;
-                            p.target.map(|t| layout.point(t))
+                            p.target.map(|t| canvas.point(t))
                         })
                         .collect(),
                     roi: frames
                         .iter()
                         .map(|f| {
                             let p = f.predators.get(i)?;
-                            p.roi.map(|(c, r)| (layout.point(c), layout.length(r)))
+                            p.roi.map(|(c, r)| (canvas.point(c), canvas.length(r)))
                         })
                         .collect(),
                     collided: frames
@@ -122,7 +126,7 @@ impl Scene {
         let prey = (0..n_prey)
             .map(|j| {
                 let position: Vec<[f64; 2]> =
-                    column(frames, |f| f.prey.get(j).map(|q| layout.point(q.position)))
+                    column(frames, |f| f.prey.get(j).map(|q| canvas.point(q.position)))
                         .unwrap_or_default();
                 PreyTrack {
                     arc: arc_lengths(&position),
@@ -146,9 +150,9 @@ impl Scene {
         timing.push_str("s\" calcMode=\"discrete\" repeatCount=\"indefinite\"");
 
         Self {
-            body: layout.length(record.body_radius),
-            capture: layout.length(record.capture_radius),
-            layout,
+            body: canvas.length(record.body_radius),
+            capture: canvas.length(record.capture_radius),
+            canvas,
             steps,
             predators,
             prey,
