@@ -381,3 +381,120 @@ impl Mode {
         matches!(self, Mode::Animated)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::canvas::round2;
+    use super::super::fixtures::{
+        animate_elements, assert_well_formed, attribute_values, small_record,
+    };
+    use super::super::style::{COLLISION_COLOUR, MARGIN, PREDATOR_STROKE, prey_colour};
+    use super::super::svg::push_num;
+    use super::super::{RenderOptions, animated_svg, frame_svg};
+
+    #[test]
+    fn animated_values_have_one_entry_per_frame() {
+        let record = small_record();
+        let svg = animated_svg(&record, &RenderOptions::default());
+        let animations = animate_elements(&svg);
+        assert!(!animations.is_empty());
+        let mut per_frame = 0;
+        for a in animations {
+            let values = attribute_values(a, "values");
+            assert_eq!(values.len(), 1, "{a}");
+            let n_values = values[0].split(';').count();
+            let key_times = attribute_values(a, "keyTimes");
+            if let Some(times) = key_times.first() {
+                // Step-counter glyphs: values at changes only, keyed by time.
+                let times: Vec<f64> = times
+                    .split(';')
+                    .map(|t| t.parse().unwrap_or(f64::NAN))
+                    .collect();
+                assert_eq!(times.len(), n_values, "{a}");
+                assert_eq!(times[0], 0.0, "{a}");
+                assert!(
+                    times.windows(2).all(|w| w[0] < w[1]) && times.iter().all(|&t| t < 1.0),
+                    "{a}"
+                );
+            } else {
+                assert_eq!(n_values, record.frames.len(), "{a}");
+                assert!(values[0].split(';').all(|v| !v.is_empty()), "{a}");
+                per_frame += 1;
+            }
+        }
+        assert!(per_frame >= 30);
+        // Spot checks: predator 0's x in pixels (640 px for 2 × 21.2 m), prey 1 caught from frame 3.
+        let scale = 640.0 / (2.0 * 20.0 * (1.0 + MARGIN));
+        let x0: Vec<f64> = (0..5)
+            .map(|f| round2(320.0 + (-10.0 + 2.0 * f as f64) * scale))
+            .collect();
+        let expected: Vec<String> = x0
+            .iter()
+            .map(|&x| {
+                let mut s = String::new();
+                push_num(&mut s, x);
+                s
+            })
+            .collect();
+        let cx = format!(
+            "attributeName=\"cx\" dur=\"0.5s\" calcMode=\"discrete\" repeatCount=\"indefinite\" values=\"{}\"",
+            expected.join(";")
+        );
+        assert!(svg.contains(&cx), "missing {cx}");
+        let prey_fill = format!(
+            "attributeName=\"fill\" dur=\"0.5s\" calcMode=\"discrete\" repeatCount=\"indefinite\" values=\"{c};{c};{c};none;none\"",
+            c = prey_colour(1)
+        );
+        assert!(svg.contains(&prey_fill), "missing {prey_fill}");
+        // ROI of predator 0 hidden on frames 0 and 4.
+        assert!(svg.contains("attributeName=\"opacity\" dur=\"0.5s\" calcMode=\"discrete\" repeatCount=\"indefinite\" values=\"0;1;1;1;0\""));
+    }
+
+    /// Whether a predator body is drawn in the collision colour.
+    fn has_flash(svg: &str) -> bool {
+        svg.contains(&format!(
+            "fill=\"{COLLISION_COLOUR}\" stroke=\"{PREDATOR_STROKE}\" stroke-width=\"2\""
+        ))
+    }
+
+    #[test]
+    fn frame_svg_is_a_still_of_that_frame() {
+        let record = small_record();
+        let options = RenderOptions::default();
+        let svg = frame_svg(&record, &options, 3);
+        assert_well_formed(&svg);
+        assert!(!svg.contains("<animate"));
+        assert!(svg.contains(">3</text>"), "step counter");
+        // Prey 1 is caught at frame 3: hollow, and its cross shows.
+        assert!(svg.contains(" fill=\"none\" stroke=\"#8a8a8a\""));
+        assert!(svg.contains("class=\"cross\" stroke=\"#333333\" stroke-width=\"2\" stroke-linecap=\"round\" opacity=\"1\""));
+        // Past the end: the last frame, with the collision flash.
+        let last = frame_svg(&record, &options, 99);
+        assert!(last.contains(">4</text>"));
+        assert!(has_flash(&last));
+        assert!(!has_flash(&frame_svg(&record, &options, 0)));
+        // Frame 0 of the animation shows the same static attributes as the still of frame 0.
+        let first = frame_svg(&record, &options, 0);
+        let strip = |s: &str| {
+            s.split("<g class=\"counter\"")
+                .next()
+                .unwrap_or_default()
+                .to_string()
+        };
+        let animated = animated_svg(&record, &options);
+        let mut without = String::new();
+        let mut rest = animated.as_str();
+        while let Some(k) = rest.find("<animate ") {
+            without.push_str(&rest[..k]);
+            let tail = &rest[k..];
+            rest = &tail[tail.find("/>").map_or(tail.len(), |e| e + 2)..];
+        }
+        without.push_str(rest);
+        let without = without
+            .replace("></circle>", "/>")
+            .replace("></rect>", "/>")
+            .replace("></path>", "/>")
+            .replace("></polyline>", "/>");
+        assert_eq!(strip(&without), strip(&first));
+    }
+}

@@ -189,3 +189,54 @@ impl PixelEpisode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::canvas::Canvas;
+    use super::super::fixtures::{
+        assert_no_non_finite, assert_well_formed, attribute_values, small_record,
+    };
+    use super::super::svg::push_num;
+    use super::super::{RenderOptions, summary_svg};
+
+    #[test]
+    fn summary_has_one_trail_per_agent_and_marks_captures() {
+        let record = small_record();
+        let svg = summary_svg(&record, &RenderOptions::default());
+        assert!(svg.starts_with("<svg"));
+        assert!(svg.ends_with("</svg>\n"));
+        assert_well_formed(&svg);
+        assert_no_non_finite(&svg);
+        assert!(!svg.contains("<animate"));
+        assert_eq!(svg.matches("<polyline").count(), 5);
+        assert_eq!(svg.matches("<polyline class=\"trail\"").count(), 5);
+        // Each trail polyline has one point per frame, except the caught prey's (up to capture).
+        let points = attribute_values(&svg, "points");
+        let trail_points: Vec<usize> = svg
+            .match_indices("<polyline class=\"trail\"")
+            .map(|(k, _)| attribute_values(&svg[k..], "points")[0].split(' ').count())
+            .collect();
+        assert_eq!(trail_points, vec![5, 5, 5, 4, 5]);
+        assert!(points.len() >= 5);
+        // Start markers for all five agents, one cross, one collision, final bodies.
+        assert_eq!(svg.matches("<polygon class=\"start\"").count(), 5);
+        assert_eq!(svg.matches("class=\"cross\"").count(), 1);
+        assert_eq!(svg.matches("class=\"caught\"").count(), 1);
+        assert_eq!(svg.matches("class=\"collision\"").count(), 1);
+        assert_eq!(svg.matches("class=\"capture\"").count(), 2);
+        assert!(svg.contains("caught 1/3, collisions 1"));
+        assert!(svg.contains("class=\"legend\""));
+        // The cross is centred at the capture position (frame 3 of prey 1).
+        let canvas = Canvas::new(&record, &RenderOptions::default());
+        let p = canvas.point([-4.0, 1.5]);
+        let half = (canvas.length(0.5) * 1.1).max(3.0);
+        let mut d = String::from("M");
+        push_num(&mut d, p[0] - half);
+        d.push(',');
+        push_num(&mut d, p[1] - half);
+        assert!(
+            svg.contains(&format!("d=\"{d} ")),
+            "cross not at the capture position"
+        );
+    }
+}

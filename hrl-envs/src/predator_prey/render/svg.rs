@@ -129,3 +129,34 @@ pub(super) fn digit_at(n: usize, place: usize) -> Option<u8> {
     let bytes = text.as_bytes();
     (place < bytes.len()).then(|| bytes[bytes.len() - 1 - place] - b'0')
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_are_plain_decimals() {
+        let cases = [
+            (0.0, "0"),
+            (-0.0, "0"),
+            (-0.001, "0"),
+            (1.5, "1.5"),
+            (2.0, "2"),
+            (1.23456, "1.23"),
+            (-12.345, "-12.35"),
+            (f64::NAN, "0"),
+            (f64::INFINITY, "0"),
+            (1e300, "1000000000000"),
+        ];
+        for (v, text) in cases {
+            let mut s = String::new();
+            push_num(&mut s, v);
+            assert_eq!(s, text, "{v}");
+        }
+        assert_eq!(digit_at(407, 0), Some(7));
+        assert_eq!(digit_at(407, 1), Some(0));
+        assert_eq!(digit_at(407, 2), Some(4));
+        assert_eq!(digit_at(407, 3), None);
+        assert_eq!(digit_at(0, 0), Some(0));
+    }
+}
