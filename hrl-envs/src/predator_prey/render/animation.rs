@@ -15,50 +15,41 @@ use super::svg::{
 };
 use super::tracks::{PixelEpisode, PredatorTrack, PreyTrack, filled};
 
+/// The legend of the animation and its stills.
+const ANIMATION_LEGEND: [(Icon, &str); 7] = [
+    (Icon::Predator, "predator"),
+    (Icon::Prey, "prey"),
+    (Icon::Caught, "caught"),
+    (Icon::Obstacle, "obstacle"),
+    (Icon::Roi, "ROI"),
+    (Icon::Target, "target"),
+    (Icon::Collision, "collision"),
+];
+
 impl PixelEpisode {
+    /// The animation, or a still of one frame ([`Mode`]).
     pub(super) fn animation(
         &self,
         record: &EpisodeRecord,
         options: &RenderOptions,
         mode: Mode,
     ) -> String {
-        let n = self.frames();
-        let mut out =
-            String::with_capacity(4096 + n * (self.predators.len() + self.prey.len()) * 64);
-        self.open(&mut out, &record.title);
-        self.obstacles(&mut out, record);
-        if n == 0 {
-            self.no_frames(&mut out);
-        } else {
+        self.picture(record, 64, &ANIMATION_LEGEND, |out| {
             let base = mode.base();
-            self.paths(&mut out);
+            self.paths(out);
             if options.trail_steps > 0 {
-                self.trail_windows(&mut out, options.trail_steps, mode);
+                self.trail_windows(out, options.trail_steps, mode);
             }
-            self.rois(&mut out, mode);
+            self.rois(out, mode);
             for (j, prey) in self.prey.iter().enumerate() {
-                self.animated_prey(&mut out, j, prey, mode);
+                self.animated_prey(out, j, prey, mode);
             }
             for (i, predator) in self.predators.iter().enumerate() {
-                self.animated_predator(&mut out, i, predator, mode);
+                self.animated_predator(out, i, predator, mode);
             }
-            self.targets(&mut out, mode);
-            self.step_counter(&mut out, mode, base);
-        }
-        self.legend(
-            &mut out,
-            &[
-                (Icon::Predator, "predator"),
-                (Icon::Prey, "prey"),
-                (Icon::Caught, "caught"),
-                (Icon::Obstacle, "obstacle"),
-                (Icon::Roi, "ROI"),
-                (Icon::Target, "target"),
-                (Icon::Collision, "collision"),
-            ],
-        );
-        out.push_str("</svg>\n");
-        out
+            self.targets(out, mode);
+            self.step_counter(out, mode, base);
+        })
     }
 
     /// The faint full path of every agent.
@@ -111,13 +102,9 @@ impl PixelEpisode {
             out.push_str("\" points=\"");
             push_points(out, points);
             out.push('"');
-            if mode.animated() {
-                out.push('>');
+            mode.close(out, "polyline", "", |out| {
                 self.animate(out, "stroke-dasharray", |out, f| dashes(out, arc, f));
-                out.push_str("</polyline>");
-            } else {
-                out.push_str("/>");
-            }
+            });
         }
         out.push_str("</g>\n");
     }
@@ -140,18 +127,14 @@ impl PixelEpisode {
                 " fill-opacity=\"0.12\" stroke-opacity=\"0.7\" stroke-width=\"1.2\" stroke-dasharray=\"6,4\"",
             );
             num_attr(out, "opacity", visible(predator.roi[base].is_some()));
-            if mode.animated() {
-                out.push('>');
+            mode.close(out, "circle", "\n", |out| {
                 self.animate(out, "cx", |out, f| push_num(out, roi[f].0[0]));
                 self.animate(out, "cy", |out, f| push_num(out, roi[f].0[1]));
                 self.animate(out, "r", |out, f| push_num(out, roi[f].1));
                 self.animate(out, "opacity", |out, f| {
                     push_flag(out, predator.roi[f].is_some());
                 });
-                out.push_str("</circle>\n");
-            } else {
-                out.push_str("/>\n");
-            }
+            });
         }
     }
 
@@ -168,27 +151,19 @@ impl PixelEpisode {
         str_attr(out, "fill", fill(prey.caught[base]));
         str_attr(out, "stroke", stroke(prey.caught[base]));
         out.push_str(" stroke-width=\"1.5\"");
-        if mode.animated() {
-            out.push('>');
+        mode.close(out, "circle", "\n", |out| {
             self.animate(out, "cx", |out, f| push_num(out, prey.position[f][0]));
             self.animate(out, "cy", |out, f| push_num(out, prey.position[f][1]));
             if prey.capture().is_some() {
                 self.animate(out, "fill", |out, f| out.push_str(fill(prey.caught[f])));
                 self.animate(out, "stroke", |out, f| out.push_str(stroke(prey.caught[f])));
             }
-            out.push_str("</circle>\n");
-        } else {
-            out.push_str("/>\n");
-        }
+        });
         if let Some(c) = prey.capture() {
             self.cross(out, prey.position[c], self.cross_half(), prey.caught[base]);
-            if mode.animated() {
-                out.push('>');
+            mode.close(out, "path", "\n", |out| {
                 self.animate(out, "opacity", |out, f| push_flag(out, prey.caught[f]));
-                out.push_str("</path>\n");
-            } else {
-                out.push_str("/>\n");
-            }
+            });
         }
     }
 
@@ -205,14 +180,10 @@ impl PixelEpisode {
         out.push_str(
             " fill=\"none\" stroke-width=\"1\" stroke-opacity=\"0.8\" stroke-dasharray=\"3,2\"",
         );
-        if mode.animated() {
-            out.push('>');
+        mode.close(out, "circle", "\n", |out| {
             self.animate(out, "cx", |out, f| push_num(out, predator.position[f][0]));
             self.animate(out, "cy", |out, f| push_num(out, predator.position[f][1]));
-            out.push_str("</circle>\n");
-        } else {
-            out.push_str("/>\n");
-        }
+        });
         out.push_str("<circle class=\"predator\"");
         num_attr(out, "cx", predator.position[base][0]);
         num_attr(out, "cy", predator.position[base][1]);
@@ -220,8 +191,7 @@ impl PixelEpisode {
         str_attr(out, "fill", fill(predator.collided[base]));
         str_attr(out, "stroke", PREDATOR_STROKE);
         out.push_str(" stroke-width=\"2\"");
-        if mode.animated() {
-            out.push('>');
+        mode.close(out, "circle", "\n", |out| {
             self.animate(out, "cx", |out, f| push_num(out, predator.position[f][0]));
             self.animate(out, "cy", |out, f| push_num(out, predator.position[f][1]));
             if predator.collided.iter().any(|&c| c) {
@@ -229,10 +199,7 @@ impl PixelEpisode {
                     out.push_str(fill(predator.collided[f]));
                 });
             }
-            out.push_str("</circle>\n");
-        } else {
-            out.push_str("/>\n");
-        }
+        });
     }
 
     /// The current target of every predator that has one in some frame: a small square.
@@ -253,17 +220,13 @@ impl PixelEpisode {
             str_attr(out, "stroke", PREDATOR_STROKE);
             out.push_str(" fill-opacity=\"0.6\" stroke-width=\"1.5\"");
             num_attr(out, "opacity", visible(predator.target[base].is_some()));
-            if mode.animated() {
-                out.push('>');
+            mode.close(out, "rect", "\n", |out| {
                 self.animate(out, "x", |out, f| push_num(out, target[f][0] - half));
                 self.animate(out, "y", |out, f| push_num(out, target[f][1] - half));
                 self.animate(out, "opacity", |out, f| {
                     push_flag(out, predator.target[f].is_some());
                 });
-                out.push_str("</rect>\n");
-            } else {
-                out.push_str("/>\n");
-            }
+            });
         }
     }
 
@@ -379,6 +342,21 @@ impl Mode {
 
     fn animated(self) -> bool {
         matches!(self, Mode::Animated)
+    }
+
+    /// Ends an element whose attributes are written: animated, `animations` go inside it and
+    /// `</tag>` closes it; still, it closes itself. `after` follows either way.
+    fn close(self, out: &mut String, tag: &str, after: &str, animations: impl FnOnce(&mut String)) {
+        if self.animated() {
+            out.push('>');
+            animations(out);
+            out.push_str("</");
+            out.push_str(tag);
+            out.push('>');
+        } else {
+            out.push_str("/>");
+        }
+        out.push_str(after);
     }
 }
 

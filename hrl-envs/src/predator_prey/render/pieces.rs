@@ -11,8 +11,33 @@ use super::svg::{disk, escape, num_attr, push_cross, push_num, str_attr, triangl
 use super::tracks::PixelEpisode;
 
 impl PixelEpisode {
+    /// A whole picture: the opening, the obstacles, what `draw` writes (or, for a record without
+    /// frames, a "no frames" note), the legend of `legend` and the closing tag. The text is
+    /// allocated for about `bytes_per_agent_frame` bytes per agent and frame.
+    pub(super) fn picture(
+        &self,
+        record: &EpisodeRecord,
+        bytes_per_agent_frame: usize,
+        legend: &[(Icon, &str)],
+        draw: impl FnOnce(&mut String),
+    ) -> String {
+        let n = self.frames();
+        let agents = self.predators.len() + self.prey.len();
+        let mut out = String::with_capacity(4096 + n * agents * bytes_per_agent_frame);
+        self.open(&mut out, &record.title);
+        self.obstacles(&mut out, record);
+        if n == 0 {
+            self.no_frames(&mut out);
+        } else {
+            draw(&mut out);
+        }
+        self.legend(&mut out, legend);
+        out.push_str("</svg>\n");
+        out
+    }
+
     /// The opening tag, the background, the title and the world disk.
-    pub(super) fn open(&self, out: &mut String, title: &str) {
+    fn open(&self, out: &mut String, title: &str) {
         let l = &self.canvas;
         out.push_str("<svg xmlns=\"http://www.w3.org/2000/svg\"");
         num_attr(out, "width", l.width);
@@ -46,7 +71,7 @@ impl PixelEpisode {
         out.push_str(" stroke-width=\"2\"/>\n");
     }
 
-    pub(super) fn obstacles(&self, out: &mut String, record: &EpisodeRecord) {
+    fn obstacles(&self, out: &mut String, record: &EpisodeRecord) {
         if record.obstacles.is_empty() {
             return;
         }
@@ -65,7 +90,7 @@ impl PixelEpisode {
         out.push_str("</g>\n");
     }
 
-    pub(super) fn no_frames(&self, out: &mut String) {
+    fn no_frames(&self, out: &mut String) {
         let l = &self.canvas;
         out.push_str("<text class=\"note\" text-anchor=\"middle\"");
         num_attr(out, "x", l.origin[0]);
@@ -75,7 +100,7 @@ impl PixelEpisode {
     }
 
     /// The legend line under the world.
-    pub(super) fn legend(&self, out: &mut String, items: &[(Icon, &str)]) {
+    fn legend(&self, out: &mut String, items: &[(Icon, &str)]) {
         let l = &self.canvas;
         // Estimated widths (icon, gap, label, gap), in units of the font size; shrink to fit.
         let advance = |label: &str| 1.0 + 0.35 + 0.6 * label.chars().count() as f64 + 1.1;

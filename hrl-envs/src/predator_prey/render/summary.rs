@@ -11,36 +11,27 @@ use super::style::{
 use super::svg::{disk, escape, num_attr, push_points, str_attr, triangle};
 use super::tracks::PixelEpisode;
 
+/// The legend of the summary.
+const SUMMARY_LEGEND: [(Icon, &str); 7] = [
+    (Icon::Predator, "predator"),
+    (Icon::Prey, "prey"),
+    (Icon::Start, "start"),
+    (Icon::Caught, "caught (step)"),
+    (Icon::Collision, "collision"),
+    (Icon::Obstacle, "obstacle"),
+    (Icon::Fade, "trail, old → new"),
+];
+
 impl PixelEpisode {
+    /// The summary picture of the whole episode.
     pub(super) fn summary(&self, record: &EpisodeRecord) -> String {
-        let n = self.frames();
-        let mut out =
-            String::with_capacity(4096 + n * (self.predators.len() + self.prey.len()) * 40);
-        self.open(&mut out, &record.title);
-        self.obstacles(&mut out, record);
-        if n == 0 {
-            self.no_frames(&mut out);
-        } else {
-            self.summary_trails(&mut out);
-            self.collisions(&mut out);
-            self.starts(&mut out);
-            self.finals(&mut out);
-            self.statistics(&mut out);
-        }
-        self.legend(
-            &mut out,
-            &[
-                (Icon::Predator, "predator"),
-                (Icon::Prey, "prey"),
-                (Icon::Start, "start"),
-                (Icon::Caught, "caught (step)"),
-                (Icon::Collision, "collision"),
-                (Icon::Obstacle, "obstacle"),
-                (Icon::Fade, "trail, old → new"),
-            ],
-        );
-        out.push_str("</svg>\n");
-        out
+        self.picture(record, 40, &SUMMARY_LEGEND, |out| {
+            self.summary_trails(out);
+            self.collisions(out);
+            self.starts(out);
+            self.finals(out);
+            self.statistics(out);
+        })
     }
 
     /// One polyline per agent (a caught prey's ends at its capture), overdrawn in pieces whose
