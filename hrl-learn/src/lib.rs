@@ -55,6 +55,7 @@ mod memory;
 mod nets;
 mod policy;
 mod progress;
+mod seeds;
 mod trainer;
 mod value_norm;
 

@@ -18,6 +18,7 @@ use crate::curve::{self, CurveRow};
 use crate::dist::{ActionDist, RowParams, head_width};
 use crate::gae::{StepEnd, gae};
 use crate::nets::{Init, Mlp, TorchThreads, matrix, to_vec};
+use crate::seeds::{self, mix};
 use crate::{LearnError, MappoConfig, ValueNorm, WeightInit};
 
 /// Called after every update (progress bars, loggers): a cold, configurable edge, so `dyn`.
@@ -63,18 +64,6 @@ impl RunDir {
     pub fn checkpoint(&self) -> PathBuf {
         self.root.join("checkpoint")
     }
-}
-
-/// A SplitMix64 hash of a seed and counters: independent, reproducible streams.
-pub(crate) fn mix(seed: u64, parts: &[u64]) -> u64 {
-    let mut z = seed ^ 0x6a09_e667_f3bc_c909;
-    for p in parts {
-        z = z.wrapping_add(0x9e37_79b9_7f4a_7c15 ^ p.wrapping_mul(0xbf58_476d_1ce4_e5b9));
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^= z >> 31;
-    }
-    z
 }
 
 /// One environment copy with its episode bookkeeping.
@@ -211,7 +200,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             Init {
                 weights: config.weight_init,
                 out_gain: 0.01,
-                seed: mix(config.seed, &[0xac70]),
+                seed: mix(config.seed, &[seeds::ACTOR_INIT]),
             },
         );
         let critic_vs = nn::VarStore::new(device);
@@ -227,7 +216,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                     WeightInit::Orthogonal => 1.0,
                     WeightInit::Normc => 0.01,
                 },
-                seed: mix(config.seed, &[0xc217]),
+                seed: mix(config.seed, &[seeds::CRITIC_INIT]),
             },
         );
         let named = |vs: &nn::VarStore| vs.variables().into_iter().collect::<Vec<_>>();
@@ -490,7 +479,12 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
     fn episode_seed(&self, env_idx: usize, episode_idx: u64) -> u64 {
         mix(
             self.config.seed,
-            &[0xe915, self.counters.updates, env_idx as u64, episode_idx],
+            &[
+                seeds::EPISODE,
+                self.counters.updates,
+                env_idx as u64,
+                episode_idx,
+            ],
         )
     }
 
@@ -714,7 +708,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             .map(|e| {
                 ChaCha8Rng::seed_from_u64(mix(
                     self.config.seed,
-                    &[0xac7, self.counters.updates, e as u64],
+                    &[seeds::ACTION_SAMPLING, self.counters.updates, e as u64],
                 ))
             })
             .collect();
@@ -725,7 +719,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             .map(|e| {
                 ChaCha8Rng::seed_from_u64(mix(
                     self.config.seed,
-                    &[0x1d7, self.counters.updates, e as u64],
+                    &[seeds::HELD_INDEX_DRAW, self.counters.updates, e as u64],
                 ))
             })
             .collect();
@@ -1017,8 +1011,10 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         let adv_t = Tensor::from_slice(&advantages).to_device(dev);
         let active = Tensor::from_slice(&batch.active).to_device(dev);
 
-        let mut rng =
-            ChaCha8Rng::seed_from_u64(mix(self.config.seed, &[0x5eed, self.counters.updates]));
+        let mut rng = ChaCha8Rng::seed_from_u64(mix(
+            self.config.seed,
+            &[seeds::MINIBATCH_ORDER, self.counters.updates],
+        ));
         let mut order: Vec<i64> = (0..n as i64).collect();
         let mb_size = n / self.config.minibatches;
         let mut totals = Losses::default();
