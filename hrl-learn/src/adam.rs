@@ -98,6 +98,7 @@ impl Adam {
     }
 
     /// Steps taken so far.
+    #[cfg(test)]
     pub fn steps(&self) -> i64 {
         self.steps
     }

@@ -94,6 +94,7 @@ impl ActionDist {
 
     /// Log-density of the actions: `index` `[B]` (int64; ignored without a discrete part) and
     /// raw `params` `[B, n_params]`. The parts are independent, so the log-densities add.
+    #[cfg(test)]
     pub fn log_prob(&self, index: &Tensor, params: &Tensor) -> Tensor {
         let mut lp = self.params_log_prob(params);
         if let Some(index_lp) = self.index_log_prob(index) {
@@ -129,11 +130,13 @@ impl ActionDist {
     }
 
     /// Entropy of each row's distribution (the sum of the parts' entropies).
+    #[cfg(test)]
     pub fn entropy(&self) -> Tensor {
         self.entropy_and_index_entropy().0
     }
 
-    /// [`Self::entropy`] and [`Self::index_entropy`], the index's computed once.
+    /// Each row's entropy (the sum of the parts') and [`Self::index_entropy`], the index's
+    /// computed once.
     pub fn entropy_and_index_entropy(&self) -> (Tensor, Option<Tensor>) {
         let params = self.params_entropy();
         match self.index_entropy() {

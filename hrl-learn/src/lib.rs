@@ -10,7 +10,7 @@
 //! that are done are masked out of the losses.
 //!
 //! Action heads: a categorical index × independent distributions for the continuous
-//! parameters in `[0, 1]` ([`ActionDist`]; Beta by default, or RLlib's clipped or a
+//! parameters in `[0, 1]` (Beta by default, or RLlib's clipped or a
 //! tanh-squashed Gaussian, [`ParamDist`]); without a discrete part, the continuous part alone.
 //! Indices the environment reports unavailable can be masked out
 //! ([`MappoConfig::mask_indices`]). [`Preset::Marllib`] is MARLlib's MAPPO, the learner the
@@ -62,20 +62,16 @@ mod seeds;
 mod trainer;
 mod value_norm;
 
-pub use adam::Adam;
 pub use checkpoint::{Checkpoint, Counters, PolicyMeta, TrainingState};
 pub use config::{
     Activation, DeviceChoice, MAX_EPOCHS, MAX_N_ENVS, MAX_STEPS_PER_UPDATE, MappoConfig, ParamDist,
     Preset, WeightInit,
 };
 pub use curve::CurveRow;
-pub use dist::{ActionDist, LOG_STD_RANGE, RowParams, beta_mode};
 pub use error::LearnError;
-pub use gae::{StepEnd, gae};
 pub use memory::retain_freed_memory;
 pub use policy::{PolicySnapshot, TrainedPolicy};
 pub use progress::ProgressObserver;
-pub use rollout::Rollout;
 pub use run::{Quiet, RunDir, TrainObserver};
 pub use trainer::Mappo;
 pub use value_norm::ValueNorm;
