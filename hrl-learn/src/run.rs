@@ -81,24 +81,28 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         run: Option<&RunDir>,
         observer: &mut dyn TrainObserver,
     ) -> Result<(), LearnError> {
+        // The curve before the checkpoint: a checkpoint is never ahead of the curve, which a
+        // resumed run truncates to it.
+        let mut files: Vec<Box<dyn RunFile<E>>> = match run {
+            Some(run) => vec![
+                Box::new(CurveFile::new(run)),
+                Box::new(Checkpoints::new(run, Every(self.config.checkpoint_every))),
+            ],
+            None => Vec::new(),
+        };
         while self.counters.env_steps < self.config.total_steps {
             let row = self.update()?;
-            if let Some(run) = run {
-                curve::append_row(&run.curve(), &row)?;
-                let every = self.config.checkpoint_every;
-                let last = self.counters.env_steps >= self.config.total_steps;
-                if last || (every > 0 && self.counters.updates % every == 0) {
-                    self.save(&run.checkpoint())?;
+            let last = self.counters.env_steps >= self.config.total_steps;
+            for file in &mut files {
+                if file.every().due(self.counters.updates, last) {
+                    file.after_update(self, &row)?;
                 }
             }
             observer.on_update(&row, &self.config);
         }
-        if let Some(run) = run {
-            if self.counters.updates == 0 {
-                self.save(&run.checkpoint())?;
-            }
-            let rows = curve::read_curve(&run.curve())?;
-            curve::plot_curves(&run.plot(), "training curve", &[("MAPPO".into(), rows)])?;
+        // In the reverse order, as scopes end: the last checkpoint before the plot.
+        for file in files.iter_mut().rev() {
+            file.finish(self)?;
         }
         Ok(())
     }
@@ -161,5 +165,110 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             index_agreement,
             steps_per_s: steps as f64 / elapsed.max(1e-9),
         })
+    }
+}
+
+/// How often an observer of the training loop acts: after every `n`-th update (none before
+/// the last with 0) and always after the last.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Every(u64);
+
+impl Every {
+    /// Whether the observer acts after update `update`, the run's last when `last`.
+    fn due(self, update: u64, last: bool) -> bool {
+        last || (self.0 > 0 && update % self.0 == 0)
+    }
+}
+
+/// What the training loop writes into its [`RunDir`], as an observer of the loop: after the
+/// updates its [`Every`] names (in the order the observers were listed), and once when the
+/// loop has ended (in the reverse order).
+trait RunFile<E> {
+    /// After which updates it writes.
+    fn every(&self) -> Every;
+    /// Writes after an update whose curve row is `row`.
+    fn after_update(&mut self, learner: &Mappo<E>, row: &CurveRow) -> Result<(), LearnError>;
+    /// Writes when the loop has ended.
+    fn finish(&mut self, learner: &Mappo<E>) -> Result<(), LearnError>;
+}
+
+/// The curve: a row appended after every update, plotted when the loop has ended.
+struct CurveFile {
+    curve: PathBuf,
+    plot: PathBuf,
+}
+
+impl CurveFile {
+    fn new(run: &RunDir) -> Self {
+        Self {
+            curve: run.curve(),
+            plot: run.plot(),
+        }
+    }
+}
+
+impl<E: MultiAgentEnv + Send> RunFile<E> for CurveFile {
+    fn every(&self) -> Every {
+        Every(1)
+    }
+
+    fn after_update(&mut self, _learner: &Mappo<E>, row: &CurveRow) -> Result<(), LearnError> {
+        curve::append_row(&self.curve, row)
+    }
+
+    fn finish(&mut self, _learner: &Mappo<E>) -> Result<(), LearnError> {
+        let rows = curve::read_curve(&self.curve)?;
+        curve::plot_curves(&self.plot, "training curve", &[("MAPPO".into(), rows)])
+    }
+}
+
+/// The checkpoint: saved after the updates `every` names, and when the loop has ended
+/// without an update (so that every trained run directory holds one).
+struct Checkpoints {
+    dir: PathBuf,
+    every: Every,
+}
+
+impl Checkpoints {
+    fn new(run: &RunDir, every: Every) -> Self {
+        Self {
+            dir: run.checkpoint(),
+            every,
+        }
+    }
+}
+
+impl<E: MultiAgentEnv + Send> RunFile<E> for Checkpoints {
+    fn every(&self) -> Every {
+        self.every
+    }
+
+    fn after_update(&mut self, learner: &Mappo<E>, _row: &CurveRow) -> Result<(), LearnError> {
+        learner.save(&self.dir)
+    }
+
+    fn finish(&mut self, learner: &Mappo<E>) -> Result<(), LearnError> {
+        if learner.counters.updates == 0 {
+            learner.save(&self.dir)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Every;
+
+    #[test]
+    fn an_observer_acts_every_n_updates_and_after_the_last() {
+        let due = |every: u64, last: u64| -> Vec<u64> {
+            (1..=last)
+                .filter(|&u| Every(every).due(u, u == last))
+                .collect()
+        };
+        assert_eq!(due(3, 7), [3, 6, 7]);
+        assert_eq!(due(3, 6), [3, 6]);
+        assert_eq!(due(0, 7), [7], "0: only after the last");
+        assert_eq!(due(1, 3), [1, 2, 3]);
     }
 }
