@@ -54,6 +54,7 @@ mod environment;
 mod error;
 pub mod evaluation;
 mod hierarchical;
+pub mod kinematics;
 mod policy;
 mod roi;
 pub mod roi_designs;

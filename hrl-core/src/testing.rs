@@ -6,6 +6,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::{
     AgentState, Command, ControlLimits, Environment, Event, Scene, StepOutcome, Vec2, WorldDisk,
+    kinematics,
 };
 
 /// `n_agents` agents and three waypoints in a disk world of radius 10 m. Each step costs every
@@ -104,27 +105,19 @@ impl Environment for Waypoints {
     }
 
     fn scene(&self, agent_idx: usize, scene: &mut Scene) {
-        scene.agent_idx = agent_idx;
-        scene.agent = self.agents[agent_idx];
-        scene.limits = self.limits;
-        scene.dt = DT;
-        scene.obstacles.clear();
-        scene.neighbours.clear();
-        scene.neighbours.extend(
-            self.agents
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| *j != agent_idx)
-                .map(|(j, s)| crate::Neighbour {
-                    state: *s,
-                    planned_positions: Vec::new(),
-                    agent_idx: Some(j),
-                }),
-        );
-        scene.world = Some(WorldDisk {
+        let world = WorldDisk {
             center: Vec2::zeros(),
             radius: WORLD_RADIUS,
-        });
+        };
+        kinematics::fill_scene(
+            scene,
+            agent_idx,
+            &self.agents,
+            self.limits,
+            DT,
+            &[],
+            Some(world),
+        );
     }
 
     fn references(&self, _agent_idx: usize, out: &mut Vec<Vec2>) {
@@ -142,18 +135,18 @@ impl Environment for Waypoints {
 
     fn step(&mut self, controls: &[Vec2], _commands: &[Command]) -> StepOutcome {
         let mut events = Vec::new();
+        let world = WorldDisk {
+            center: Vec2::zeros(),
+            radius: WORLD_RADIUS,
+        };
         for (idx, (a, u)) in self.agents.iter_mut().zip(controls).enumerate() {
-            let u = self.limits.clamp_acceleration(*u);
-            let v = crate::clamp_norm(a.velocity + u * DT, self.limits.max_speed);
-            let mut p = a.position + 0.5 * (a.velocity + v) * DT;
-            if p.norm() > WORLD_RADIUS {
-                p *= WORLD_RADIUS / p.norm();
+            *a = kinematics::double_integrator_step(*a, *u, self.limits, DT);
+            if kinematics::keep_inside(a, &world) {
                 events.push(Event::Collision {
                     agent_idx: idx,
                     with: crate::CollisionWith::Boundary,
                 });
             }
-            *a = AgentState::new(p, v);
         }
         self.t += 1;
         let distances: Vec<f64> = self

@@ -1,8 +1,8 @@
 //! The predator–prey environment itself.
 
 use hrl_core::{
-    AgentState, CollisionWith, Command, ControlLimits, Environment, Event, Neighbour, Obstacle,
-    Scene, StepOutcome, Vec2, WorldDisk, clamp_norm,
+    AgentState, CollisionWith, Command, ControlLimits, Environment, Event, Obstacle, Scene,
+    StepOutcome, Vec2, WorldDisk, clamp_norm, kinematics,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -263,43 +263,24 @@ impl PredatorPrey {
         obstacles: &[Vec2],
         obstacle_keep: f64,
     ) -> bool {
-        let u = limits.clamp_acceleration(u);
-        let v_next = clamp_norm(state.velocity + u * dt, limits.max_speed);
-        let mut p = state.position + 0.5 * (state.velocity + v_next) * dt;
-        let mut v = v_next;
-        let mut wall = false;
-        if p.norm() > world_radius {
-            let n = p / p.norm();
-            p = n * world_radius;
-            let outward = v.dot(&n);
-            if outward > 0.0 {
-                v -= outward * n;
-            }
-            wall = true;
-        }
-        *state = AgentState::new(p, v);
-        Self::push_out_of_obstacles(state, obstacles, obstacle_keep);
-        wall
+        *state = kinematics::double_integrator_step(*state, u, limits, dt);
+        let world = WorldDisk {
+            center: Vec2::zeros(),
+            radius: world_radius,
+        };
+        kinematics::resolve_contacts(
+            state,
+            Some(&world),
+            obstacles.iter().map(|o| (*o, obstacle_keep)),
+        )
+        .wall
     }
 
     /// Moves `state` out of every obstacle (centre closer than `keep`) onto its keep-out circle,
     /// removing the velocity into the obstacle.
     fn push_out_of_obstacles(state: &mut AgentState, obstacles: &[Vec2], keep: f64) {
         for o in obstacles {
-            let d = state.position - o;
-            let dist = d.norm();
-            if dist < keep {
-                let n = if dist > 1e-12 {
-                    d / dist
-                } else {
-                    Vec2::new(1.0, 0.0)
-                };
-                state.position = o + n * keep;
-                let inward = state.velocity.dot(&n);
-                if inward < 0.0 {
-                    state.velocity -= inward * n;
-                }
-            }
+            kinematics::push_out_of_disk(state, *o, keep);
         }
     }
 
@@ -483,27 +464,19 @@ impl Environment for PredatorPrey {
     }
 
     fn scene(&self, agent_idx: usize, scene: &mut Scene) {
-        scene.agent_idx = agent_idx;
-        scene.agent = self.predators[agent_idx];
-        scene.limits = self.limits_predator();
-        scene.dt = self.config.dt;
-        scene.neighbours.clear();
-        scene.neighbours.extend(
-            self.predators
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| *j != agent_idx)
-                .map(|(j, s)| Neighbour {
-                    state: *s,
-                    planned_positions: Vec::new(),
-                    agent_idx: Some(j),
-                }),
-        );
-        scene.obstacles.clone_from(&self.obstacle_shapes);
-        scene.world = Some(WorldDisk {
+        let world = WorldDisk {
             center: Vec2::zeros(),
             radius: self.config.world_radius,
-        });
+        };
+        kinematics::fill_scene(
+            scene,
+            agent_idx,
+            &self.predators,
+            self.limits_predator(),
+            self.config.dt,
+            &self.obstacle_shapes,
+            Some(world),
+        );
     }
 
     fn references(&self, _agent_idx: usize, out: &mut Vec<Vec2>) {
