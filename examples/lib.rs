@@ -1,5 +1,5 @@
-//! Shared helpers of the hrl example programs, and the domain code of the new-domain tutorial
-//! ([`coverage`]).
+//! Shared helpers of the hrl example programs, and the domain code of the tutorials: the
+//! new-domain tutorial's [`coverage`] and the moving-obstacle tutorial's [`pads`].
 
 use std::process::ExitCode;
 
@@ -7,6 +7,8 @@ use std::process::ExitCode;
 pub mod coverage;
 #[path = "src/experiment.rs"]
 pub mod experiment;
+#[path = "src/pads.rs"]
+pub mod pads;
 #[path = "src/reproduce.rs"]
 pub mod reproduce;
 

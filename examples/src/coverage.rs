@@ -13,8 +13,8 @@ use std::fmt;
 
 use hrl_core::{
     ActionSpec, AgentState, CollisionWith, Command, ControlLimits, CoreError, DiskRoi, Environment,
-    EpisodeRecord, EvalSettings, Event, Hierarchical, HybridAction, Neighbour, Obstacle, Policy,
-    RoiTargets, Scene, StepOutcome, Vec2, WorldDisk, clamp_norm, policy_rng,
+    EpisodeRecord, EvalSettings, Event, Hierarchical, HybridAction, Obstacle, Policy, RoiTargets,
+    Scene, StepOutcome, Vec2, WorldDisk, kinematics, policy_rng,
 };
 use hrl_mpc::{DoubleIntegratorParams, MpcController, MpcError, MpcKind};
 use rand::{Rng, RngCore, SeedableRng};
@@ -86,7 +86,7 @@ impl Default for CoverageConfig {
     }
 }
 
-fn check(
+pub(crate) fn check(
     name: &'static str,
     value: f64,
     ok: bool,
@@ -200,7 +200,7 @@ fn random_point(rng: &mut ChaCha8Rng, radius: f64) -> Vec2 {
 
 /// Rejection sampling with a bounded number of tries: the first point in the disk of `radius`
 /// that `ok` accepts, or the last one drawn (the task stays well defined, merely tighter).
-fn sample(rng: &mut ChaCha8Rng, radius: f64, ok: impl Fn(Vec2) -> bool) -> Vec2 {
+pub(crate) fn sample(rng: &mut ChaCha8Rng, radius: f64, ok: impl Fn(Vec2) -> bool) -> Vec2 {
     let mut p = random_point(rng, radius);
     for _ in 0..10_000 {
         if ok(p) {
@@ -285,7 +285,8 @@ impl Coverage {
         }
     }
 
-    /// Moves one robot by one step and resolves its contacts with the world and the obstacles.
+    /// Moves one robot by one step and resolves its contacts with the world's wall, then with
+    /// each obstacle (`hrl_core::kinematics`), one collision event per contact.
     fn advance(
         &self,
         state: AgentState,
@@ -294,49 +295,28 @@ impl Coverage {
         events: &mut Vec<Event>,
     ) -> AgentState {
         let c = &self.config;
-        let u = self
-            .limits()
-            .clamp_acceleration(if u.x.is_finite() && u.y.is_finite() {
-                u
-            } else {
-                Vec2::zeros()
+        let mut state = kinematics::double_integrator_step(state, u, self.limits(), c.dt);
+        let world = WorldDisk {
+            center: Vec2::zeros(),
+            radius: c.world_radius,
+        };
+        if kinematics::keep_inside(&mut state, &world) {
+            events.push(Event::Collision {
+                agent_idx: idx,
+                with: CollisionWith::Boundary,
             });
-        let mut v = clamp_norm(state.velocity + u * c.dt, c.max_speed);
-        // Exact for a constant acceleration below the speed bound.
-        let mut p = state.position + 0.5 * (state.velocity + v) * c.dt;
+        }
+        let contact = c.obstacle_radius + c.body_radius;
         for (k, obstacle) in self.obstacles.iter().enumerate() {
-            let contact = c.obstacle_radius + c.body_radius;
-            if (p - obstacle.center()).norm() < contact {
-                (p, v) = push_out(p, v, obstacle.center(), contact);
+            if kinematics::push_out_of_disk(&mut state, obstacle.center(), contact) {
                 events.push(Event::Collision {
                     agent_idx: idx,
                     with: CollisionWith::Obstacle(k),
                 });
             }
         }
-        if p.norm() > c.world_radius {
-            let n = p / p.norm();
-            p = c.world_radius * n;
-            v -= v.dot(&n).max(0.0) * n;
-            events.push(Event::Collision {
-                agent_idx: idx,
-                with: CollisionWith::Boundary,
-            });
-        }
-        AgentState::new(p, v)
+        state
     }
-}
-
-/// Moves `p` radially out of the disk of `radius` around `center` and removes the inward
-/// part of the velocity `v`.
-fn push_out(p: Vec2, v: Vec2, center: Vec2, radius: f64) -> (Vec2, Vec2) {
-    let d = p - center;
-    let n = if d.norm() > 1e-12 {
-        d / d.norm()
-    } else {
-        Vec2::new(1.0, 0.0)
-    };
-    (center + radius * n, v - v.dot(&n).min(0.0) * n)
 }
 
 impl Environment for Coverage {
@@ -464,27 +444,19 @@ impl Environment for Coverage {
     }
 
     fn scene(&self, agent_idx: usize, scene: &mut Scene) {
-        scene.agent_idx = agent_idx;
-        scene.agent = self.robots[agent_idx];
-        scene.limits = self.limits();
-        scene.dt = self.config.dt;
-        scene.neighbours.clear();
-        scene.neighbours.extend(
-            self.robots
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| *j != agent_idx)
-                .map(|(j, s)| Neighbour {
-                    state: *s,
-                    planned_positions: Vec::new(),
-                    agent_idx: Some(j),
-                }),
-        );
-        scene.obstacles.clone_from(&self.obstacles);
-        scene.world = Some(WorldDisk {
+        let world = WorldDisk {
             center: Vec2::zeros(),
             radius: self.config.world_radius,
-        });
+        };
+        kinematics::fill_scene(
+            scene,
+            agent_idx,
+            &self.robots,
+            self.limits(),
+            self.config.dt,
+            &self.obstacles,
+            Some(world),
+        );
     }
 
     fn references(&self, _agent_idx: usize, out: &mut Vec<Vec2>) {

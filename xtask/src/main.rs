@@ -163,6 +163,16 @@ const RELEASE_TESTS: &[&[&str]] = &[
         "--episodes",
         "4",
     ],
+    &[
+        "run",
+        "--release",
+        "--example",
+        "pads",
+        "--",
+        "eval",
+        "--episodes",
+        "4",
+    ],
 ];
 
 /// How the predator–prey CLI is run; [`CLI_CHECKS`] are its arguments.
