@@ -103,6 +103,17 @@ pub(crate) fn check(
     }
 }
 
+/// [`check`] of every `(name, value)` of `fields` against `ok`, in order.
+pub(crate) fn check_each(
+    fields: &[(&'static str, f64)],
+    ok: impl Fn(f64) -> bool,
+    expected: &'static str,
+) -> Result<(), CoreError> {
+    fields
+        .iter()
+        .try_for_each(|&(name, value)| check(name, value, ok(value), expected))
+}
+
 impl CoverageConfig {
     /// Checks every field.
     ///
@@ -121,26 +132,29 @@ impl CoverageConfig {
             self.max_steps >= 1,
             "an integer ≥ 1",
         )?;
-        let positive = "a finite number > 0";
-        for (name, value) in [
-            ("world_radius", self.world_radius),
-            ("obstacle_radius", self.obstacle_radius),
-            ("body_radius", self.body_radius),
-            ("visit_radius", self.visit_radius),
-            ("dt", self.dt),
-            ("max_acceleration", self.max_acceleration),
-            ("max_speed", self.max_speed),
-            ("separation", self.separation),
-        ] {
-            check(name, value, value > 0.0, positive)?;
-        }
-        for (name, value) in [
-            ("step_reward", self.step_reward),
-            ("visit_reward", self.visit_reward),
-            ("collision_reward", self.collision_reward),
-        ] {
-            check(name, value, true, "a finite number")?;
-        }
+        check_each(
+            &[
+                ("world_radius", self.world_radius),
+                ("obstacle_radius", self.obstacle_radius),
+                ("body_radius", self.body_radius),
+                ("visit_radius", self.visit_radius),
+                ("dt", self.dt),
+                ("max_acceleration", self.max_acceleration),
+                ("max_speed", self.max_speed),
+                ("separation", self.separation),
+            ],
+            |v| v > 0.0,
+            "a finite number > 0",
+        )?;
+        check_each(
+            &[
+                ("step_reward", self.step_reward),
+                ("visit_reward", self.visit_reward),
+                ("collision_reward", self.collision_reward),
+            ],
+            |_| true,
+            "a finite number",
+        )?;
         check(
             "obstacle_clearance",
             self.obstacle_clearance,

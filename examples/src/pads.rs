@@ -26,7 +26,7 @@ use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::coverage::{CoverageError, check, sample};
+use crate::coverage::{CoverageError, check, check_each, sample};
 
 /// How the per-step reward is shaped beyond the time cost.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -150,25 +150,28 @@ impl PadsConfig {
             (5..=100).contains(&self.prediction_steps),
             "an integer in 5..=100 (at least the MPC's horizon)",
         )?;
-        let positive = "a finite number > 0";
-        for (name, value) in [
-            ("world_radius", self.world_radius),
-            ("pad_radius", self.pad_radius),
-            ("obstacle_radius", self.obstacle_radius),
-            ("body_radius", self.body_radius),
-            ("dt", self.dt),
-            ("max_acceleration", self.max_acceleration),
-            ("max_speed", self.max_speed),
-            ("separation", self.separation),
-        ] {
-            check(name, value, value > 0.0, positive)?;
-        }
-        for (name, value) in [
-            ("step_reward", self.step_reward),
-            ("collision_reward", self.collision_reward),
-        ] {
-            check(name, value, true, "a finite number")?;
-        }
+        check_each(
+            &[
+                ("world_radius", self.world_radius),
+                ("pad_radius", self.pad_radius),
+                ("obstacle_radius", self.obstacle_radius),
+                ("body_radius", self.body_radius),
+                ("dt", self.dt),
+                ("max_acceleration", self.max_acceleration),
+                ("max_speed", self.max_speed),
+                ("separation", self.separation),
+            ],
+            |v| v > 0.0,
+            "a finite number > 0",
+        )?;
+        check_each(
+            &[
+                ("step_reward", self.step_reward),
+                ("collision_reward", self.collision_reward),
+            ],
+            |_| true,
+            "a finite number",
+        )?;
         if let RewardShaping::PadDistance { weight } = self.shaping {
             check(
                 "shaping.weight",

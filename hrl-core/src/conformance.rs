@@ -8,7 +8,7 @@
 //! check_environment(make_env, 50).expect("environment conforms");
 //! ```
 
-use crate::{Command, Environment, Scene, Vec2};
+use crate::{Command, Environment, Neighbour, Obstacle, Scene, Vec2};
 
 /// Checks the contract of [`Environment`] on environments made by `make`, over `steps` steps
 /// with zero, maximal and non-finite accelerations:
@@ -22,6 +22,11 @@ use crate::{Command, Environment, Scene, Vec2};
 /// - scenes name the right agent, carry finite states, a positive `dt` and the agent's limits,
 ///   each written by the environment itself (the check hands `scene` a scene whose every field
 ///   holds a wrong value);
+/// - scenes hold only the environment's own neighbours and obstacles (the check hands in a
+///   scene holding a non-finite neighbour and obstacle), with finite states and centres; a
+///   moving obstacle's predicted positions are finite and start where it is
+///   ([`Obstacle::planned_positions`](crate::Obstacle::planned_positions)`[0]` within 1e-9 of
+///   its centre);
 /// - `references` returns [`n_references`](Environment::n_references) finite points.
 ///
 /// # Errors
@@ -76,6 +81,39 @@ pub fn check_environment<E: Environment>(
     Ok(())
 }
 
+/// The neighbours and obstacles of agent `i`'s scene at step `t`: finite, and each moving
+/// obstacle's prediction starting at its centre.
+fn check_scene_contents(scene: &Scene, t: usize, i: usize) -> Result<(), String> {
+    let finite = |p: &Vec2| p.x.is_finite() && p.y.is_finite();
+    for (k, n) in scene.neighbours.iter().enumerate() {
+        if !n.state.is_finite() || !n.planned_positions.iter().all(finite) {
+            return Err(format!(
+                "step {t}: neighbour {k} of agent {i}'s scene is not finite (a neighbour the \
+                 environment did not write?): {n:?}"
+            ));
+        }
+    }
+    for (k, o) in scene.obstacles.iter().enumerate() {
+        let center = o.center();
+        if !finite(&center) || !o.planned_positions.iter().all(finite) {
+            return Err(format!(
+                "step {t}: obstacle {k} of agent {i}'s scene is not finite (an obstacle the \
+                 environment did not write?): centre {center}, predicted {:?}",
+                o.planned_positions
+            ));
+        }
+        if let Some(first) = o.planned_positions.first() {
+            if (first - center).norm() > 1e-9 * center.norm().max(1.0) {
+                return Err(format!(
+                    "step {t}: obstacle {k} of agent {i}'s scene is at {center} but its \
+                     predicted motion starts at {first} (planned_positions[0] is where it is now)"
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 fn compare_snapshots<E: Environment>(a: &E, b: &E, t: usize) -> Result<(), String> {
     let n = a.n_agents();
     let mut oa = vec![0.0_f32; a.observation_len()];
@@ -100,9 +138,19 @@ fn compare_snapshots<E: Environment>(a: &E, b: &E, t: usize) -> Result<(), Strin
             max_speed: f64::NAN,
         };
         let mut scene = Scene::new(usize::MAX, Default::default(), poison, f64::NAN);
-        scene.agent.position = Vec2::new(f64::NAN, f64::NAN);
-        scene.agent.velocity = Vec2::new(f64::NAN, f64::NAN);
+        let nowhere = Vec2::new(f64::NAN, f64::NAN);
+        scene.agent.position = nowhere;
+        scene.agent.velocity = nowhere;
+        scene.neighbours.push(Neighbour {
+            state: scene.agent,
+            planned_positions: vec![nowhere],
+            agent_idx: None,
+        });
+        scene
+            .obstacles
+            .push(Obstacle::moving_disk(nowhere, 1.0, [nowhere]));
         a.scene(i, &mut scene);
+        check_scene_contents(&scene, t, i)?;
         if scene.agent_idx != i
             || !scene.agent.is_finite()
             || scene.limits != limits
@@ -149,6 +197,10 @@ mod tests {
         skip_limits: bool,
         /// `step` passes non-finite accelerations into the rewards.
         nan_rewards: bool,
+        /// `scene` leaves the obstacles as it found them.
+        skip_obstacles: bool,
+        /// `scene` adds a moving obstacle whose prediction starts 1 m from its centre.
+        stale_prediction: bool,
     }
 
     impl Environment for Broken {
@@ -171,10 +223,18 @@ mod tests {
             self.inner.global_state(out);
         }
         fn scene(&self, agent_idx: usize, scene: &mut Scene) {
-            let given = scene.limits;
+            let (limits, obstacles) = (scene.limits, scene.obstacles.clone());
             self.inner.scene(agent_idx, scene);
             if self.skip_limits {
-                scene.limits = given;
+                scene.limits = limits;
+            }
+            if self.skip_obstacles {
+                scene.obstacles = obstacles;
+            }
+            if self.stale_prediction {
+                let c = Vec2::new(3.0, 0.0);
+                let ahead = [c + Vec2::new(1.0, 0.0), c + Vec2::new(2.0, 0.0)];
+                scene.obstacles.push(Obstacle::moving_disk(c, 1.0, ahead));
             }
         }
         fn references(&self, agent_idx: usize, out: &mut Vec<Vec2>) {
@@ -199,17 +259,26 @@ mod tests {
 
     #[test]
     fn the_check_catches_unwritten_limits_and_non_finite_accelerations() {
-        let make = |skip_limits, nan_rewards| {
+        let make = |skip_limits, nan_rewards, skip_obstacles, stale_prediction| {
             move || Broken {
                 inner: Waypoints::new(2),
                 skip_limits,
                 nan_rewards,
+                skip_obstacles,
+                stale_prediction,
             }
         };
-        assert!(check_environment(make(false, false), 20).is_ok());
-        let err = check_environment(make(true, false), 20).unwrap_err();
+        assert!(check_environment(make(false, false, false, false), 20).is_ok());
+        let err = check_environment(make(true, false, false, false), 20).unwrap_err();
         assert!(err.contains("scene of agent 0"), "{err}");
-        let err = check_environment(make(false, true), 20).unwrap_err();
+        let err = check_environment(make(false, true, false, false), 20).unwrap_err();
         assert!(err.contains("rewards"), "{err}");
+        let err = check_environment(make(false, false, true, false), 20).unwrap_err();
+        assert!(
+            err.contains("obstacle 0 of agent 0's scene is not finite"),
+            "{err}"
+        );
+        let err = check_environment(make(false, false, false, true), 20).unwrap_err();
+        assert!(err.contains("predicted motion starts at"), "{err}");
     }
 }
