@@ -55,9 +55,10 @@ mod problem;
 pub mod problem_file;
 mod spec;
 mod starts;
+mod stats;
 
 pub use backend::{Backend, Mpc};
-pub use clarabel_scp::{ClarabelMpc, MpcStats};
+pub use clarabel_scp::ClarabelMpc;
 pub use controller::{MpcController, MpcControllerConfig, MpcKind};
 pub use error::MpcError;
 pub use fast::{FastMpc, Unsupported};
@@ -70,3 +71,4 @@ pub use spec::{
     Fallback, HardConstraint, KeepOutClass, LinearDynamics, MAX_HORIZON, MpcSpec, Objective,
     PenaltyEncoding, ScpSettings, SlackPenalty, SolverProfile, Starts,
 };
+pub use stats::MpcStats;
