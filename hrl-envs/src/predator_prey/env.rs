@@ -511,7 +511,6 @@ impl Environment for PredatorPrey {
     }
 
     fn step(&mut self, controls: &[Vec2], commands: &[Command]) -> StepOutcome {
-        let predator_limits = self.limits_predator();
         let c = &self.config;
         let n_pred = c.n_predators;
         let mut events = Vec::new();
@@ -542,14 +541,53 @@ impl Environment for PredatorPrey {
             })
             .collect();
         let keep = c.obstacle_radius + c.body_radius;
-        for i in 0..n_pred {
+        self.move_predators(controls, commands, &mut events);
+        self.move_prey(&prey_controls);
+        self.count_captures(&mut events);
+        let serious = self.count_predator_collisions(&mut events);
+        let c = &self.config;
+        // Out of the obstacles again (layouts 1 and 2 go on after a collision).
+        for p in &mut self.predators {
+            Self::push_out_of_obstacles(p, &self.obstacles, keep);
+        }
+        let t_before = self.t;
+        self.t += 1;
+        let all_caught = self.caught.iter().all(|x| *x);
+        let collision_ends = serious && c.layout == super::config::Layout::Three;
+        // A collision in layout 3 costs the rest of the episode: the return becomes the worst
+        // possible, step_reward · T.
+        let reward = if collision_ends {
+            c.step_reward * (c.max_steps - t_before) as f64
+        } else {
+            c.step_reward
+        };
+        let terminated = all_caught || collision_ends;
+        let truncated = !terminated && self.t >= c.max_steps;
+        self.over = terminated || truncated;
+        StepOutcome {
+            rewards: vec![reward; n_pred],
+            terminated,
+            truncated,
+            events,
+        }
+    }
+}
+
+impl PredatorPrey {
+    /// Moves every predator by its acceleration (a non-finite one is zero), counting wall
+    /// contacts, and records what the observation shows of its command. Predators are not
+    /// pushed out of obstacles before their collisions are counted.
+    fn move_predators(&mut self, controls: &[Vec2], commands: &[Command], events: &mut Vec<Event>) {
+        let predator_limits = self.limits_predator();
+        let c = &self.config;
+        let keep = c.obstacle_radius + c.body_radius;
+        for i in 0..c.n_predators {
             let u = controls.get(i).copied().unwrap_or_else(Vec2::zeros);
             let u = if u.x.is_finite() && u.y.is_finite() {
                 u
             } else {
                 Vec2::zeros()
             };
-            // Predators are not pushed out of obstacles before the collision is counted.
             let hit_wall = Self::integrate(
                 &mut self.predators[i],
                 u,
@@ -575,6 +613,13 @@ impl Environment for PredatorPrey {
                 c => Some(c),
             });
         }
+    }
+
+    /// Moves every prey not caught by the control its rule chose, inside the world (less a
+    /// body radius) and out of the obstacles.
+    fn move_prey(&mut self, prey_controls: &[Option<Vec2>]) {
+        let c = &self.config;
+        let keep = c.obstacle_radius + c.body_radius;
         let prey_limits = ControlLimits {
             max_acceleration: c.prey_max_acceleration,
             max_speed: c.prey_max_speed,
@@ -592,12 +637,17 @@ impl Environment for PredatorPrey {
                 );
             }
         }
-        // Captures.
+    }
+
+    /// Marks as caught (and stops) every prey within the capture radius of a predator, the
+    /// first such predator credited.
+    fn count_captures(&mut self, events: &mut Vec<Event>) {
+        let c = &self.config;
         for k in 0..c.n_prey {
             if self.caught[k] {
                 continue;
             }
-            if let Some(i) = (0..n_pred).find(|&i| {
+            if let Some(i) = (0..c.n_predators).find(|&i| {
                 (self.predators[i].position - self.prey[k].position).norm() <= c.capture_radius
             }) {
                 self.caught[k] = true;
@@ -608,7 +658,13 @@ impl Environment for PredatorPrey {
                 });
             }
         }
-        // Predator collisions: with each other and with obstacles.
+    }
+
+    /// Counts the predators' collisions with each other and with obstacles (marking
+    /// `collided`); returns whether there was any.
+    fn count_predator_collisions(&mut self, events: &mut Vec<Event>) -> bool {
+        let c = &self.config;
+        let n_pred = c.n_predators;
         self.collided.iter_mut().for_each(|x| *x = false);
         let mut serious = false;
         let body = parry2d_f64::shape::Ball::new(c.body_radius);
@@ -644,30 +700,7 @@ impl Environment for PredatorPrey {
                 }
             }
         }
-        // Out of the obstacles again (layouts 1 and 2 go on after a collision).
-        for p in &mut self.predators {
-            Self::push_out_of_obstacles(p, &self.obstacles, keep);
-        }
-        let t_before = self.t;
-        self.t += 1;
-        let all_caught = self.caught.iter().all(|x| *x);
-        let collision_ends = serious && c.layout == super::config::Layout::Three;
-        // A collision in layout 3 costs the rest of the episode: the return becomes the worst
-        // possible, step_reward · T.
-        let reward = if collision_ends {
-            c.step_reward * (c.max_steps - t_before) as f64
-        } else {
-            c.step_reward
-        };
-        let terminated = all_caught || collision_ends;
-        let truncated = !terminated && self.t >= c.max_steps;
-        self.over = terminated || truncated;
-        StepOutcome {
-            rewards: vec![reward; n_pred],
-            terminated,
-            truncated,
-            events,
-        }
+        serious
     }
 }
 
