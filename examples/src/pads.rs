@@ -326,14 +326,17 @@ impl Pads {
     /// Moves the obstacle's pose to its angle and rewrites its prediction in place.
     fn place_obstacle(&mut self) {
         let now = self.obstacle_center_in(0.0);
-        let points: Vec<Vec2> = (0..=self.config.prediction_steps)
-            .map(|k| self.obstacle_center_in(k as f64))
-            .collect();
         let pose = hrl_core::parry::math::Pose::from_translation(hrl_core::to_parry(now));
+        let (angle, step) = (self.angle, self.angular_velocity * self.config.dt);
+        let (orbit, n) = (self.config.orbit_radius, self.config.prediction_steps);
         let obstacle = &mut self.obstacle[0];
         obstacle.pose = pose;
         obstacle.planned_positions.clear();
-        obstacle.planned_positions.extend(points);
+        // As `obstacle_center_in(k)`, written into the reused vector.
+        obstacle.planned_positions.extend((0..=n).map(|k| {
+            let a = angle + step * k as f64;
+            orbit * Vec2::new(a.cos(), a.sin())
+        }));
         self.still_obstacle[0].pose = pose;
     }
 
@@ -616,8 +619,9 @@ pub fn hierarchical(config: PadsConfig, roi_radius: f64) -> Result<PadsMpcEnv, C
 
 /// A scripted ROI policy: the robots split the pads among themselves by the assignment of least
 /// total distance (every robot computes the same one from its own observation), and each aims
-/// at its pad's centre (`r′ = 0`); a robot without a pad (more robots than pads) stays where
-/// it is. The MPC keeps it clear of the obstacle on the way.
+/// at its pad's centre (`r′ = 0`); a robot without a pad (more robots than pads) aims at the
+/// edge of the first pad's ROI (`r′ = θ′ = 1`), out of the way of the robot on that pad. The
+/// MPC keeps it clear of the obstacle on the way.
 #[derive(Debug, Clone)]
 pub struct PadAssignment {
     n_robots: usize,
@@ -704,7 +708,7 @@ impl Policy for PadAssignment {
         let choices = spec.n_choices.unwrap_or(1).max(1);
         match assignment.get(agent_idx).copied().flatten() {
             Some(pad) => HybridAction::new(pad.min(choices - 1), vec![0.0; spec.n_params]),
-            // No pad: aim into the first pad's ROI on this robot's side, at its edge.
+            // No pad: the edge of the first pad's ROI.
             None => HybridAction::new(0, vec![1.0; spec.n_params]),
         }
     }
@@ -783,9 +787,15 @@ mod tests {
         let push = vec![Vec2::new(0.3, -0.2); config.n_robots];
         let commands = vec![Command::Acceleration(Vec2::zeros()); config.n_robots];
         let out = env.step(&push, &commands);
+        // No collision on this seed's first step, so the reward is the time cost and the shaping.
+        assert!(out.events.is_empty(), "{:?}", out.events);
         let expected = config.step_reward + 2.0 * (env.potential() - before);
-        if out.events.is_empty() {
-            assert!((out.rewards[0] - expected).abs() < 1e-12);
+        assert!(
+            expected != config.step_reward,
+            "the step should move the potential"
+        );
+        for reward in &out.rewards {
+            assert!((reward - expected).abs() < 1e-12, "{reward} vs {expected}");
         }
     }
 
