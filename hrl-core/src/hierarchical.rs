@@ -24,42 +24,62 @@ pub trait CommandMap {
 }
 
 /// ROI-guided actions: a reference index and the ROI's parameters, mapped to a target point.
+/// `R` is a design known at compile time (`RoiTargets<DiskRoi>`, static dispatch) or one
+/// chosen at run time (`RoiTargets<Box<dyn RoiSpace>>`, e.g. named by an experiment file: one
+/// dynamic call per agent and step); both through [`AsRoiSpace`].
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RoiTargets<R>(pub R);
 
-impl<R: RoiSpace> CommandMap for RoiTargets<R> {
-    fn action_spec(&self, n_references: usize) -> ActionSpec {
-        ActionSpec {
-            n_choices: Some(n_references),
-            n_params: self.0.n_params(),
-        }
-    }
+/// An ROI design, owned or boxed: implemented for every [`RoiSpace`] and for
+/// `Box<dyn RoiSpace>`, so that one bound (`R: AsRoiSpace`) takes either. (A
+/// `RoiSpace for Box<dyn RoiSpace>` impl would do the same, but typetag's attribute adds hidden
+/// methods to every impl of the trait, which a hand-written forwarding impl would have to
+/// spell.)
+pub trait AsRoiSpace {
+    /// The design itself (`dyn RoiSpace` for a boxed one).
+    type Space: RoiSpace + ?Sized;
 
-    fn command(&self, action: &HybridAction, references: &[Vec2], scene: &Scene) -> Command {
-        Command::Target(self.0.target(action, references, scene))
-    }
+    /// The design.
+    fn as_roi_space(&self) -> &Self::Space;
 
-    fn reset(&mut self, seed: u64) {
-        self.0.reset(seed);
+    /// The design, mutably (for [`RoiSpace::reset`]).
+    fn as_roi_space_mut(&mut self) -> &mut Self::Space;
+}
+
+impl<R: RoiSpace> AsRoiSpace for R {
+    type Space = R;
+    fn as_roi_space(&self) -> &R {
+        self
+    }
+    fn as_roi_space_mut(&mut self) -> &mut R {
+        self
     }
 }
 
-/// An ROI design chosen at run time (e.g. named by an experiment file): the same mapping,
-/// through one dynamic call per agent and step.
-impl CommandMap for RoiTargets<Box<dyn RoiSpace>> {
+impl AsRoiSpace for Box<dyn RoiSpace> {
+    type Space = dyn RoiSpace;
+    fn as_roi_space(&self) -> &Self::Space {
+        self.as_ref()
+    }
+    fn as_roi_space_mut(&mut self) -> &mut Self::Space {
+        self.as_mut()
+    }
+}
+
+impl<R: AsRoiSpace> CommandMap for RoiTargets<R> {
     fn action_spec(&self, n_references: usize) -> ActionSpec {
         ActionSpec {
             n_choices: Some(n_references),
-            n_params: self.0.n_params(),
+            n_params: self.0.as_roi_space().n_params(),
         }
     }
 
     fn command(&self, action: &HybridAction, references: &[Vec2], scene: &Scene) -> Command {
-        Command::Target(self.0.target(action, references, scene))
+        Command::Target(self.0.as_roi_space().target(action, references, scene))
     }
 
     fn reset(&mut self, seed: u64) {
-        self.0.reset(seed);
+        self.0.as_roi_space_mut().reset(seed);
     }
 }
 
@@ -132,7 +152,7 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C>
         make_controller: impl FnMut(usize) -> Result<C, Err>,
     ) -> Result<Self, Err> {
         let n = env.n_agents();
-        // A placeholder: every step sets the agent's own limits before `Environment::scene`.
+        // A placeholder: `Environment::scene` writes the agent's own limits each step.
         let limits = ControlLimits {
             max_acceleration: 0.0,
             max_speed: 0.0,
@@ -350,7 +370,8 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C>
             self.snapshot_plans();
         }
         for (agent_idx, action) in actions.iter().enumerate() {
-            self.scene.limits = self.env.control_limits(agent_idx);
+            // `Environment::scene` writes every field, the limits included (its contract,
+            // which `check_environment` tests).
             self.env.scene(agent_idx, &mut self.scene);
             if self.share_plans {
                 self.fill_neighbour_plans();
@@ -398,6 +419,41 @@ mod tests {
         })
         .unwrap();
         assert_eq!(made.n_agents(), 3);
+    }
+
+    /// Issue 22 / 24: one `CommandMap` impl serves a design known at compile time and one
+    /// chosen at run time, through the same bound, and both map alike.
+    #[test]
+    fn roi_targets_take_a_design_owned_or_boxed_through_one_bound() {
+        fn spec_and_target<R: AsRoiSpace>(map: &mut RoiTargets<R>) -> (ActionSpec, Command) {
+            map.reset(5);
+            let scene = Scene::new(
+                0,
+                crate::AgentState::default(),
+                ControlLimits {
+                    max_acceleration: 1.0,
+                    max_speed: 1.0,
+                },
+                1.0,
+            );
+            let refs = [Vec2::new(1.0, 0.0), Vec2::new(0.0, 3.0)];
+            let action = HybridAction::new(1, [1.0, 0.25]);
+            (
+                map.action_spec(refs.len()),
+                map.command(&action, &refs, &scene),
+            )
+        }
+        let disk = DiskRoi::new(2.0).unwrap();
+        let (spec, owned) = spec_and_target(&mut RoiTargets(disk));
+        let boxed: Box<dyn RoiSpace> = Box::new(disk);
+        let (boxed_spec, from_box) = spec_and_target(&mut RoiTargets(boxed));
+        assert_eq!((spec.n_choices, spec.n_params), (Some(2), 2));
+        assert_eq!((boxed_spec.n_choices, boxed_spec.n_params), (Some(2), 2));
+        let (Command::Target(a), Command::Target(b)) = (owned, from_box) else {
+            panic!("ROI targets map to target commands");
+        };
+        assert_eq!(a, b);
+        assert!((a - Vec2::new(0.0, 5.0)).norm() < 1e-12, "{a}");
     }
 
     #[test]

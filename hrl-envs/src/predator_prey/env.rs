@@ -8,6 +8,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::config::PredatorPreyConfig;
+use super::observation::ObservationLayout;
 use super::prey::{PreyDecision, prey_action};
 use super::record::{EpisodeRecord, Frame, ObstacleRecord, PredatorFrame, PreyFrame};
 use crate::EnvError;
@@ -148,6 +149,14 @@ impl PredatorPrey {
     /// The predators' states.
     pub fn predators(&self) -> &[AgentState] {
         &self.predators
+    }
+
+    /// Where each part of a predator's observation lies.
+    pub fn observation_layout(&self) -> ObservationLayout {
+        ObservationLayout {
+            n_obstacles: self.obstacles.len(),
+            ..ObservationLayout::of(&self.config)
+        }
     }
 
     /// The prey's states (caught prey stay where they were caught).
@@ -351,19 +360,7 @@ impl Environment for PredatorPrey {
     }
 
     fn observation_len(&self) -> usize {
-        // own position, velocity and last command; per other predator its last command,
-        // relative position and velocity; per prey alive flag, relative position and speed;
-        // per obstacle its relative position; with `observe_prey_velocity`, per prey its
-        // relative velocity.
-        let prey_velocities = if self.config.observe_prey_velocity {
-            3 * self.config.n_prey
-        } else {
-            0
-        };
-        9 + 9 * (self.config.n_predators - 1)
-            + 5 * self.config.n_prey
-            + 3 * self.obstacles.len()
-            + prey_velocities
+        self.observation_layout().len()
     }
 
     fn global_state_len(&self) -> usize {
@@ -396,42 +393,46 @@ impl Environment for PredatorPrey {
             Some(Command::Acceleration(u)) => polar(*u, c.predator_max_acceleration, out),
             None => out.fill(0.0),
         };
-        polar(me.position, r, &mut out[0..3]);
-        polar(me.velocity, c.predator_max_speed, &mut out[3..6]);
-        command(&self.last_commands[agent_idx], me.position, &mut out[6..9]);
-        let mut at = 9;
-        for (j, other) in self.predators.iter().enumerate() {
-            if j == agent_idx {
-                continue;
-            }
-            command(&self.last_commands[j], other.position, &mut out[at..at + 3]);
-            polar(
-                other.position - me.position,
-                two_r,
-                &mut out[at + 3..at + 6],
-            );
+        let layout = self.observation_layout();
+        polar(me.position, r, &mut out[ObservationLayout::OWN_POSITION]);
+        polar(
+            me.velocity,
+            c.predator_max_speed,
+            &mut out[ObservationLayout::OWN_VELOCITY],
+        );
+        command(
+            &self.last_commands[agent_idx],
+            me.position,
+            &mut out[ObservationLayout::OWN_COMMAND],
+        );
+        let others = self
+            .predators
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != agent_idx);
+        for (k, (j, other)) in others.enumerate() {
+            let block = &mut out[layout.teammate(k)];
+            command(&self.last_commands[j], other.position, &mut block[0..3]);
+            polar(other.position - me.position, two_r, &mut block[3..6]);
             polar(
                 other.velocity - me.velocity,
                 2.0 * c.predator_max_speed,
-                &mut out[at + 6..at + 9],
+                &mut block[6..9],
             );
-            at += 9;
         }
-        for (prey, caught) in self.prey.iter().zip(&self.caught) {
-            out[at] = if *caught { 0.0 } else { 1.0 };
-            polar(prey.position - me.position, two_r, &mut out[at + 1..at + 4]);
-            out[at + 4] = (prey.velocity.norm() / c.prey_max_speed) as f32;
-            at += 5;
+        for (k, (prey, caught)) in self.prey.iter().zip(&self.caught).enumerate() {
+            let block = &mut out[layout.prey(k)];
+            block[0] = if *caught { 0.0 } else { 1.0 };
+            polar(prey.position - me.position, two_r, &mut block[1..4]);
+            block[4] = (prey.velocity.norm() / c.prey_max_speed) as f32;
         }
-        for o in &self.obstacles {
-            polar(o - me.position, two_r, &mut out[at..at + 3]);
-            at += 3;
+        for (j, o) in self.obstacles.iter().enumerate() {
+            polar(o - me.position, two_r, &mut out[layout.obstacle(j)]);
         }
-        if c.observe_prey_velocity {
-            let scale = c.prey_max_speed + c.predator_max_speed;
-            for prey in &self.prey {
-                polar(prey.velocity - me.velocity, scale, &mut out[at..at + 3]);
-                at += 3;
+        let scale = c.prey_max_speed + c.predator_max_speed;
+        for (k, prey) in self.prey.iter().enumerate() {
+            if let Some(at) = layout.prey_velocity(k) {
+                polar(prey.velocity - me.velocity, scale, &mut out[at]);
             }
         }
     }

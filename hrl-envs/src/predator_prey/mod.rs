@@ -3,6 +3,7 @@
 mod config;
 mod env;
 mod eval;
+mod observation;
 mod prey;
 pub mod record;
 pub mod render;
@@ -12,6 +13,7 @@ mod scripted;
 pub use config::{Layout, PredatorPreyConfig, PreyGridCenter};
 pub use env::PredatorPrey;
 pub use eval::{EpisodeSummary, EvalMetrics, evaluate, run_episode};
+pub use observation::ObservationLayout;
 pub use prey::{PreyDecision, path_is_safe, prey_action};
 pub use schemes::{
     EndToEndEnv, RandomRadiusDisk, RoiEnv, RoiIndex, Scheme, SchemeEnv, SchemeSettings,

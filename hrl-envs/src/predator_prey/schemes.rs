@@ -461,6 +461,9 @@ impl MultiAgentEnv for SchemeEnv {
     fn task_completed(&self) -> Option<bool> {
         dispatch!(self, e => e.task_completed())
     }
+    fn agent_done(&self, agent_idx: usize) -> bool {
+        dispatch!(self, e => e.agent_done(agent_idx))
+    }
     /// ROI-guided: the nearest prey not yet caught (`None` once every prey is caught); the
     /// acceleration schemes have no index.
     fn index_hint(&self, agent_idx: usize) -> Option<usize> {

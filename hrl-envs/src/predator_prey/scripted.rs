@@ -4,6 +4,7 @@ use hrl_core::{ActionSpec, HybridAction, Policy, Vec2};
 use rand::RngCore;
 
 use super::config::PredatorPreyConfig;
+use super::observation::ObservationLayout;
 
 /// The pincer: both predators pick the alive prey nearest to their midpoint and close in on it
 /// from its inside (between it and the world's centre), each on its own flank — a point
@@ -14,8 +15,7 @@ use super::config::PredatorPreyConfig;
 /// the observation, as a learned policy would.
 #[derive(Debug, Clone)]
 pub struct ScriptedPincer {
-    n_predators: usize,
-    n_prey: usize,
+    layout: ObservationLayout,
     world_radius: f64,
     /// The ROI radius the actions are scaled for \[m\].
     pub roi_radius: f64,
@@ -31,8 +31,7 @@ impl ScriptedPincer {
     /// The pincer for environments with `config`'s numbers of agents and the paper's 10 m ROI.
     pub fn new(config: &PredatorPreyConfig) -> Self {
         Self {
-            n_predators: config.n_predators,
-            n_prey: config.n_prey,
+            layout: ObservationLayout::of(config),
             world_radius: config.world_radius,
             roi_radius: 10.0,
             flank_angle: 0.4,
@@ -60,17 +59,15 @@ impl Policy for ScriptedPincer {
         _rng: &mut dyn RngCore,
     ) -> HybridAction {
         let (r, two_r) = (self.world_radius, 2.0 * self.world_radius);
-        // Observation: own position (d/R, cos, sin), own velocity, own command; per other
-        // predator its command, relative position and velocity; per prey alive, relative
-        // position and speed; per obstacle its relative position.
-        let me = decode(&observation[0..3], r);
-        let partner =
-            (self.n_predators > 1).then(|| me + decode(&observation[9 + 3..9 + 6], two_r));
-        let prey_at = 9 + 9 * (self.n_predators - 1);
+        let layout = &self.layout;
+        let me = decode(&observation[ObservationLayout::OWN_POSITION], r);
+        // The partner's relative position, in its block after its command.
+        let partner = (layout.n_predators > 1)
+            .then(|| me + decode(&observation[layout.teammate(0)][3..6], two_r));
         let midpoint = partner.map_or(me, |p| 0.5 * (me + p));
         let mut best: Option<(usize, f64, Vec2)> = None;
-        for k in 0..self.n_prey {
-            let o = &observation[prey_at + 5 * k..prey_at + 5 * k + 5];
+        for k in 0..layout.n_prey {
+            let o = &observation[layout.prey(k)];
             if o[0] < 0.5 {
                 continue;
             }
