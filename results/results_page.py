@@ -589,6 +589,7 @@ OPEN_LAYOUT_VARIANTS = {
     "hrl_lead4_vel": "lead pursuit, the prey's velocities observed",
     "hrl_goal": "lead pursuit, ROIs on the prey's goals (`reference_goal`)",
     "hrl_own_only": "every ROI around the predator itself (`roi_index = \"own\"`)",
+    "hrl_own_only_hold1": "every ROI around the predator itself, decisions held 1 step",
 }
 OPEN_LAYOUT_POINTS = (200_000, 400_000, 800_000, 1_200_000, 1_600_000, 2_000_000)
 OPEN_LAYOUT_BUDGET = 2_000_000
