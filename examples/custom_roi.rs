@@ -12,6 +12,8 @@
 use std::process::ExitCode;
 
 use clap::Parser;
+// `#[typetag::serde]` through hrl-core's re-export: this crate needs no typetag dependency.
+use hrl_core::typetag;
 use hrl_core::{CoreError, HybridAction, RandomPolicy, RoiSpace, Scene, Vec2, disk_point};
 use hrl_envs::predator_prey::{
     EvalMetrics, Layout, PredatorPreyConfig, Scheme, SchemeEnv, SchemeSettings, ScriptedPincer,

@@ -16,7 +16,9 @@
 //! [`Hierarchical`] composes an environment, a [`CommandMap`] ([`RoiTargets`] or
 //! [`AccelerationBox`]) and per-agent controllers into the [`MultiAgentEnv`] a learner steps.
 //! Plugin points ([`RoiSpace`], [`ControllerConfig`]) are serialisable trait objects
-//! (`typetag`), so an experiment file can name them.
+//! (`typetag`), so an experiment file can name them. `typetag` is re-exported: with
+//! `use hrl_core::typetag;` in scope, `#[typetag::serde(name = "...")]` registers a plugin
+//! without a dependency of its own (one of its own, `typetag = "0.2"`, is the same crate too).
 //!
 //! ```
 //! use hrl_core::testing::Waypoints;
@@ -80,3 +82,5 @@ pub use types::{AgentState, Command, ControlLimits, Vec2, clamp_norm};
 
 /// Re-export of the geometry crate, so that users build obstacles with the same version.
 pub use parry2d_f64 as parry;
+/// The plugin registry's crate, for `#[typetag::serde]` on a plugin's impl.
+pub use typetag;
