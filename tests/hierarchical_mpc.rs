@@ -11,7 +11,7 @@ use hrl_core::{
     DiskRoi, Environment, Event, Hierarchical, HybridAction, LowLevelController, MultiAgentEnv,
     Policy, RandomPolicy, RoiTargets, Scene, Vec2,
 };
-use hrl_mpc::{DoubleIntegratorParams, MpcController, MpcKind};
+use hrl_mpc::{DoubleIntegratorParams, MpcController, MpcControllerConfig, MpcKind};
 use rand::SeedableRng;
 
 /// `Waypoints`' actuation limits and world.
@@ -163,7 +163,10 @@ fn tracking_mpc_drives_roi_targets_to_the_waypoints() {
         .iter()
         .map(|log| {
             Some(Recording {
-                inner: MpcController::new(MpcKind::Tracking, &p, 1, 0).unwrap(),
+                inner: MpcController::new(
+                    MpcControllerConfig::new(MpcKind::Tracking, p).with_capacity(1, 0),
+                )
+                .unwrap(),
                 log: Rc::clone(log),
             })
         })
@@ -204,7 +207,10 @@ fn shielding_mpc_filters_random_accelerations_within_the_limits() {
         .iter()
         .map(|log| {
             Some(Recording {
-                inner: MpcController::new(MpcKind::Shielding, &p, 1, 0).unwrap(),
+                inner: MpcController::new(
+                    MpcControllerConfig::new(MpcKind::Shielding, p).with_capacity(1, 0),
+                )
+                .unwrap(),
                 log: Rc::clone(log),
             })
         })

@@ -16,7 +16,7 @@ use hrl_core::{
     EpisodeRecord, EvalSettings, Event, Hierarchical, HybridAction, Obstacle, Policy, RoiTargets,
     Scene, StepOutcome, Vec2, WorldDisk, kinematics, policy_rng,
 };
-use hrl_mpc::{DoubleIntegratorParams, MpcController, MpcError, MpcKind};
+use hrl_mpc::{DoubleIntegratorParams, MpcController, MpcControllerConfig, MpcError, MpcKind};
 use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -608,7 +608,10 @@ pub fn hierarchical(
     let params = c.mpc_params();
     let (n_others, n_obstacles) = (c.n_robots - 1, c.n_obstacles);
     Ok(Hierarchical::try_new(env, RoiTargets(roi), |_| {
-        MpcController::new(MpcKind::Tracking, &params, n_others, n_obstacles)
+        MpcController::new(
+            MpcControllerConfig::new(MpcKind::Tracking, params)
+                .with_capacity(n_others, n_obstacles),
+        )
     })?)
 }
 

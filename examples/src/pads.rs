@@ -21,7 +21,7 @@ use hrl_core::{
     Event, Hierarchical, HybridAction, Obstacle, Policy, RoiTargets, Scene, StepOutcome, Vec2,
     WorldDisk, kinematics,
 };
-use hrl_mpc::{DoubleIntegratorParams, MpcController, MpcKind};
+use hrl_mpc::{DoubleIntegratorParams, MpcController, MpcControllerConfig, MpcKind};
 use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -613,7 +613,9 @@ pub fn hierarchical(config: PadsConfig, roi_radius: f64) -> Result<PadsMpcEnv, C
     let params = c.mpc_params();
     let n_others = c.n_robots - 1;
     Ok(Hierarchical::try_new(env, RoiTargets(roi), |_| {
-        MpcController::new(MpcKind::Tracking, &params, n_others, 1)
+        MpcController::new(
+            MpcControllerConfig::new(MpcKind::Tracking, params).with_capacity(n_others, 1),
+        )
     })?)
 }
 

@@ -7,8 +7,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use hrl_mpc::problem_file::{ProblemFile, ProblemKind, random_problems};
 use hrl_mpc::{
-    Backend, DoubleIntegratorParams, KeepOut, Mpc, MpcInput, MpcSpec, ScpSettings, Starts,
-    WarmStart,
+    Backend, DoubleIntegratorParams, KeepOut, Mpc, MpcInput, MpcSettings, Starts, WarmStart,
 };
 
 fn bench_kind(
@@ -26,14 +25,8 @@ fn bench_kind(
         ProblemKind::Shield => params.shielding_spec(1, 3),
     }
     .expect("paper spec is valid");
-    let spec = MpcSpec {
-        settings: ScpSettings {
-            starts,
-            ..spec.settings
-        },
-        ..spec
-    };
-    let mut mpc = Mpc::new(spec, backend).expect("solver builds");
+    let mut mpc =
+        Mpc::new(spec, backend, &MpcSettings::with_starts(starts)).expect("solver builds");
     let data: Vec<([f64; 4], [f64; 2], Vec<KeepOut>)> = file
         .problems
         .iter()

@@ -11,8 +11,8 @@
 
 use std::process::ExitCode;
 
-use hrl_mpc::problem_file::{self, ProblemKind};
-use hrl_mpc::{ClarabelMpc, FastMpc, MpcError, MpcInput, MpcSpec, ScpSettings, Starts, WarmStart};
+use hrl_mpc::problem_file;
+use hrl_mpc::{ClarabelMpc, FastMpc, FastSettings, MpcInput, MpcSolver, Starts, WarmStart};
 use rand::{Rng, SeedableRng};
 
 fn run(input: &str, output: &str, starts: usize) -> Result<(), String> {
@@ -23,22 +23,13 @@ fn run(input: &str, output: &str, starts: usize) -> Result<(), String> {
     for (i, p) in file.problems.iter().enumerate() {
         let at = |e: String| format!("problems[{i}]: {e}");
         let params = p.params();
-        let spec = match p.kind {
-            ProblemKind::Tracking => params.tracking_spec(p.others.len(), p.obstacles.len()),
-            ProblemKind::Shield => params.shielding_spec(p.others.len(), p.obstacles.len()),
-        }
-        .map_err(|e: MpcError| at(e.to_string()))?;
+        let spec = p.spec().map_err(|e| at(e.to_string()))?;
         // Problem files are planar: two inputs (an acceleration) per step.
         let n_inputs = spec.horizon * 2;
         let mut fast = FastMpc::new(spec.clone()).map_err(|e| at(e.to_string()))?;
-        let mut sidesteps = FastMpc::new(MpcSpec {
-            settings: ScpSettings {
-                starts: Starts::Sidesteps,
-                ..spec.settings
-            },
-            ..spec.clone()
-        })
-        .map_err(|e| at(e.to_string()))?;
+        let mut sidesteps =
+            FastMpc::with_settings(spec.clone(), FastSettings::with_starts(Starts::Sidesteps))
+                .map_err(|e| at(e.to_string()))?;
         let mut clarabel = ClarabelMpc::new(spec).map_err(|e| at(e.to_string()))?;
         let reference = p.reference().map_err(at)?;
         let keep_outs = p.keep_outs();

@@ -5,13 +5,17 @@
 
 use hrl_mpc::{
     Backend, DoubleIntegratorParams, KeepOut, KeepOutGeometry, Mpc, MpcError, MpcInput,
-    OBSTACLE_CLASS, SEPARATION_CLASS, WarmStart,
+    MpcSettings, OBSTACLE_CLASS, SEPARATION_CLASS, WarmStart,
 };
 
 fn main() -> Result<(), MpcError> {
     let params = DoubleIntegratorParams::predator();
     // The default backend: the fast path, with clarabel-SCP for anything it cannot finish.
-    let mut mpc = Mpc::new(params.tracking_spec(1, 3)?, Backend::Auto)?;
+    let mut mpc = Mpc::new(
+        params.tracking_spec(1, 3)?,
+        Backend::Auto,
+        &MpcSettings::default(),
+    )?;
     let target = [12.0, 0.0];
     let obstacles = [[0.0, 0.3], [5.0, -6.0], [-6.0, 8.0]];
     let partner = [-8.0, -3.0];

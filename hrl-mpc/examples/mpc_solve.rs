@@ -15,7 +15,10 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use hrl_mpc::problem_file::{self, ProblemKind};
-use hrl_mpc::{Backend, PenaltyEncoding, ScpSettings, SolverProfile, Starts};
+use hrl_mpc::problem_file::{ProblemFile, SolutionFile};
+use hrl_mpc::{
+    Backend, ClarabelSettings, FastSettings, MpcSettings, PenaltyEncoding, SolverProfile, Starts,
+};
 
 /// Solve MPC problems given as JSON (or generate random ones of the paper's size).
 #[derive(Debug, Parser)]
@@ -62,7 +65,7 @@ struct Args {
     starts: StartsArg,
     /// With `--starts sidesteps`: skip the extra starts once the first plan's optimality-gap
     /// bound is at most this fraction of its objective (0: always run them).
-    #[arg(long, default_value_t = ScpSettings::default().certified_gap)]
+    #[arg(long, default_value_t = FastSettings::default().certified_gap)]
     certified_gap: f64,
     /// Interior-point tolerance of each subproblem (tuned profile).
     #[arg(long, default_value_t = 1e-6)]
@@ -126,7 +129,7 @@ fn closed_loop(
     let mut sequences: Vec<Vec<problem_file::Problem>> = vec![Vec::new(); file.problems.len()];
     for _ in 0..steps {
         let solutions =
-            problem_file::solve_all_with(&file, &ScpSettings::default(), Backend::Clarabel)?;
+            problem_file::solve_all_with(&file, &MpcSettings::default(), Backend::Clarabel)?;
         for ((p, s), seq) in file
             .problems
             .iter_mut()
@@ -143,37 +146,34 @@ fn closed_loop(
     })
 }
 
-fn run(args: Args) -> Result<(), String> {
-    if let Some(kind) = args.generate {
-        let kind = match kind {
-            Kind::Tracking => ProblemKind::Tracking,
-            Kind::Shield => ProblemKind::Shield,
-        };
-        let mut file = if args.near_contact {
-            problem_file::near_contact_problems(kind, args.count, args.seed)
-        } else {
-            problem_file::random_problems(kind, args.count, args.seed)
-        };
-        if let Some(steps) = args.closed_loop {
-            file = closed_loop(file, steps)?;
-        }
-        let json = serde_json::to_string_pretty(&file).map_err(|e| e.to_string())?;
-        std::fs::write(&args.output, json)
-            .map_err(|e| format!("cannot write {}: {e}", args.output.display()))?;
-        eprintln!(
-            "wrote {} problems to {}",
-            file.problems.len(),
-            args.output.display()
-        );
-        return Ok(());
+/// With `--generate`: writes the generated problems (or closed-loop sequences) to `--output`.
+fn generate(kind: Kind, args: &Args) -> Result<(), String> {
+    let kind = match kind {
+        Kind::Tracking => ProblemKind::Tracking,
+        Kind::Shield => ProblemKind::Shield,
+    };
+    let mut file = if args.near_contact {
+        problem_file::near_contact_problems(kind, args.count, args.seed)
+    } else {
+        problem_file::random_problems(kind, args.count, args.seed)
+    };
+    if let Some(steps) = args.closed_loop {
+        file = closed_loop(file, steps)?;
     }
-    let input = args
-        .input
-        .expect("clap requires --input without --generate");
-    let text = std::fs::read_to_string(&input)
-        .map_err(|e| format!("cannot read {}: {e}", input.display()))?;
-    let file = problem_file::parse(&text).map_err(|e| format!("{}: {e}", input.display()))?;
-    let settings = ScpSettings {
+    let json = serde_json::to_string_pretty(&file).map_err(|e| e.to_string())?;
+    std::fs::write(&args.output, json)
+        .map_err(|e| format!("cannot write {}: {e}", args.output.display()))?;
+    eprintln!(
+        "wrote {} problems to {}",
+        file.problems.len(),
+        args.output.display()
+    );
+    Ok(())
+}
+
+/// The solvers' settings the flags ask for.
+fn settings(args: &Args) -> MpcSettings {
+    let clarabel = ClarabelSettings {
         solver_profile: match args.solver_profile {
             Profile::Tuned => SolverProfile::Tuned,
             Profile::ClarabelDefault => SolverProfile::ClarabelDefault,
@@ -182,28 +182,63 @@ fn run(args: Args) -> Result<(), String> {
             Encoding::Auto => PenaltyEncoding::Auto,
             Encoding::PowerCone => PenaltyEncoding::PowerCone,
         },
-        solver_tolerance: args.solver_tolerance,
+        subproblem_tolerance: args.solver_tolerance,
+        ..ClarabelSettings::default()
+    };
+    let fast = FastSettings {
         starts: match args.starts {
             StartsArg::One => Starts::One,
             StartsArg::Sidesteps => Starts::Sidesteps,
         },
         certified_gap: args.certified_gap,
-        ..ScpSettings::default()
+        ..FastSettings::default()
     };
+    MpcSettings { fast, clarabel }
+}
+
+/// Solves `--input` on the chosen backend and writes the solutions to `--output`.
+fn solve(args: &Args) -> Result<(ProblemFile, SolutionFile), String> {
+    let input = args
+        .input
+        .as_ref()
+        .expect("clap requires --input without --generate");
+    let text = std::fs::read_to_string(input)
+        .map_err(|e| format!("cannot read {}: {e}", input.display()))?;
+    let file = problem_file::parse(&text).map_err(|e| format!("{}: {e}", input.display()))?;
     let backend = match args.backend {
         BackendArg::Auto => Backend::Auto,
         BackendArg::Fast => Backend::Fast,
         BackendArg::Clarabel => Backend::Clarabel,
     };
-    let solutions = problem_file::solve_all_with(&file, &settings, backend)?;
+    let solutions = problem_file::solve_all_with(&file, &settings(args), backend)?;
     let json = serde_json::to_string(&solutions).map_err(|e| e.to_string())?;
     std::fs::write(&args.output, json)
         .map_err(|e| format!("cannot write {}: {e}", args.output.display()))?;
+    Ok((file, solutions))
+}
 
-    // Summary, with an independent check of every plan.
+/// `values` sorted.
+fn sorted(values: impl Iterator<Item = f64>) -> Vec<f64> {
+    let mut v: Vec<f64> = values.collect();
+    v.sort_by(f64::total_cmp);
+    v
+}
+
+/// How many of `items` have each key.
+fn tally<K: Ord>(items: impl Iterator<Item = K>) -> std::collections::BTreeMap<K, usize> {
+    items.fold(std::collections::BTreeMap::new(), |mut m, k| {
+        *m.entry(k).or_insert(0) += 1;
+        m
+    })
+}
+
+/// The summary on stderr: outcomes, work, times, optimality gaps and an independent check of
+/// every plan.
+fn print_summary(file: &ProblemFile, solutions: &SolutionFile, output: &std::path::Path) {
+    let solutions = &solutions.solutions;
     let mut counts = std::collections::BTreeMap::new();
     let (mut worst_dynamics, mut worst_hard) = (0.0_f64, 0.0_f64);
-    for (p, s) in file.problems.iter().zip(&solutions.solutions) {
+    for (p, s) in file.problems.iter().zip(solutions) {
         *counts.entry(s.status.as_str()).or_insert(0) += 1;
         if s.status != "fallback" {
             let (d, h) = problem_file::check_solution(p, s);
@@ -211,58 +246,31 @@ fn run(args: Args) -> Result<(), String> {
             worst_hard = worst_hard.max(h);
         }
     }
-    let mut times: Vec<f64> = solutions
-        .solutions
-        .iter()
-        .map(|s| s.solve_time_us)
-        .collect();
-    let mut lins: Vec<f64> = solutions
-        .solutions
-        .iter()
-        .map(|s| f64::from(s.iterations))
-        .collect();
-    let mut ipm: Vec<f64> = solutions
-        .solutions
-        .iter()
-        .map(|s| f64::from(s.solver_iterations) / f64::from(s.iterations.max(1)))
-        .collect();
-    for v in [&mut times, &mut lins, &mut ipm] {
-        v.sort_by(f64::total_cmp);
-    }
-    let per_socp: Vec<f64> = {
-        let mut v: Vec<f64> = solutions
-            .solutions
+    let times = sorted(solutions.iter().map(|s| s.solve_time_us));
+    let lins = sorted(solutions.iter().map(|s| f64::from(s.iterations)));
+    let ipm = sorted(
+        solutions
             .iter()
-            .map(|s| s.solve_time_us / f64::from(s.iterations.max(1)))
-            .collect();
-        v.sort_by(f64::total_cmp);
-        v
-    };
-    eprintln!(
-        "{} problems -> {}",
-        solutions.solutions.len(),
-        args.output.display()
+            .map(|s| f64::from(s.solver_iterations) / f64::from(s.iterations.max(1))),
     );
+    let per_socp = sorted(
+        solutions
+            .iter()
+            .map(|s| s.solve_time_us / f64::from(s.iterations.max(1))),
+    );
+    eprintln!("{} problems -> {}", solutions.len(), output.display());
     eprintln!("  status: {counts:?}");
-    let retried: u32 = solutions.solutions.iter().map(|s| s.retries).sum();
-    let tightened: u32 = solutions.solutions.iter().map(|s| s.tightenings).sum();
-    let details: std::collections::BTreeMap<&str, usize> = solutions
-        .solutions
-        .iter()
-        .filter_map(|s| s.detail.as_deref())
-        .fold(std::collections::BTreeMap::new(), |mut m, d| {
-            *m.entry(d).or_insert(0) += 1;
-            m
-        });
+    let retried: u32 = solutions.iter().map(|s| s.retries).sum();
+    let tightened: u32 = solutions.iter().map(|s| s.tightenings).sum();
+    let details = tally(solutions.iter().filter_map(|s| s.detail.as_deref()));
     eprintln!(
         "  subproblems not solved at the first attempt (retried): {retried}; re-solved with tightened bounds: {tightened}; non-solved details: {details:?}"
     );
-    let mut by: std::collections::BTreeMap<String, usize> = std::collections::BTreeMap::new();
-    for s in &solutions.solutions {
-        if let Some(c) = s.converged_by {
-            *by.entry(format!("{c:?}")).or_insert(0) += 1;
-        }
-    }
+    let by = tally(
+        solutions
+            .iter()
+            .filter_map(|s| s.converged_by.map(|c| format!("{c:?}"))),
+    );
     eprintln!("  SCP converged by: {by:?}");
     eprintln!(
         "  linearisations: median {} p90 {} max {}",
@@ -278,13 +286,12 @@ fn run(args: Args) -> Result<(), String> {
         percentile(&ipm, 0.5)
     );
     // The fast path's bound on each plan's distance to the global optimum, relative.
-    let mut gaps: Vec<f64> = solutions
-        .solutions
-        .iter()
-        .filter_map(|s| s.optimality_gap.map(|g| g / s.objective.abs().max(1e-300)))
-        .collect();
+    let gaps = sorted(
+        solutions
+            .iter()
+            .filter_map(|s| s.optimality_gap.map(|g| g / s.objective.abs().max(1e-300))),
+    );
     if !gaps.is_empty() {
-        gaps.sort_by(f64::total_cmp);
         let within = |t: f64| gaps.iter().filter(|g| **g <= t).count();
         eprintln!(
             "  optimality-gap bound (relative) on {} plans: median {:.2e}; within 1e-4: {}, within 1e-3: {} (certified globally optimal to that)",
@@ -298,6 +305,14 @@ fn run(args: Args) -> Result<(), String> {
         "  independent check of plans: max dynamics residual {worst_dynamics:.2e}, max hard-constraint violation {:.2e}",
         worst_hard.max(0.0)
     );
+}
+
+fn run(args: Args) -> Result<(), String> {
+    if let Some(kind) = args.generate {
+        return generate(kind, &args);
+    }
+    let (file, solutions) = solve(&args)?;
+    print_summary(&file, &solutions, &args.output);
     Ok(())
 }
 

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::{
     Backend, DoubleIntegratorParams, KeepOut, KeepOutGeometry, Mpc, MpcError, MpcInput,
-    OBSTACLE_CLASS, SEPARATION_CLASS, Starts, WarmStart,
+    MpcSettings, OBSTACLE_CLASS, SEPARATION_CLASS, Starts, WarmStart,
 };
 
 /// Which of the paper's MPCs.
@@ -45,10 +45,8 @@ pub enum MpcKind {
 /// the origin bounds the positions.
 #[derive(Debug)]
 pub struct MpcController {
-    kind: MpcKind,
-    params: DoubleIntegratorParams,
+    config: MpcControllerConfig,
     mpc: Mpc,
-    capacity: [usize; 2],
     keep_outs: Vec<KeepOut>,
     /// Reused buffers: trajectories and poses of the last call's keep-outs, and an ordering.
     spare_points: Vec<Vec<[f64; 2]>>,
@@ -56,80 +54,42 @@ pub struct MpcController {
     order: Vec<usize>,
     planned: Vec<Vec2>,
     stats: ControllerStats,
-    starts: Starts,
 }
 
 impl MpcController {
-    /// A controller of `kind` with `params`, room for `max_neighbours` and `max_obstacles`, on
-    /// [`Backend::Auto`] (the fast path, with clarabel for anything it cannot finish).
+    /// The controller `config` describes (its kind, parameters, capacities, backend and the fast
+    /// path's starts; [`MpcControllerConfig::new`] has the defaults).
+    ///
+    /// ```
+    /// use hrl_mpc::{Backend, DoubleIntegratorParams, MpcController, MpcControllerConfig,
+    ///               MpcKind, Starts};
+    ///
+    /// let config = MpcControllerConfig::new(MpcKind::Tracking, DoubleIntegratorParams::predator())
+    ///     .with_capacity(0, 1)
+    ///     .with_starts(Starts::Sidesteps);
+    /// let controller = MpcController::new(config)?;
+    /// assert_eq!(controller.solver().backend(), Backend::Auto);
+    /// # Ok::<(), hrl_mpc::MpcError>(())
+    /// ```
     ///
     /// # Errors
-    /// Invalid parameters.
-    pub fn new(
-        kind: MpcKind,
-        params: &DoubleIntegratorParams,
-        max_neighbours: usize,
-        max_obstacles: usize,
-    ) -> Result<Self, MpcError> {
-        Self::with_backend(kind, params, max_neighbours, max_obstacles, Backend::Auto)
-    }
-
-    /// As [`new`](Self::new), on the given backend.
-    ///
-    /// # Errors
-    /// Invalid parameters, or a backend that does not support the parameters.
-    pub fn with_backend(
-        kind: MpcKind,
-        params: &DoubleIntegratorParams,
-        max_neighbours: usize,
-        max_obstacles: usize,
-        backend: Backend,
-    ) -> Result<Self, MpcError> {
-        Self::build(
+    /// Invalid parameters, or a backend or starts that do not fit them.
+    pub fn new(config: MpcControllerConfig) -> Result<Self, MpcError> {
+        let MpcControllerConfig {
             kind,
             params,
-            [max_neighbours, max_obstacles],
+            max_neighbours,
+            max_obstacles,
             backend,
-            Starts::One,
-        )
-    }
-
-    /// The same controller with the fast path's [`Starts`] (for example
-    /// [`Starts::Sidesteps`]: about twice the time, the best plan more often).
-    ///
-    /// # Errors
-    /// As [`FastMpc::new`](crate::FastMpc::new) for a spec the starts do not fit.
-    pub fn with_starts(self, starts: Starts) -> Result<Self, MpcError> {
-        let stats = self.stats;
-        let mut c = Self::build(
-            self.kind,
-            &self.params,
-            self.capacity,
-            self.mpc.backend(),
             starts,
-        )?;
-        c.stats = stats;
-        Ok(c)
-    }
-
-    fn build(
-        kind: MpcKind,
-        params: &DoubleIntegratorParams,
-        [max_neighbours, max_obstacles]: [usize; 2],
-        backend: Backend,
-        starts: Starts,
-    ) -> Result<Self, MpcError> {
-        let mut spec = match kind {
+        } = config;
+        let spec = match kind {
             MpcKind::Tracking => params.tracking_spec(max_neighbours, max_obstacles)?,
             MpcKind::Shielding => params.shielding_spec(max_neighbours, max_obstacles)?,
         };
-        spec.settings.starts = starts;
         Ok(Self {
-            starts,
-            kind,
-            params: *params,
-            mpc: Mpc::new(spec, backend)?,
-            capacity: [max_neighbours, max_obstacles],
+            mpc: Mpc::new(spec, backend, &MpcSettings::with_starts(starts))?,
+            config,
             keep_outs: Vec::new(),
             spare_points: Vec::new(),
             spare_poses: Vec::new(),
@@ -139,11 +99,16 @@ impl MpcController {
         })
     }
 
+    /// What the controller was built from (its parameters: the last scene's model).
+    pub fn config(&self) -> &MpcControllerConfig {
+        &self.config
+    }
+
     /// Rebuilds the solver if the scene's time step, limits or world radius differ from the ones
     /// it was built for (the plan must use the scene's model); the world's centre is handled by
     /// the shift in `control`.
     fn adapt_to(&mut self, scene: &Scene) -> Result<(), MpcError> {
-        let p = &self.params;
+        let p = &self.config.params;
         let same = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(1.0);
         let r_world = scene.world.map_or(p.r_world, |w| w.radius);
         if same(p.dt, scene.dt)
@@ -153,19 +118,19 @@ impl MpcController {
         {
             return Ok(());
         }
-        let params = DoubleIntegratorParams {
-            dt: scene.dt,
-            u_max: scene.limits.max_acceleration,
-            v_max: scene.limits.max_speed,
-            r_world,
-            ..self.params
+        let config = MpcControllerConfig {
+            params: DoubleIntegratorParams {
+                dt: scene.dt,
+                u_max: scene.limits.max_acceleration,
+                v_max: scene.limits.max_speed,
+                r_world,
+                ..self.config.params
+            },
+            ..self.config
         };
-        let backend = self.mpc.backend();
-        *self =
-            Self::build(self.kind, &params, self.capacity, backend, self.starts).map(|mut c| {
-                c.stats = self.stats;
-                c
-            })?;
+        let stats = self.stats;
+        *self = Self::new(config)?;
+        self.stats = stats;
         Ok(())
     }
 
@@ -198,7 +163,7 @@ impl MpcController {
                 .norm()
                 .total_cmp(&(neighbours[b].state.position - p).norm())
         });
-        for &i in order.iter().take(self.capacity[0]) {
+        for &i in order.iter().take(self.config.max_neighbours) {
             let nb = &neighbours[i];
             let geometry = if nb.planned_positions.len() == horizon + 1 {
                 let mut points = self.spare_points.pop().unwrap_or_default();
@@ -221,7 +186,7 @@ impl MpcController {
                 .distance_to(p)
                 .total_cmp(&obstacles[b].distance_to(p))
         });
-        for &i in order.iter().take(self.capacity[1]) {
+        for &i in order.iter().take(self.config.max_obstacles) {
             let ob = &obstacles[i];
             let geometry = match (ob.disk_radius().is_some(), ob.is_moving()) {
                 (true, false) => {
@@ -282,7 +247,8 @@ impl MpcController {
 impl LowLevelController for MpcController {
     fn control(&mut self, scene: &Scene, command: &Command) -> ControlOutcome {
         self.stats.calls += 1;
-        let reference = match (self.kind, command) {
+        let kind = self.config.kind;
+        let reference = match (kind, command) {
             (MpcKind::Tracking, Command::Target(t))
             | (MpcKind::Shielding, Command::Acceleration(t)) => *t,
             _ => return self.brake(scene),
@@ -300,7 +266,7 @@ impl LowLevelController for MpcController {
         if shift {
             x0[0] -= center.x;
             x0[1] -= center.y;
-            if self.kind == MpcKind::Tracking {
+            if kind == MpcKind::Tracking {
                 reference -= center;
             }
             for ko in &mut self.keep_outs {
@@ -349,9 +315,10 @@ impl LowLevelController for MpcController {
     }
 }
 
-/// The serialisable recipe of an [`MpcController`]: `{"type": "mpc", "kind": "tracking", ...}`.
-/// The agent's [`ControlLimits`] override `params.u_max` and `params.v_max`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The serialisable recipe of an [`MpcController`]: `{"type": "mpc", "kind": "tracking", ...}`,
+/// and the options of [`MpcController::new`]. As a [`ControllerConfig`], the agent's
+/// [`ControlLimits`] override `params.u_max` and `params.v_max`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MpcControllerConfig {
     /// Tracking or shielding.
@@ -380,6 +347,43 @@ fn three() -> usize {
     3
 }
 
+impl MpcControllerConfig {
+    /// A controller of `kind` with `params`, room for one neighbour and three obstacles, on
+    /// [`Backend::Auto`] (the fast path, with clarabel for anything it cannot finish) with one
+    /// start: the defaults of the serialised form.
+    pub fn new(kind: MpcKind, params: DoubleIntegratorParams) -> Self {
+        Self {
+            kind,
+            params,
+            max_neighbours: one(),
+            max_obstacles: three(),
+            backend: Backend::Auto,
+            starts: Starts::One,
+        }
+    }
+
+    /// Room for `max_neighbours` neighbours and `max_obstacles` obstacles (beyond them the
+    /// nearest are kept).
+    pub fn with_capacity(self, max_neighbours: usize, max_obstacles: usize) -> Self {
+        Self {
+            max_neighbours,
+            max_obstacles,
+            ..self
+        }
+    }
+
+    /// On `backend`.
+    pub fn with_backend(self, backend: Backend) -> Self {
+        Self { backend, ..self }
+    }
+
+    /// With the fast path's `starts` (for example [`Starts::Sidesteps`]: about twice the time,
+    /// the best plan more often).
+    pub fn with_starts(self, starts: Starts) -> Self {
+        Self { starts, ..self }
+    }
+}
+
 #[typetag::serde(name = "mpc")]
 impl ControllerConfig for MpcControllerConfig {
     fn build(
@@ -392,30 +396,28 @@ impl ControllerConfig for MpcControllerConfig {
             v_max: limits.max_speed,
             ..self.params
         };
-        MpcController::build(
-            self.kind,
-            &params,
-            [self.max_neighbours, self.max_obstacles],
-            self.backend,
-            self.starts,
-        )
-        .map(|c| Box::new(c) as Box<dyn LowLevelController + Send>)
-        .map_err(|e| CoreError::Config {
-            plugin: "controller",
-            reason: e.to_string(),
-        })
+        MpcController::new(MpcControllerConfig { params, ..*self })
+            .map(|c| Box::new(c) as Box<dyn LowLevelController + Send>)
+            .map_err(|e| CoreError::Config {
+                plugin: "controller",
+                reason: e.to_string(),
+            })
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::MpcSolver;
     use hrl_core::{AgentState, WorldDisk};
 
     #[test]
     fn controller_plans_within_the_scene_world() {
         let params = DoubleIntegratorParams::predator();
-        let mut controller = MpcController::new(MpcKind::Tracking, &params, 0, 0).unwrap();
+        let mut controller = MpcController::new(
+            MpcControllerConfig::new(MpcKind::Tracking, params).with_capacity(0, 0),
+        )
+        .unwrap();
         let mut scene = Scene::new(
             0,
             AgentState::new(Vec2::new(4.0, 0.0), Vec2::new(1.0, 0.0)),
@@ -449,7 +451,10 @@ mod tests {
     fn a_world_off_the_origin_plans_as_the_same_world_at_the_origin() {
         let params = DoubleIntegratorParams::predator();
         let plan = |center: Vec2| {
-            let mut controller = MpcController::new(MpcKind::Tracking, &params, 1, 1).unwrap();
+            let mut controller = MpcController::new(
+                MpcControllerConfig::new(MpcKind::Tracking, params).with_capacity(1, 1),
+            )
+            .unwrap();
             let mut scene = Scene::new(
                 0,
                 AgentState::new(center + Vec2::new(4.0, 0.0), Vec2::new(1.0, 0.0)),
@@ -481,16 +486,14 @@ mod tests {
     }
 
     #[test]
-    fn with_starts_keeps_the_settings_through_a_rebuild() {
+    fn the_starts_stay_through_a_rebuild() {
         let params = DoubleIntegratorParams::predator();
-        let mut controller = MpcController::new(MpcKind::Tracking, &params, 0, 1)
-            .unwrap()
-            .with_starts(Starts::Sidesteps)
-            .unwrap();
-        assert_eq!(
-            controller.solver().spec().settings.starts,
-            Starts::Sidesteps
-        );
+        let config = MpcControllerConfig::new(MpcKind::Tracking, params)
+            .with_capacity(0, 1)
+            .with_starts(Starts::Sidesteps);
+        let mut controller = MpcController::new(config).unwrap();
+        let starts = |c: &MpcController| c.solver().fast().map(|f| f.settings().starts);
+        assert_eq!(starts(&controller), Some(Starts::Sidesteps));
         // A scene with other limits rebuilds the solver: the starts stay.
         let scene = Scene::new(
             0,
@@ -504,7 +507,7 @@ mod tests {
         let out = controller.control(&scene, &Command::Target(Vec2::new(10.0, 0.0)));
         assert!(!out.fell_back);
         let spec = controller.solver().spec();
-        assert_eq!(spec.settings.starts, Starts::Sidesteps);
+        assert_eq!(starts(&controller), Some(Starts::Sidesteps));
         assert!(
             spec.hard
                 .contains(&crate::HardConstraint::InputNorm { max: 1.0 })
@@ -549,8 +552,11 @@ mod tests {
         mut each: impl FnMut(f64, &MpcController),
     ) -> f64 {
         let [max_neighbours, max_obstacles] = capacity;
-        let mut controller =
-            MpcController::new(MpcKind::Tracking, params, max_neighbours, max_obstacles).unwrap();
+        let mut controller = MpcController::new(
+            MpcControllerConfig::new(MpcKind::Tracking, *params)
+                .with_capacity(max_neighbours, max_obstacles),
+        )
+        .unwrap();
         let mut scene = crossing_scene(params);
         let mut closest = f64::INFINITY;
         let dt = params.dt;
@@ -688,7 +694,10 @@ mod tests {
         scene.obstacles.push(moving(&params, 0.0));
         scene.obstacles[0].planned_positions.truncate(2);
         scene.obstacles.push(boxed.clone());
-        let mut controller = MpcController::new(MpcKind::Tracking, &params, 0, 2).unwrap();
+        let mut controller = MpcController::new(
+            MpcControllerConfig::new(MpcKind::Tracking, params).with_capacity(0, 2),
+        )
+        .unwrap();
         let out = controller.control(&scene, &Command::Target(Vec2::new(14.0, 0.0)));
         assert!(!out.fell_back);
         assert_eq!(controller.keep_outs.len(), 2);
@@ -747,8 +756,16 @@ mod tests {
     #[test]
     fn static_obstacles_plan_as_fixed_keep_outs() {
         let params = DoubleIntegratorParams::predator();
-        let mut controller = MpcController::new(MpcKind::Tracking, &params, 0, 3).unwrap();
-        let mut direct = Mpc::new(params.tracking_spec(0, 3).unwrap(), Backend::Auto).unwrap();
+        let mut controller = MpcController::new(
+            MpcControllerConfig::new(MpcKind::Tracking, params).with_capacity(0, 3),
+        )
+        .unwrap();
+        let mut direct = Mpc::new(
+            params.tracking_spec(0, 3).unwrap(),
+            Backend::Auto,
+            &MpcSettings::default(),
+        )
+        .unwrap();
         let mut scene = Scene::new(
             0,
             AgentState::new(Vec2::new(-8.0, 0.2), Vec2::new(0.5, 0.0)),

@@ -3,17 +3,20 @@
 //! Generic finite-horizon MPC for **hrl**: a spec ([`MpcSpec`]: linear dynamics of any size,
 //! a tracking or shielding objective, hard input/state norm balls and boxes, soft keep-outs
 //! from points or any parry shape, fixed or moving, with exact `w·(ξ/ε)^q` slack penalties),
-//! solved by [`ClarabelMpc`]: clarabel second-order cone programs inside sequential convex
+//! checked once into a [`CheckedSpec`] and solved by an [`MpcSolver`] built from it with its
+//! own settings. [`ClarabelMpc`] ([`ClarabelSettings`]) is the reference: clarabel second-order cone programs inside sequential convex
 //! programming, structure built once and data updated in place, warm-started from the shifted
 //! previous plan. A failed solve is a status ([`MpcStatus::Fallback`]) with a safe braking
 //! plan, never a panic or a NaN.
 //!
-//! A second backend, [`FastMpc`], solves small specs (keep-out powers ≥ 2) directly with a
-//! condensed interior-point method, 40–55× faster on the paper's problems; [`Mpc`] with
-//! [`Backend::Auto`] uses it and hands whatever it cannot finish to clarabel, so every plan stays
-//! as valid as clarabel's.
+//! A second backend, [`FastMpc`] ([`FastSettings`]), solves small specs (keep-out powers ≥ 2)
+//! directly with a condensed interior-point method, 40–55× faster on the paper's problems;
+//! [`Mpc`], an enum over the [`Backend`]s ([`MpcSettings`]: each backend's settings), with
+//! [`Backend::Auto`] uses it and hands whatever it cannot finish to clarabel, so every plan
+//! stays as valid as clarabel's. Both solvers share the [`SharedSettings`] and the
+//! [`SolverState`] they carry between solves (the previous plan, the [`MpcStats`]).
 //! The problem is non-convex (a plan may pass each keep-out on either side): with
-//! [`Starts::Sidesteps`] in the spec's settings the fast path also starts from two plans that
+//! [`Starts::Sidesteps`] in its settings the fast path also starts from two plans that
 //! steer to either side and keeps the best, for about twice the time.
 //!
 //! [`DoubleIntegratorParams`] holds the paper's parameters (N = 5, Q = 100 I, R = 0.1 I,
@@ -27,7 +30,7 @@
 //!
 //! ```
 //! use hrl_mpc::{ClarabelMpc, DoubleIntegratorParams, KeepOut, KeepOutGeometry, MpcInput,
-//!               WarmStart, OBSTACLE_CLASS};
+//!               MpcSolver, WarmStart, OBSTACLE_CLASS};
 //!
 //! let spec = DoubleIntegratorParams::predator().tracking_spec(0, 1)?;
 //! let mut mpc = ClarabelMpc::new(spec)?;
@@ -53,22 +56,30 @@ mod plan;
 pub mod presets;
 mod problem;
 pub mod problem_file;
+mod settings;
+mod solver;
 mod spec;
 mod starts;
 mod stats;
 
-pub use backend::{Backend, Mpc};
+pub use backend::{AutoMpc, Backend, Mpc};
 pub use clarabel_scp::ClarabelMpc;
 pub use controller::{MpcController, MpcControllerConfig, MpcKind};
 pub use error::MpcError;
 pub use fast::{FastMpc, Unsupported};
+pub use plan::CheckedSpec;
 pub use presets::{DoubleIntegratorParams, OBSTACLE_CLASS, SEPARATION_CLASS};
 pub use problem::{
     Convergence, KeepOut, KeepOutGeometry, MpcInput, MpcSolution, MpcStatus, ScpStop, SolveFailure,
     SubproblemStatus, WarmStart,
 };
+pub use settings::{
+    ClarabelSettings, FastSettings, MpcSettings, PenaltyEncoding, SharedSettings, SolverProfile,
+    Starts,
+};
+pub use solver::{CheckedInput, MpcSolver, SolverState};
 pub use spec::{
     Fallback, HardConstraint, KeepOutClass, LinearDynamics, MAX_HORIZON, MpcSpec, Objective,
-    PenaltyEncoding, ScpSettings, SlackPenalty, SolverProfile, Starts,
+    SlackPenalty,
 };
 pub use stats::MpcStats;

@@ -1,9 +1,10 @@
-//! What both backends share: the spec with its derived sizes, input checks, projection onto the
-//! input constraints, exact simulation, hard-constraint checks, the true objective and the
-//! fallback plan.
+//! What both backends share: [`CheckedSpec`], the spec checked once with its derived sizes, and
+//! on it the input checks, projection onto the input constraints, exact simulation,
+//! hard-constraint checks, the true objective and the fallback plan.
 
 use crate::error::{MAX_MAGNITUDE, MpcError, bounded, size};
 use crate::problem::{MpcInput, WarmStart};
+use crate::solver::CheckedInput;
 use crate::spec::{Fallback, HardConstraint, MpcSpec, Objective};
 
 /// Euclidean norm without overflow for huge components.
@@ -47,9 +48,11 @@ fn scratch<'a>(on_stack: &'a mut [f64; 8], on_heap: &'a mut Vec<f64>, len: usize
     }
 }
 
-/// A validated spec with its sizes and the braking gain of its fallback.
+/// An [`MpcSpec`] checked once ([`MpcSpec::check`]), with its sizes and the braking gain of its
+/// fallback: what every solver is built from, so that none checks the spec again. It reads as
+/// the spec it holds (`Deref`); [`into_spec`](Self::into_spec) gives the spec back to edit.
 #[derive(Debug, Clone)]
-pub(crate) struct Model {
+pub struct CheckedSpec {
     pub(crate) spec: MpcSpec,
     pub(crate) nx: usize,
     pub(crate) nu: usize,
@@ -57,8 +60,34 @@ pub(crate) struct Model {
     brake_gain: Option<nalgebra::DMatrix<f64>>,
 }
 
-impl Model {
-    /// Validates `spec`.
+impl std::ops::Deref for CheckedSpec {
+    type Target = MpcSpec;
+
+    fn deref(&self) -> &MpcSpec {
+        &self.spec
+    }
+}
+
+impl TryFrom<MpcSpec> for CheckedSpec {
+    type Error = MpcError;
+
+    fn try_from(spec: MpcSpec) -> Result<Self, MpcError> {
+        spec.check()
+    }
+}
+
+impl CheckedSpec {
+    /// The spec.
+    pub fn spec(&self) -> &MpcSpec {
+        &self.spec
+    }
+
+    /// The spec, to edit (check it again to build a solver).
+    pub fn into_spec(self) -> MpcSpec {
+        self.spec
+    }
+
+    /// Validates `spec` ([`MpcSpec::check`]).
     pub(crate) fn new(spec: MpcSpec) -> Result<Self, MpcError> {
         spec.validate()?;
         let brake_gain = match &spec.fallback {
@@ -113,7 +142,12 @@ impl Model {
         Some(u)
     }
 
-    pub(crate) fn check_input(&self, input: &MpcInput<'_>) -> Result<(), MpcError> {
+    /// Checks a solve's data against the spec.
+    ///
+    /// # Errors
+    /// Wrong sizes, non-finite numbers, unknown keep-out classes, more keep-outs than a
+    /// class's capacity, trajectories not of `N + 1` points.
+    pub fn check_input<'a>(&self, input: &MpcInput<'a>) -> Result<CheckedInput<'a>, MpcError> {
         size("initial state", self.nx, input.initial_state.len())?;
         bounded("initial state", input.initial_state)?;
         let ref_len = self.spec.objective.reference_len(self.nu);
@@ -162,7 +196,7 @@ impl Model {
             size("warm-start inputs", self.n * self.nu, u.len())?;
             bounded("warm-start inputs", u)?;
         }
-        Ok(())
+        Ok(CheckedInput(*input))
     }
 
     /// Projects each `u_k` onto the input constraints (box clamp, then norm-ball scaling).

@@ -4,9 +4,10 @@ use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{MpcError, positive};
+use crate::plan::CheckedSpec;
 use crate::spec::{
     Fallback, HardConstraint, KeepOutClass, LinearDynamics, MAX_PENALTY_POWER, MpcSpec, Objective,
-    ScpSettings, SlackPenalty,
+    SlackPenalty,
 };
 
 /// Index of the separation (agent–agent) keep-out class in the preset specs.
@@ -108,7 +109,7 @@ impl DoubleIntegratorParams {
         objective: Objective,
         n_neighbours: usize,
         n_obstacles: usize,
-    ) -> Result<MpcSpec, MpcError> {
+    ) -> Result<CheckedSpec, MpcError> {
         positive("r_world", self.r_world)?;
         positive("u_max", self.u_max)?;
         positive("v_max", self.v_max)?;
@@ -168,10 +169,8 @@ impl DoubleIntegratorParams {
             fallback: Fallback::Brake {
                 velocity: vec![2, 3],
             },
-            settings: ScpSettings::default(),
         };
-        spec.validate()?;
-        Ok(spec)
+        spec.check()
     }
 
     /// The tracking MPC: `Σ_{k<N} ‖p_k − τ‖²_Q + ‖u_k‖²_R` plus separation and obstacle
@@ -183,7 +182,7 @@ impl DoubleIntegratorParams {
         &self,
         n_neighbours: usize,
         n_obstacles: usize,
-    ) -> Result<MpcSpec, MpcError> {
+    ) -> Result<CheckedSpec, MpcError> {
         let output = DMatrix::from_row_slice(2, 4, &[1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0]);
         self.base(
             Objective::Tracking {
@@ -206,7 +205,7 @@ impl DoubleIntegratorParams {
         &self,
         n_neighbours: usize,
         n_obstacles: usize,
-    ) -> Result<MpcSpec, MpcError> {
+    ) -> Result<CheckedSpec, MpcError> {
         self.base(
             Objective::Shielding {
                 first_input_weight: diag(self.r0),

@@ -22,8 +22,8 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    Backend, DoubleIntegratorParams, KeepOut, KeepOutGeometry, Mpc, MpcError, MpcInput, MpcSpec,
-    MpcStatus, OBSTACLE_CLASS, SEPARATION_CLASS, ScpSettings, WarmStart,
+    Backend, CheckedSpec, DoubleIntegratorParams, KeepOut, KeepOutGeometry, Mpc, MpcError,
+    MpcInput, MpcSettings, MpcStatus, OBSTACLE_CLASS, SEPARATION_CLASS, WarmStart,
 };
 
 /// A whole input file.
@@ -117,6 +117,20 @@ impl Problem {
             eps_sep: self.eps_sep.unwrap_or(d.eps_sep),
             eps_obs: self.eps_obs.unwrap_or(d.eps_obs),
             q_power: self.q_power.unwrap_or(d.q_power),
+        }
+    }
+
+    /// The spec of this problem: its kind's preset on its [`params`](Self::params), with room
+    /// for its other agents and obstacles.
+    ///
+    /// # Errors
+    /// Invalid parameters.
+    pub fn spec(&self) -> Result<CheckedSpec, MpcError> {
+        let params = self.params();
+        let (others, obstacles) = (self.others.len(), self.obstacles.len());
+        match self.kind {
+            ProblemKind::Tracking => params.tracking_spec(others, obstacles),
+            ProblemKind::Shield => params.shielding_spec(others, obstacles),
         }
     }
 
@@ -218,7 +232,7 @@ pub fn parse(json: &str) -> Result<ProblemFile, String> {
 /// # Errors
 /// The first invalid problem, as `problems[i]: ...`.
 pub fn solve_all(file: &ProblemFile) -> Result<SolutionFile, String> {
-    solve_all_with(file, &ScpSettings::default(), Backend::Clarabel)
+    solve_all_with(file, &MpcSettings::default(), Backend::Clarabel)
 }
 
 /// [`solve_all`] with non-default solver settings (for experiments and comparisons).
@@ -227,7 +241,7 @@ pub fn solve_all(file: &ProblemFile) -> Result<SolutionFile, String> {
 /// The first invalid problem, as `problems[i]: ...`, or invalid settings.
 pub fn solve_all_with(
     file: &ProblemFile,
-    settings: &ScpSettings,
+    settings: &MpcSettings,
     backend: Backend,
 ) -> Result<SolutionFile, String> {
     let mut solvers: HashMap<String, Mpc> = HashMap::new();
@@ -246,20 +260,10 @@ pub fn solve_all_with(
         let mpc = match solvers.entry(key) {
             std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
             std::collections::hash_map::Entry::Vacant(e) => {
-                let spec = match problem.kind {
-                    ProblemKind::Tracking => {
-                        params.tracking_spec(problem.others.len(), problem.obstacles.len())
-                    }
-                    ProblemKind::Shield => {
-                        params.shielding_spec(problem.others.len(), problem.obstacles.len())
-                    }
-                }
-                .map_err(|e: MpcError| format!("problems[{i}]: {e}"))?;
-                let spec = MpcSpec {
-                    settings: *settings,
-                    ..spec
-                };
-                e.insert(Mpc::new(spec, backend).map_err(|e| format!("problems[{i}]: {e}"))?)
+                let spec = problem.spec().map_err(|e| format!("problems[{i}]: {e}"))?;
+                e.insert(
+                    Mpc::new(spec, backend, settings).map_err(|e| format!("problems[{i}]: {e}"))?,
+                )
             }
         };
         if !file.sequence {

@@ -11,6 +11,7 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{MpcError, bounded, positive, size};
+use crate::plan::CheckedSpec;
 
 /// Discrete-time linear dynamics `x⁺ = A x + B u`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -253,133 +254,10 @@ pub enum Fallback {
     ZeroInput,
 }
 
-/// Which clarabel settings each subproblem is solved with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SolverProfile {
-    /// `solver_tolerance` for gap and feasibility, iterative refinement off, equilibration on:
-    /// measured fastest on the paper's problems (see `docs/mpc.md`).
-    #[default]
-    Tuned,
-    /// clarabel's own defaults (tolerances 1e-8, iterative refinement on), for comparison;
-    /// `solver_tolerance` and `solver_max_iterations` are ignored.
-    ClarabelDefault,
-}
-
-/// How slack penalties `w·(s)^q` are written as cones.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PenaltyEncoding {
-    /// Second-order cones for `q ∈ {1, 2, 4, 8, 16}` (a chain `a_1 ≥ s², a_2 ≥ a_1², …`), the
-    /// power cone otherwise.
-    #[default]
-    Auto,
-    /// The power cone `(t, 1, s) ∈ K_{1/q}` for every `q > 1` (measured less robust).
-    PowerCone,
-}
-
-/// Where the fast path ([`FastMpc`](crate::FastMpc)) starts its interior-point iteration from.
-///
-/// The problem is non-convex (a plan may pass each keep-out on either side), and a local
-/// method finds the best side only from a start on that side. Clarabel-SCP ignores this
-/// setting: it starts from its own linearisation as before.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Starts {
-    /// One start: the warm start if there is one, else the braking plan (else zero inputs).
-    /// Measured: the best known objective (to 1e-3) on 92.6–97.0 % of random cold problems.
-    #[default]
-    One,
-    /// That start and two more, steering the velocity to either side of the direction the
-    /// objective pulls in; the best plan is kept. About twice the time of `One`, the best known
-    /// on 99.2–99.6 % of random cold problems (six sets of 500; docs/mpc.md, "Sidestep
-    /// starts" and "Starts restored to the interior"). The extra starts are skipped when the first plan is certified within
-    /// [`ScpSettings::certified_gap`] of the global optimum (6–19 % of those problems). Needs a
-    /// planar velocity with a braking fallback and a speed bound, and a tracking objective on
-    /// the position or a shielding one (the double-integrator presets have all of it).
-    Sidesteps,
-}
-
-/// Settings of the clarabel + sequential convex programming backend.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ScpSettings {
-    /// Stop when no input or state moves by more than this between linearisations.
-    pub tolerance: f64,
-    /// Largest number of linearisations (convex subproblems) per solve.
-    pub max_iterations: u32,
-    /// Interior-point gap and feasibility tolerance of each subproblem.
-    pub solver_tolerance: f64,
-    /// Largest number of interior-point iterations per subproblem.
-    pub solver_max_iterations: u32,
-    /// State bounds are tightened by this much inside the solver (input bounds are met exactly
-    /// by projection instead), so that returned plans meet
-    /// them despite solver round-off.
-    pub hard_backoff: f64,
-    /// Tolerance of the final check that a plan meets every hard constraint.
-    pub feasibility_check_tolerance: f64,
-    /// Clarabel settings profile.
-    pub solver_profile: SolverProfile,
-    /// Cone encoding of the slack penalties.
-    pub penalty_encoding: PenaltyEncoding,
-    /// The fast path's starts (clarabel-SCP ignores it).
-    pub starts: Starts,
-    /// With [`Starts::Sidesteps`], the extra starts are skipped once the best plan's
-    /// [`optimality_gap`](crate::MpcSolution::optimality_gap) is at most this fraction of its
-    /// objective: no start can then improve it by more. 0 keeps every start.
-    pub certified_gap: f64,
-}
-
-impl Default for ScpSettings {
-    fn default() -> Self {
-        Self {
-            tolerance: 1e-4,
-            max_iterations: 100,
-            solver_tolerance: 1e-6,
-            solver_max_iterations: 100,
-            hard_backoff: 1e-4,
-            feasibility_check_tolerance: 1e-6,
-            solver_profile: SolverProfile::Tuned,
-            penalty_encoding: PenaltyEncoding::Auto,
-            starts: Starts::One,
-            certified_gap: 1e-4,
-        }
-    }
-}
-
-impl ScpSettings {
-    pub(crate) fn validate(&self) -> Result<(), MpcError> {
-        positive("scp tolerance", self.tolerance)?;
-        positive("solver tolerance", self.solver_tolerance)?;
-        positive(
-            "feasibility check tolerance",
-            self.feasibility_check_tolerance,
-        )?;
-        if !(self.hard_backoff.is_finite() && self.hard_backoff >= 0.0) {
-            return Err(MpcError::InvalidParameter {
-                name: "hard_backoff".into(),
-                value: self.hard_backoff,
-                expected: "a finite number ≥ 0".into(),
-            });
-        }
-        if !(self.certified_gap.is_finite() && self.certified_gap >= 0.0) {
-            return Err(MpcError::InvalidParameter {
-                name: "certified_gap".into(),
-                value: self.certified_gap,
-                expected: "a finite fraction ≥ 0".into(),
-            });
-        }
-        if self.max_iterations == 0 || self.solver_max_iterations == 0 {
-            return Err(MpcError::InvalidSpec(
-                "max_iterations and solver_max_iterations must be ≥ 1".into(),
-            ));
-        }
-        Ok(())
-    }
-}
-
 /// A complete MPC problem family: everything but the per-solve data (initial state,
-/// reference, keep-out geometries), which [`MpcInput`](crate::MpcInput) carries.
+/// reference, keep-out geometries), which [`MpcInput`](crate::MpcInput) carries, and the
+/// solvers' settings ([`MpcSettings`](crate::MpcSettings)). Solvers are built from it once
+/// checked ([`check`](Self::check)).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MpcSpec {
     /// The dynamics.
@@ -396,8 +274,6 @@ pub struct MpcSpec {
     pub keep_outs: Vec<KeepOutClass>,
     /// What to do when no plan can be computed.
     pub fallback: Fallback,
-    /// Solver settings.
-    pub settings: ScpSettings,
 }
 
 fn check_psd(what: &str, m: &DMatrix<f64>, n: usize) -> Result<(), MpcError> {
@@ -453,7 +329,15 @@ fn check_box(what: &str, lower: &[f64], upper: &[f64], n: usize) -> Result<(), M
 pub const MAX_HORIZON: usize = 1_000;
 
 impl MpcSpec {
-    /// Checks every field; [`ClarabelMpc::new`](crate::ClarabelMpc::new) calls it.
+    /// The spec checked once, with its derived sizes: what solvers are built from.
+    ///
+    /// # Errors
+    /// As [`validate`](Self::validate).
+    pub fn check(self) -> Result<CheckedSpec, MpcError> {
+        CheckedSpec::new(self)
+    }
+
+    /// Checks every field ([`check`](Self::check) calls it).
     ///
     /// # Errors
     /// The first problem found, naming the field and what was expected.
@@ -539,6 +423,6 @@ impl MpcSpec {
         if let Fallback::Brake { velocity } = &self.fallback {
             check_indices("brake fallback velocity", velocity, nx)?;
         }
-        self.settings.validate()
+        Ok(())
     }
 }

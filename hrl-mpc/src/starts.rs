@@ -11,7 +11,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::plan::{Model, mul_add};
+use crate::plan::{CheckedSpec, mul_add};
 use crate::{Fallback, HardConstraint, MpcSpec, Objective};
 
 /// Fraction of the speed bound the sidestep starts steer to.
@@ -131,7 +131,7 @@ impl Sidesteps {
     /// The sidestep start to the left (`side = 1`) or right (`side = −1`) of the pull at `x0`.
     pub(crate) fn inputs(
         &self,
-        model: &Model,
+        model: &CheckedSpec,
         x0: &[f64],
         reference: &[f64],
         side: f64,

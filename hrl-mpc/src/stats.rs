@@ -23,7 +23,7 @@ pub struct MpcStats {
     /// Interior-point iterations.
     pub solver_iterations: u64,
     /// Fast-path solves whose plan was certified within
-    /// [`certified_gap`](crate::ScpSettings::certified_gap) of the global optimum before the
+    /// [`certified_gap`](crate::FastSettings::certified_gap) of the global optimum before the
     /// extra starts of [`Starts::Sidesteps`](crate::Starts::Sidesteps) (the rest then skipped).
     #[serde(default)]
     pub certified: u64,

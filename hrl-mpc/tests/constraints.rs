@@ -7,6 +7,7 @@
 //! Nothing here uses the library to check the library: dynamics are re-simulated with the
 //! double-integrator formulas, distances and penalties are computed by hand.
 
+use hrl_mpc::MpcSolver;
 use std::f64::consts::TAU;
 
 use hrl_mpc::{

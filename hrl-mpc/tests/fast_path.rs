@@ -2,8 +2,9 @@
 //! non-convex ones, determinism, and the `Mpc` front end's hand-over.
 
 use hrl_mpc::{
-    Backend, ClarabelMpc, DoubleIntegratorParams, FastMpc, KeepOut, KeepOutGeometry, Mpc, MpcInput,
-    MpcSolution, OBSTACLE_CLASS, SEPARATION_CLASS, WarmStart,
+    Backend, ClarabelMpc, DoubleIntegratorParams, FastMpc, FastSettings, KeepOut, KeepOutGeometry,
+    Mpc, MpcInput, MpcSettings, MpcSolution, MpcSolver, OBSTACLE_CLASS, SEPARATION_CLASS,
+    WarmStart,
 };
 use proptest::prelude::*;
 
@@ -110,7 +111,7 @@ proptest! {
     ) {
         let params = DoubleIntegratorParams::predator();
         let spec = params.tracking_spec(1, 3).unwrap();
-        let mut mpc = Mpc::new(spec, Backend::Auto).unwrap();
+        let mut mpc = Mpc::new(spec, Backend::Auto, &MpcSettings::default()).unwrap();
         let keep_outs: Vec<KeepOut> = std::iter::once(KeepOut {
             class: SEPARATION_CLASS,
             geometry: KeepOutGeometry::Point([neighbour.0, neighbour.1]),
@@ -143,7 +144,7 @@ fn fast_path_solves_most_convex_instances() {
         }
         .unwrap();
         let mut fast = FastMpc::new(spec.clone()).unwrap();
-        let mut auto = Mpc::new(spec, Backend::Auto).unwrap();
+        let mut auto = Mpc::new(spec, Backend::Auto, &MpcSettings::default()).unwrap();
         let (r, a, v, h): (f64, f64, f64, f64) = (
             rng.random_range(0.0..16.0),
             rng.random_range(0.0..6.3),
@@ -213,7 +214,7 @@ fn power_one_penalties_are_not_for_the_fast_path_and_auto_uses_clarabel() {
     let spec = params.tracking_spec(0, 1).unwrap();
     let err = FastMpc::new(spec.clone()).unwrap_err().to_string();
     assert!(err.contains("power"), "{err}");
-    let mut auto = Mpc::new(spec, Backend::Auto).unwrap();
+    let mut auto = Mpc::new(spec, Backend::Auto, &MpcSettings::default()).unwrap();
     let keep_outs = [KeepOut {
         class: OBSTACLE_CLASS,
         geometry: KeepOutGeometry::Point([3.0, 0.2]),
@@ -235,7 +236,7 @@ fn infeasible_start_is_handed_to_clarabel_and_falls_back() {
     let spec = DoubleIntegratorParams::predator()
         .tracking_spec(0, 0)
         .unwrap();
-    let mut auto = Mpc::new(spec, Backend::Auto).unwrap();
+    let mut auto = Mpc::new(spec, Backend::Auto, &MpcSettings::default()).unwrap();
     // Far too fast for the speed limit: no plan exists.
     let s = solve(
         &mut |i| auto.solve(i).unwrap(),
@@ -358,16 +359,12 @@ fn for_random_problems(
     kind: hrl_mpc::problem_file::ProblemKind,
     count: usize,
     seed: u64,
-    mut check: impl FnMut(&DoubleIntegratorParams, hrl_mpc::MpcSpec, &MpcInput<'_>),
+    mut check: impl FnMut(&DoubleIntegratorParams, hrl_mpc::CheckedSpec, &MpcInput<'_>),
 ) {
-    use hrl_mpc::problem_file::{ProblemKind, random_problems};
+    use hrl_mpc::problem_file::random_problems;
     for p in &random_problems(kind, count, seed).problems {
         let params = p.params();
-        let spec = match kind {
-            ProblemKind::Tracking => params.tracking_spec(p.others.len(), p.obstacles.len()),
-            ProblemKind::Shield => params.shielding_spec(p.others.len(), p.obstacles.len()),
-        }
-        .expect("a preset spec");
+        let spec = p.spec().expect("a preset spec");
         let reference = p.reference().expect("a generated problem's reference");
         let keep_outs = p.keep_outs();
         let input = MpcInput {
@@ -385,21 +382,14 @@ fn for_random_problems(
 /// deterministic.
 #[test]
 fn sidestep_starts_keep_the_best_plan() {
+    use hrl_mpc::Starts;
     use hrl_mpc::problem_file::ProblemKind;
-    use hrl_mpc::{MpcSpec, ScpSettings, Starts};
     for (kind, seed) in [(ProblemKind::Tracking, 1), (ProblemKind::Shield, 2)] {
         let mut better = 0;
         for_random_problems(kind, 80, seed, |params, spec, input| {
-            let wide_spec = MpcSpec {
-                settings: ScpSettings {
-                    starts: Starts::Sidesteps,
-                    ..spec.settings
-                },
-                ..spec.clone()
-            };
             let (mut one, mut wide) = (
-                FastMpc::new(spec).unwrap(),
-                FastMpc::new(wide_spec).unwrap(),
+                FastMpc::new(spec.clone()).unwrap(),
+                FastMpc::with_settings(spec, FastSettings::with_starts(Starts::Sidesteps)).unwrap(),
             );
             let a = one.solve(input).unwrap();
             let b = wide.solve(input).unwrap();
@@ -432,22 +422,21 @@ fn sidestep_starts_keep_the_best_plan() {
 /// keep-outs bend the plan.
 #[test]
 fn optimality_gap_bounds_every_other_start() {
+    use hrl_mpc::Starts;
     use hrl_mpc::problem_file::ProblemKind;
-    use hrl_mpc::{MpcSpec, ScpSettings, Starts};
     for (kind, seed) in [(ProblemKind::Tracking, 3), (ProblemKind::Shield, 4)] {
         let (mut certified, mut loose, mut improved) = (0, 0, 0);
         for_random_problems(kind, 80, seed, |_, spec, input| {
-            let with = |certified_gap| MpcSpec {
-                settings: ScpSettings {
-                    starts: Starts::Sidesteps,
+            let with = |certified_gap| {
+                let settings = FastSettings {
                     certified_gap,
-                    ..spec.settings
-                },
-                ..spec.clone()
+                    ..FastSettings::with_starts(Starts::Sidesteps)
+                };
+                FastMpc::with_settings(spec.clone(), settings).unwrap()
             };
             let mut one = FastMpc::new(spec.clone()).unwrap();
-            let mut all = FastMpc::new(with(0.0)).unwrap();
-            let mut skipping = FastMpc::new(with(1e-4)).unwrap();
+            let mut all = with(0.0);
+            let mut skipping = with(1e-4);
             let a = one.solve(input).unwrap();
             let b = all.solve(input).unwrap();
             let c = skipping.solve(input).unwrap();
@@ -615,19 +604,16 @@ fn a_start_across_the_world_edge_is_restored_to_the_interior() {
 /// A negative or non-finite `certified_gap` is refused before any solve.
 #[test]
 fn certified_gap_is_validated() {
-    use hrl_mpc::{MpcError, MpcSpec, ScpSettings};
+    use hrl_mpc::MpcError;
     let spec = DoubleIntegratorParams::predator()
         .tracking_spec(1, 3)
         .unwrap();
     for bad in [-1e-4, f64::NAN, f64::INFINITY] {
-        let spec = MpcSpec {
-            settings: ScpSettings {
-                certified_gap: bad,
-                ..spec.settings
-            },
-            ..spec.clone()
+        let settings = FastSettings {
+            certified_gap: bad,
+            ..FastSettings::default()
         };
-        match FastMpc::new(spec) {
+        match FastMpc::with_settings(spec.clone(), settings) {
             Err(MpcError::InvalidParameter { name, .. }) => assert_eq!(name, "certified_gap"),
             other => panic!("{bad}: expected InvalidParameter, got {other:?}"),
         }
@@ -637,19 +623,19 @@ fn certified_gap_is_validated() {
 /// A spec the sidesteps do not fit is refused with the reason, not silently run with one start.
 #[test]
 fn sidestep_starts_need_a_braking_velocity() {
-    use hrl_mpc::{Fallback, MpcSpec, ScpSettings, Starts};
+    use hrl_mpc::{Fallback, MpcSpec, Starts};
     let spec = DoubleIntegratorParams::predator()
         .tracking_spec(1, 3)
-        .unwrap();
+        .unwrap()
+        .into_spec();
     let spec = MpcSpec {
         fallback: Fallback::ZeroInput,
-        settings: ScpSettings {
-            starts: Starts::Sidesteps,
-            ..spec.settings
-        },
         ..spec
     };
-    let err = FastMpc::new(spec).unwrap_err().to_string();
+    let settings = FastSettings::with_starts(Starts::Sidesteps);
+    let err = FastMpc::with_settings(spec.check().unwrap(), settings)
+        .unwrap_err()
+        .to_string();
     assert!(
         err.contains("sidesteps") && err.contains("Brake"),
         "unexpected message: {err}"
@@ -661,11 +647,11 @@ fn sidestep_starts_need_a_braking_velocity() {
 /// specialised loops chosen for the paper's shapes must not be chosen here, or not wrongly.
 #[test]
 fn fast_path_matches_clarabel_beyond_the_paper_shapes() {
-    use hrl_mpc::{Fallback, HardConstraint, LinearDynamics, MpcSpec, Objective, ScpSettings};
+    use hrl_mpc::{Fallback, HardConstraint, LinearDynamics, MpcSpec, Objective};
     use nalgebra::DMatrix;
     let params = DoubleIntegratorParams::predator();
     // The double integrator with boxes instead of norm balls (its sparsity, no planar balls).
-    let mut boxed = params.tracking_spec(0, 0).unwrap();
+    let mut boxed = params.tracking_spec(0, 0).unwrap().into_spec();
     boxed.hard = vec![
         HardConstraint::InputBox {
             lower: vec![-0.8, -0.5],
@@ -677,7 +663,7 @@ fn fast_path_matches_clarabel_beyond_the_paper_shapes() {
         },
     ];
     // A damped planar system with the paper's constraints (planar balls, other dynamics).
-    let mut damped = params.tracking_spec(0, 0).unwrap();
+    let mut damped = params.tracking_spec(0, 0).unwrap().into_spec();
     let (a, b) = (
         damped.dynamics.state_matrix().clone(),
         damped.dynamics.input_matrix().clone(),
@@ -715,7 +701,6 @@ fn fast_path_matches_clarabel_beyond_the_paper_shapes() {
         position: [0, 1],
         keep_outs: Vec::new(),
         fallback: Fallback::ZeroInput,
-        settings: ScpSettings::default(),
     };
     // Each case with the size of its first input that sits on a bound (box corner, norm ball).
     type Size = fn(&[f64]) -> f64;
@@ -748,6 +733,7 @@ fn fast_path_matches_clarabel_beyond_the_paper_shapes() {
         ),
     ];
     for (name, spec, x0, reference, first_input, bound) in cases {
+        let spec = spec.check().unwrap();
         let mut fast = FastMpc::new(spec.clone()).unwrap();
         let mut clarabel = ClarabelMpc::new(spec).unwrap();
         let input = MpcInput {

@@ -406,7 +406,7 @@ fn feasible_extreme_problem(seed: u64) -> hrl_mpc::problem_file::Problem {
 #[ignore = "a measurement: prints counts"]
 fn feasible_extreme_outcomes() {
     use hrl_mpc::problem_file::{ProblemFile, solve_all_with};
-    use hrl_mpc::{Backend, ScpSettings};
+    use hrl_mpc::{Backend, MpcSettings};
     use std::collections::BTreeMap;
     let cases: u64 = std::env::var("HRL_FEASIBLE_CASES")
         .ok()
@@ -422,7 +422,7 @@ fn feasible_extreme_outcomes() {
                 problems: vec![feasible_extreme_problem(seed)],
                 sequence: false,
             };
-            let Ok(out) = solve_all_with(&file, &ScpSettings::default(), backend) else {
+            let Ok(out) = solve_all_with(&file, &MpcSettings::default(), backend) else {
                 *outcomes.entry("unsupported".into()).or_default() += 1;
                 continue;
             };
@@ -470,13 +470,13 @@ fn feasible_extreme_outcomes() {
 #[test]
 fn clearly_feasible_extreme_problems_get_a_plan_under_auto() {
     use hrl_mpc::problem_file::{ProblemFile, solve_all_with};
-    use hrl_mpc::{Backend, ScpSettings};
+    use hrl_mpc::{Backend, MpcSettings};
     for seed in [17, 24, 118, 214, 326, 354, 478, 595, 597, 660, 704, 793] {
         let file = ProblemFile {
             problems: vec![feasible_extreme_problem(seed)],
             sequence: false,
         };
-        let out = solve_all_with(&file, &ScpSettings::default(), Backend::Auto).unwrap();
+        let out = solve_all_with(&file, &MpcSettings::default(), Backend::Auto).unwrap();
         let s = &out.solutions[0];
         assert_ne!(s.status, "fallback", "seed {seed}: {:?}", s.detail);
         let (dynamics, hard) = check_solution(&file.problems[0], s);
@@ -493,12 +493,12 @@ fn clearly_feasible_extreme_problems_get_a_plan_under_auto() {
 #[test]
 fn clarabel_solves_most_clearly_feasible_extreme_problems() {
     use hrl_mpc::problem_file::{ProblemFile, solve_all_with};
-    use hrl_mpc::{Backend, ScpSettings};
+    use hrl_mpc::{Backend, MpcSettings};
     let file = ProblemFile {
         problems: (0..100).map(feasible_extreme_problem).collect(),
         sequence: false,
     };
-    let out = solve_all_with(&file, &ScpSettings::default(), Backend::Clarabel).unwrap();
+    let out = solve_all_with(&file, &MpcSettings::default(), Backend::Clarabel).unwrap();
     let fallbacks = out
         .solutions
         .iter()

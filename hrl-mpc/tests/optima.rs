@@ -4,12 +4,23 @@
 
 use hrl_core::{AgentState, Command, ControlLimits, LowLevelController, Obstacle, Scene, Vec2};
 use hrl_mpc::{
-    Backend, ClarabelMpc, DoubleIntegratorParams, Fallback, FastMpc, HardConstraint, KeepOut,
-    KeepOutClass, KeepOutGeometry, LinearDynamics, MAX_HORIZON, Mpc, MpcController, MpcError,
-    MpcInput, MpcKind, MpcSolution, MpcSpec, MpcStatus, OBSTACLE_CLASS, Objective,
-    SEPARATION_CLASS, ScpSettings, SlackPenalty, SolveFailure, WarmStart,
+    Backend, ClarabelMpc, ClarabelSettings, DoubleIntegratorParams, Fallback, FastMpc,
+    HardConstraint, KeepOut, KeepOutClass, KeepOutGeometry, LinearDynamics, MAX_HORIZON, Mpc,
+    MpcController, MpcControllerConfig, MpcError, MpcInput, MpcKind, MpcSettings, MpcSolution,
+    MpcSolver, MpcSpec, MpcStatus, OBSTACLE_CLASS, Objective, SEPARATION_CLASS, SlackPenalty,
+    SolveFailure, WarmStart,
 };
 use nalgebra::{DMatrix, DVector};
+
+/// Clarabel for a hand-made spec, checked first.
+fn clarabel(spec: MpcSpec) -> Result<ClarabelMpc, MpcError> {
+    ClarabelMpc::new(spec.check()?)
+}
+
+/// The fast path for a hand-made spec, checked first.
+fn fast(spec: MpcSpec) -> Result<FastMpc, MpcError> {
+    FastMpc::new(spec.check()?)
+}
 
 // ---------------------------------------------------------------------------------------------
 // Helpers
@@ -152,7 +163,7 @@ fn assert_matches_lq(spec: MpcSpec, x0: &[f64], target: &[f64], q_terminal: bool
     let x0v = DVector::from_column_slice(x0);
     let tv = DVector::from_column_slice(target);
     let (u_star, j_star) = lq.optimum(&x0v, &tv);
-    let mut mpc = ClarabelMpc::new(spec.clone()).expect("valid spec");
+    let mut mpc = clarabel(spec.clone()).expect("valid spec");
     let s = solve_cold(&mut mpc, x0, target, &[]);
     assert_eq!(s.status, MpcStatus::Solved);
     assert_eq!(s.inputs.len(), u_star.len());
@@ -192,13 +203,18 @@ fn unconstrained_double_integrator_tracking_is_the_lq_optimum() {
             r: [0.1, 0.7],
             ..loose_params()
         };
-        assert_matches_lq(params.tracking_spec(0, 0).unwrap(), &x0, &target, false);
+        assert_matches_lq(
+            params.tracking_spec(0, 0).unwrap().into_spec(),
+            &x0,
+            &target,
+            false,
+        );
     }
 }
 
 #[test]
 fn unconstrained_tracking_with_full_weights_is_the_lq_optimum() {
-    let mut spec = loose_params().tracking_spec(0, 0).unwrap();
+    let mut spec = loose_params().tracking_spec(0, 0).unwrap().into_spec();
     spec.horizon = 6;
     spec.objective = Objective::Tracking {
         output: DMatrix::from_row_slice(2, 4, &[1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0]),
@@ -226,7 +242,6 @@ fn three_state_spec(terminal: bool) -> MpcSpec {
         position: [0, 1],
         keep_outs: Vec::new(),
         fallback: Fallback::ZeroInput,
-        settings: ScpSettings::default(),
     }
 }
 
@@ -288,8 +303,8 @@ fn shielding_without_active_constraints_passes_the_reference_through() {
 #[test]
 fn far_target_saturates_the_first_input_along_the_way() {
     let params = DoubleIntegratorParams::predator();
-    let mut spec = params.tracking_spec(0, 0).unwrap();
-    let backoff = spec.settings.hard_backoff;
+    let spec = params.tracking_spec(0, 0).unwrap();
+    let backoff = ClarabelSettings::default().shared.hard_backoff;
     let mut mpc = ClarabelMpc::new(spec.clone()).unwrap();
     let s = solve_cold(&mut mpc, &[0.0; 4], &[15.0, 0.0], &[]);
     assert!(s.status.has_plan(), "{:?}", s.status);
@@ -303,8 +318,9 @@ fn far_target_saturates_the_first_input_along_the_way() {
     assert!(u0[0] > 0.0 && u0[1].abs() < 1e-6, "u_0 = {u0:?}");
 
     // Without the back-off the bound itself is reached.
-    spec.settings.hard_backoff = 0.0;
-    let mut mpc = ClarabelMpc::new(spec).unwrap();
+    let mut settings = ClarabelSettings::default();
+    settings.shared.hard_backoff = 0.0;
+    let mut mpc = ClarabelMpc::with_settings(spec, settings).unwrap();
     let s = solve_cold(&mut mpc, &[0.0; 4], &[15.0, 0.0], &[]);
     assert!(s.status.has_plan(), "{:?}", s.status);
     let u0 = s.input(0);
@@ -389,7 +405,9 @@ fn closed_loop_goes_around_a_slightly_offset_obstacle() {
     assert_goes_around(&visited, target, centre, params.r_obs);
 
     // The same through the `LowLevelController` interface, with a disk obstacle in the scene.
-    let mut controller = MpcController::new(MpcKind::Tracking, &params, 0, 1).unwrap();
+    let mut controller =
+        MpcController::new(MpcControllerConfig::new(MpcKind::Tracking, params).with_capacity(0, 1))
+            .unwrap();
     let limits = ControlLimits {
         max_acceleration: params.u_max,
         max_speed: params.v_max,
@@ -485,7 +503,6 @@ impl PenaltyCase {
                 capacity: 1,
             }],
             fallback: Fallback::ZeroInput,
-            settings: ScpSettings::default(),
         }
     }
 
@@ -566,7 +583,7 @@ impl PenaltyCase {
     }
 
     fn check(&self, expect_slack: Option<bool>) {
-        let mut mpc = ClarabelMpc::new(self.spec()).expect("valid spec");
+        let mut mpc = clarabel(self.spec()).expect("valid spec");
         let encoding = mpc.penalty_encodings()[0];
         let expected_encoding = match self.power {
             1.0 => "linear",
@@ -656,7 +673,7 @@ fn slack_penalties_match_their_closed_form_when_inactive() {
             ..far
         };
         start_inside.check(Some(false));
-        let mut mpc = ClarabelMpc::new(start_inside.spec()).unwrap();
+        let mut mpc = clarabel(start_inside.spec()).unwrap();
         let s = solve_cold(
             &mut mpc,
             &[0.0, 0.0],
@@ -776,7 +793,9 @@ fn controller_reports_the_fallback_with_a_bounded_acceleration() {
         max_acceleration: params.u_max,
         max_speed: params.v_max,
     };
-    let mut controller = MpcController::new(MpcKind::Tracking, &params, 1, 3).unwrap();
+    let mut controller =
+        MpcController::new(MpcControllerConfig::new(MpcKind::Tracking, params).with_capacity(1, 3))
+            .unwrap();
     let scene = Scene::new(
         0,
         AgentState::new(Vec2::new(0.0, 0.0), Vec2::new(10.0, 0.0)),
@@ -909,7 +928,7 @@ fn bad_solve_inputs_are_errors_naming_the_field() {
 }
 
 #[test]
-fn invalid_specs_are_errors_naming_the_field() {
+fn invalid_preset_parameters_are_errors_naming_the_field() {
     let p = DoubleIntegratorParams::predator();
     let tracking = |params: DoubleIntegratorParams| params.tracking_spec(1, 1);
     assert_mentions(
@@ -960,6 +979,12 @@ fn invalid_specs_are_errors_naming_the_field() {
         })
         .is_ok()
     );
+}
+
+#[test]
+fn preset_parameters_out_of_range_are_errors_naming_the_field() {
+    let p = DoubleIntegratorParams::predator();
+    let tracking = |params: DoubleIntegratorParams| params.tracking_spec(1, 1);
     assert_mentions(
         &err_text(tracking(DoubleIntegratorParams { d_safe: 0.0, ..p })),
         &["d_safe"],
@@ -1031,9 +1056,13 @@ fn invalid_specs_are_errors_naming_the_field() {
         ),
         &["R0"],
     );
+}
 
-    // Hand-edited specs go through `ClarabelMpc::new`, which validates.
-    let base = p.tracking_spec(1, 1).unwrap();
+/// Hand-edited specs are validated when checked, before any solver is built.
+#[test]
+fn invalid_specs_are_errors_naming_the_field() {
+    let p = DoubleIntegratorParams::predator();
+    let base = p.tracking_spec(1, 1).unwrap().into_spec();
     let with_objective = |q: DMatrix<f64>| MpcSpec {
         objective: Objective::Tracking {
             output: DMatrix::from_row_slice(2, 4, &[1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0]),
@@ -1044,7 +1073,7 @@ fn invalid_specs_are_errors_naming_the_field() {
         ..base.clone()
     };
     assert_mentions(
-        &err_text(ClarabelMpc::new(with_objective(DMatrix::from_row_slice(
+        &err_text(clarabel(with_objective(DMatrix::from_row_slice(
             2,
             2,
             &[1.0, 1.0, 0.0, 1.0],
@@ -1052,7 +1081,7 @@ fn invalid_specs_are_errors_naming_the_field() {
         &["Q", "symmetric"],
     );
     assert_mentions(
-        &err_text(ClarabelMpc::new(with_objective(DMatrix::from_row_slice(
+        &err_text(clarabel(with_objective(DMatrix::from_row_slice(
             2,
             2,
             &[1.0, 2.0, 2.0, 1.0],
@@ -1060,11 +1089,11 @@ fn invalid_specs_are_errors_naming_the_field() {
         &["Q", "eigenvalue"],
     );
     assert_mentions(
-        &err_text(ClarabelMpc::new(with_objective(DMatrix::identity(3, 3)))),
+        &err_text(clarabel(with_objective(DMatrix::identity(3, 3)))),
         &["Q", "2×2", "3×3"],
     );
     assert_mentions(
-        &err_text(ClarabelMpc::new(MpcSpec {
+        &err_text(clarabel(MpcSpec {
             horizon: 0,
             ..base.clone()
         })),
@@ -1077,14 +1106,11 @@ fn invalid_specs_are_errors_naming_the_field() {
             horizon,
             ..base.clone()
         };
-        assert_mentions(
-            &err_text(FastMpc::new(spec.clone())),
-            &["horizon", "1..=1000"],
-        );
-        assert_mentions(&err_text(ClarabelMpc::new(spec)), &["horizon", "1..=1000"]);
+        assert_mentions(&err_text(fast(spec.clone())), &["horizon", "1..=1000"]);
+        assert_mentions(&err_text(clarabel(spec)), &["horizon", "1..=1000"]);
     }
     assert!(
-        FastMpc::new(MpcSpec {
+        fast(MpcSpec {
             horizon: 40,
             ..base.clone()
         })
@@ -1096,9 +1122,9 @@ fn invalid_specs_are_errors_naming_the_field() {
         center: vec![0.0, 0.0],
         radius: 1.0,
     });
-    assert_mentions(&err_text(ClarabelMpc::new(spec)), &["state index 7", "4"]);
+    assert_mentions(&err_text(clarabel(spec)), &["state index 7", "4"]);
     assert_mentions(
-        &err_text(ClarabelMpc::new(MpcSpec {
+        &err_text(clarabel(MpcSpec {
             position: [0, 9],
             ..base.clone()
         })),
@@ -1106,32 +1132,61 @@ fn invalid_specs_are_errors_naming_the_field() {
     );
     let mut spec = base.clone();
     spec.keep_outs[1].penalty.power = 0.5;
-    assert_mentions(&err_text(ClarabelMpc::new(spec)), &["obstacle", "power"]);
+    assert_mentions(&err_text(clarabel(spec)), &["obstacle", "power"]);
     let mut spec = base.clone();
     spec.keep_outs[0].margin = -3.5;
-    assert_mentions(&err_text(ClarabelMpc::new(spec)), &["separation", "margin"]);
+    assert_mentions(&err_text(clarabel(spec)), &["separation", "margin"]);
     let mut spec = base.clone();
     spec.hard.push(HardConstraint::InputBox {
         lower: vec![1.0, 0.0],
         upper: vec![0.0, 1.0],
     });
-    assert_mentions(&err_text(ClarabelMpc::new(spec)), &["input box"]);
+    assert_mentions(&err_text(clarabel(spec)), &["input box"]);
     let mut spec = base.clone();
     spec.hard.push(HardConstraint::StateBox {
         lower: vec![0.0; 3],
         upper: vec![1.0; 3],
     });
-    assert_mentions(&err_text(ClarabelMpc::new(spec)), &["state box"]);
-    let mut spec = base.clone();
-    spec.settings.tolerance = 0.0;
-    assert_mentions(&err_text(ClarabelMpc::new(spec)), &["tolerance"]);
+    assert_mentions(&err_text(clarabel(spec)), &["state box"]);
     let mut spec = base;
     spec.fallback = Fallback::Brake {
         velocity: vec![2, 4],
     };
-    assert_mentions(&err_text(ClarabelMpc::new(spec)), &["brake", "4"]);
+    assert_mentions(&err_text(clarabel(spec)), &["brake", "4"]);
+}
 
-    // Dynamics.
+/// Each solver checks its settings once, when it is built.
+#[test]
+fn invalid_settings_are_errors_naming_the_field() {
+    let spec = DoubleIntegratorParams::predator()
+        .tracking_spec(1, 1)
+        .unwrap();
+    let settings = ClarabelSettings {
+        step_tolerance: 0.0,
+        ..ClarabelSettings::default()
+    };
+    assert_mentions(
+        &err_text(ClarabelMpc::with_settings(spec.clone(), settings)),
+        &["tolerance"],
+    );
+    let mut settings = ClarabelSettings::default();
+    settings.shared.hard_backoff = -1.0;
+    assert_mentions(
+        &err_text(ClarabelMpc::with_settings(spec.clone(), settings)),
+        &["hard_backoff"],
+    );
+    let settings = hrl_mpc::FastSettings {
+        max_newton_iterations: 0,
+        ..hrl_mpc::FastSettings::default()
+    };
+    assert_mentions(
+        &err_text(FastMpc::with_settings(spec, settings)),
+        &["max_newton_iterations", "≥ 1"],
+    );
+}
+
+#[test]
+fn invalid_dynamics_are_errors_naming_the_matrix() {
     assert_mentions(
         &err_text(LinearDynamics::new(
             DMatrix::identity(2, 3),
@@ -1179,8 +1234,8 @@ fn receding_horizon(
     keep_outs: &[KeepOut],
     steps: usize,
 ) -> Sequence {
-    let mut warm = ClarabelMpc::new(spec.clone()).expect("valid spec");
-    let mut cold = ClarabelMpc::new(spec.clone()).expect("valid spec");
+    let mut warm = clarabel(spec.clone()).expect("valid spec");
+    let mut cold = clarabel(spec.clone()).expect("valid spec");
     let mut x = start;
     let mut out = Sequence {
         warm_objectives: Vec::new(),
@@ -1321,7 +1376,8 @@ fn identical_inputs_give_bit_identical_plans() {
 fn box_constraints_hold_and_bind() {
     let mut spec = DoubleIntegratorParams::predator()
         .tracking_spec(0, 0)
-        .unwrap();
+        .unwrap()
+        .into_spec();
     let inf = f64::INFINITY;
     spec.hard.push(HardConstraint::InputBox {
         lower: vec![-0.2, -inf],
@@ -1331,7 +1387,7 @@ fn box_constraints_hold_and_bind() {
         lower: vec![-inf, -1.0, -inf, -inf],
         upper: vec![2.0, inf, 0.5, inf],
     });
-    let mut mpc = ClarabelMpc::new(spec).unwrap();
+    let mut mpc = clarabel(spec).unwrap();
     let s = solve_cold(&mut mpc, &[0.0; 4], &[5.0, 3.0], &[]);
     assert!(s.status.has_plan(), "{:?}", s.status);
     for k in 0..s.horizon() {
@@ -1362,11 +1418,13 @@ fn box_constraints_hold_and_bind() {
 fn the_iteration_limit_returns_a_valid_plan_no_better_than_the_converged_one() {
     let params = DoubleIntegratorParams::predator();
     let spec = params.tracking_spec(0, 1).unwrap();
-    let mut limited_spec = spec.clone();
-    limited_spec.settings.max_iterations = 1;
+    let one_linearisation = ClarabelSettings {
+        max_linearisations: 1,
+        ..ClarabelSettings::default()
+    };
     let x0 = [-5.0, 0.0, 1.5, 0.0];
     let keep_outs = [obstacle([0.0, 0.6])];
-    let mut limited = ClarabelMpc::new(limited_spec).unwrap();
+    let mut limited = ClarabelMpc::with_settings(spec.clone(), one_linearisation).unwrap();
     let first = solve_cold(&mut limited, &x0, &[6.0, 0.0], &keep_outs);
     assert!(
         matches!(
@@ -1455,7 +1513,9 @@ fn braking_fallback_survives_huge_finite_states() {
 #[test]
 fn controller_does_not_silently_use_another_time_step() {
     let params = DoubleIntegratorParams::predator();
-    let mut controller = MpcController::new(MpcKind::Tracking, &params, 0, 0).unwrap();
+    let mut controller =
+        MpcController::new(MpcControllerConfig::new(MpcKind::Tracking, params).with_capacity(0, 0))
+            .unwrap();
     let dt = 0.1;
     let scene = Scene::new(
         0,
@@ -1483,7 +1543,8 @@ fn controller_does_not_silently_use_another_time_step() {
 fn closest_approach_at_full_speed(params: &DoubleIntegratorParams) -> f64 {
     let (start, target, centre) = ([-8.0, 0.0, params.v_max, 0.0], [20.0, 0.3], [0.0, 0.0]);
     let spec = params.tracking_spec(0, 1).expect("the preset is valid");
-    let mut mpc = Mpc::new(spec, Backend::Auto).expect("the fast path fits the preset");
+    let mut mpc = Mpc::new(spec, Backend::Auto, &MpcSettings::default())
+        .expect("the fast path fits the preset");
     let mut x = start;
     let mut closest = f64::INFINITY;
     for _ in 0..30 {

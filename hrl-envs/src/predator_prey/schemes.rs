@@ -4,7 +4,7 @@ use hrl_core::{
     AccelerationBox, ActionSpec, CoreError, Hierarchical, HybridAction, MultiAgentEnv, PassThrough,
     RoiSpace, RoiTargets, Scene, StepOutcome, Vec2,
 };
-use hrl_mpc::{DoubleIntegratorParams, MpcController, MpcKind};
+use hrl_mpc::{DoubleIntegratorParams, MpcController, MpcControllerConfig, MpcKind};
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 use std::num::NonZeroUsize;
@@ -348,12 +348,12 @@ impl SchemeEnv {
         }
         let (n_nb, n_obs) = (c.n_predators - 1, c.obstacle_count());
         let make_mpc = |kind| {
-            let controller =
-                MpcController::with_backend(kind, &params, n_nb, n_obs, settings.backend)?;
-            match settings.starts {
-                hrl_mpc::Starts::One => Ok(controller),
-                starts => controller.with_starts(starts),
-            }
+            MpcController::new(
+                MpcControllerConfig::new(kind, params)
+                    .with_capacity(n_nb, n_obs)
+                    .with_backend(settings.backend)
+                    .with_starts(settings.starts),
+            )
         };
         // The controllers are built (and so validated) as the schemes are composed.
         Ok(match scheme {
@@ -626,8 +626,8 @@ mod tests {
     #[test]
     fn scheme_settings_choose_the_mpc_starts() {
         let starts_of = |env: &SchemeEnv| match env {
-            SchemeEnv::Roi(e, _) => e.controllers()[0].solver().spec().settings.starts,
-            SchemeEnv::Shielding(e) => e.controllers()[0].solver().spec().settings.starts,
+            SchemeEnv::Roi(e, _) => e.controllers()[0].config().starts,
+            SchemeEnv::Shielding(e) => e.controllers()[0].config().starts,
             SchemeEnv::EndToEnd(_) => unreachable!("end-to-end has no MPC"),
         };
         let config = PredatorPreyConfig::layout(super::super::Layout::One);

@@ -6,25 +6,24 @@ use clarabel::solver::{DefaultSolver, SupportedConeT};
 
 use super::layout::{Encoding, Layout, Slot};
 use super::scaling::Scaling;
-use super::settings::settings;
+use super::settings::clarabel_settings;
 use super::triplets::Triplets;
 use super::{ClarabelMpc, PLAIN};
-use crate::MpcStats;
 use crate::error::MpcError;
-use crate::plan::Model;
+use crate::plan::CheckedSpec;
+use crate::settings::ClarabelSettings;
+use crate::solver::SolverState;
 use crate::spec::{HardConstraint, MpcSpec, Objective};
 
 impl ClarabelMpc {
-    /// Validates `spec` and builds the solver's structure.
-    ///
-    /// # Errors
-    /// An invalid spec (see [`MpcSpec::validate`]).
-    pub fn new(spec: MpcSpec) -> Result<Self, MpcError> {
-        spec.validate()?;
-        let encodings = Encoding::of_classes(&spec);
-        let layout = Layout::new(&spec, &encodings);
-        let (p, q) = objective(&spec, &layout, &encodings);
-        let rows = Constraints::new(&spec, &layout, &encodings);
+    /// Builds the solver's structure for `model` ([`MpcSolver::with_settings`](crate::MpcSolver::with_settings)).
+    pub(super) fn build(model: CheckedSpec, settings: ClarabelSettings) -> Result<Self, MpcError> {
+        settings.validate()?;
+        let spec = &model.spec;
+        let encodings = Encoding::of_classes(spec, settings.penalty_encoding);
+        let layout = Layout::new(spec, &encodings);
+        let (p, q) = objective(spec, &layout, &encodings);
+        let rows = Constraints::new(spec, &layout, &encodings, settings.shared.hard_backoff);
         let Constraints {
             a,
             b,
@@ -45,22 +44,12 @@ impl ClarabelMpc {
                 .collect();
         }
         let a_values = a_csc.nzval.clone();
-        let mut scaling = Scaling::new(&spec, n_vars, layout.x_offset, layout.slack_offset);
-        scaling.size_slacks(&spec, &layout, &encodings);
+        let mut scaling = Scaling::new(spec, n_vars, layout.x_offset, layout.slack_offset);
+        scaling.size_slacks(spec, &layout, &encodings);
         scaling.set_entries(&a_csc, m);
         let (solver_p, solver_a_csc, solver_q) = scaling.scale_problem(&p_csc, &q, &a_csc);
-        let default_settings = settings(
-            spec.settings.solver_profile,
-            spec.settings.solver_tolerance,
-            spec.settings.solver_max_iterations,
-            false,
-        )?;
-        let robust_settings = settings(
-            spec.settings.solver_profile,
-            spec.settings.solver_tolerance,
-            spec.settings.solver_max_iterations,
-            true,
-        )?;
+        let default_settings = clarabel_settings(&settings, false)?;
+        let robust_settings = clarabel_settings(&settings, true)?;
         let plain_solver =
             DefaultSolver::new(&p_csc, &q, &a_csc, &b, &cones, default_settings.clone())
                 .map_err(|e| MpcError::Setup(e.to_string()))?;
@@ -75,14 +64,15 @@ impl ClarabelMpc {
         .map_err(|e| MpcError::Setup(e.to_string()))?;
         let plain = Scaling::identity(n_vars, a_values.len(), m);
         Ok(Self {
-            model: Model::new(spec)?,
+            model,
+            settings,
             slack_offset: layout.slack_offset,
             assignment: vec![None; slots.len()],
             slots,
             class_slots: layout.class_slots,
             encodings,
             solver: [plain_solver, scaled_solver],
-            settings: [default_settings.clone(), default_settings],
+            subproblem_settings: [default_settings.clone(), default_settings],
             robust_settings: [robust_settings.clone(), robust_settings],
             active: PLAIN,
             origin: vec![0.0; q.len()],
@@ -98,8 +88,8 @@ impl ClarabelMpc {
             a_pattern: a_csc,
             p_upper: p_csc,
             hard_rows,
-            previous_inputs: None,
-            stats: MpcStats::default(),
+            solve_iterations: 0,
+            state: SolverState::default(),
         })
     }
 }
@@ -191,7 +181,7 @@ struct Constraints {
 impl Constraints {
     /// Every row: the dynamics (zero cone), the keep-outs, linear-penalty slacks and boxes
     /// (nonnegative cone), norm balls and penalty chains (second-order cones), power cones.
-    fn new(spec: &MpcSpec, layout: &Layout, encodings: &[Encoding]) -> Self {
+    fn new(spec: &MpcSpec, layout: &Layout, encodings: &[Encoding], backoff: f64) -> Self {
         let mut rows = Self {
             a: Triplets::default(),
             b: Vec::new(),
@@ -203,13 +193,13 @@ impl Constraints {
         rows.dynamics(spec, layout);
         let nonneg_start = rows.b.len();
         rows.keep_outs(spec, layout, encodings);
-        rows.boxes(spec, layout);
+        rows.boxes(spec, layout, backoff);
         if rows.b.len() > nonneg_start {
             rows.cones.push(SupportedConeT::NonnegativeConeT(
                 rows.b.len() - nonneg_start,
             ));
         }
-        rows.norm_balls(spec, layout);
+        rows.norm_balls(spec, layout, backoff);
         rows.penalty_chains(layout, encodings);
         rows.power_cones(layout, encodings);
         rows
@@ -279,9 +269,8 @@ impl Constraints {
     }
 
     /// Input and state boxes, the state bounds tightened by the back-off.
-    fn boxes(&mut self, spec: &MpcSpec, layout: &Layout) {
+    fn boxes(&mut self, spec: &MpcSpec, layout: &Layout, backoff: f64) {
         let n = layout.n;
-        let backoff = spec.settings.hard_backoff;
         let (a, b) = (&mut self.a, &mut self.b);
         for h in &spec.hard {
             let (lower, upper, is_input) = match h {
@@ -324,9 +313,8 @@ impl Constraints {
     }
 
     /// Input and state norm balls, the state balls tightened by the back-off.
-    fn norm_balls(&mut self, spec: &MpcSpec, layout: &Layout) {
+    fn norm_balls(&mut self, spec: &MpcSpec, layout: &Layout, backoff: f64) {
         let (nu, n) = (layout.nu, layout.n);
-        let backoff = spec.settings.hard_backoff;
         let (a, b) = (&mut self.a, &mut self.b);
         for h in &spec.hard {
             match h {

@@ -1,7 +1,8 @@
 //! The problem's variables: how each slack penalty is encoded ([`Encoding`]), the keep-out
 //! slots ([`Slot`]) and where every variable sits ([`Layout`]).
 
-use crate::spec::{MpcSpec, PenaltyEncoding};
+use crate::settings::PenaltyEncoding;
+use crate::spec::MpcSpec;
 
 /// How a slack's penalty is encoded.
 #[derive(Debug, Clone, Copy)]
@@ -17,14 +18,12 @@ pub(super) enum Encoding {
 }
 
 impl Encoding {
-    /// Each keep-out class's encoding.
-    pub(super) fn of_classes(spec: &MpcSpec) -> Vec<Encoding> {
+    /// Each keep-out class's encoding, as `penalty_encoding` asks.
+    pub(super) fn of_classes(spec: &MpcSpec, penalty_encoding: PenaltyEncoding) -> Vec<Encoding> {
         spec.keep_outs
             .iter()
             .map(|c| match c.penalty.power_of_two() {
-                _ if spec.settings.penalty_encoding == PenaltyEncoding::PowerCone
-                    && c.penalty.power > 1.0 =>
-                {
+                _ if penalty_encoding == PenaltyEncoding::PowerCone && c.penalty.power > 1.0 => {
                     Encoding::PowerCone(1.0 / c.penalty.power)
                 }
                 Some(0) => Encoding::Linear,

@@ -31,9 +31,9 @@ mod triplets;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver};
 
-use crate::MpcStats;
-use crate::plan::Model;
-use crate::spec::MpcSpec;
+use crate::plan::CheckedSpec;
+use crate::settings::ClarabelSettings;
+use crate::solver::SolverState;
 use layout::{Encoding, Slot};
 use scaling::Scaling;
 
@@ -42,9 +42,11 @@ const PLAIN: usize = 0;
 /// The index of the scaled problem, solved where the one as written fails.
 const SCALED: usize = 1;
 
-/// The clarabel + SCP solver for one [`MpcSpec`]. Build once, solve many times.
+/// The clarabel + SCP solver for one spec, an [`MpcSolver`](crate::MpcSolver) with
+/// [`ClarabelSettings`]. Build once, solve many times.
 pub struct ClarabelMpc {
-    model: Model,
+    model: CheckedSpec,
+    settings: ClarabelSettings,
     slack_offset: usize,
     slots: Vec<Slot>,
     /// Per class: its slot indices.
@@ -53,7 +55,7 @@ pub struct ClarabelMpc {
     /// The problem as written ([`PLAIN`]) and scaled ([`SCALED`]), each with its solver and
     /// settings; `active` is the one of the last subproblem.
     solver: [DefaultSolver<f64>; 2],
-    settings: [DefaultSettings<f64>; 2],
+    subproblem_settings: [DefaultSettings<f64>; 2],
     robust_settings: [DefaultSettings<f64>; 2],
     active: usize,
     a_values: Vec<f64>,
@@ -76,39 +78,26 @@ pub struct ClarabelMpc {
     /// Per slot, the index into the current input's keep-outs (None: switched off).
     assignment: Vec<Option<usize>>,
     hard_rows: Vec<(usize, f64)>,
-    previous_inputs: Option<Vec<f64>>,
-    stats: MpcStats,
+    /// Interior-point iterations of the solve in progress.
+    solve_iterations: u64,
+    state: SolverState,
 }
 
 impl std::fmt::Debug for ClarabelMpc {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ClarabelMpc")
             .field("spec", &self.model.spec)
-            .field("stats", &self.stats)
+            .field("settings", &self.settings)
+            .field("state", &self.state)
             .finish_non_exhaustive()
     }
 }
 
 impl ClarabelMpc {
-    /// The spec this solver was built for.
-    pub fn spec(&self) -> &MpcSpec {
-        &self.model.spec
-    }
-
-    /// Lifetime counters.
-    pub fn stats(&self) -> MpcStats {
-        self.stats
-    }
-
-    /// Forgets the previous plan (the next [`WarmStart::ShiftPrevious`](crate::WarmStart::ShiftPrevious) is cold).
-    pub fn reset(&mut self) {
-        self.previous_inputs = None;
-    }
-
     /// Whether a plan meets every hard constraint to the feasibility check's tolerance.
     pub(crate) fn meets_hard_constraints(&self, inputs: &[f64], states: &[f64]) -> bool {
         self.model.hard_violation(inputs, states)
-            <= self.model.spec.settings.feasibility_check_tolerance
+            <= self.settings.shared.feasibility_check_tolerance
     }
 
     /// How each class's slack penalty is encoded, for diagnostics.

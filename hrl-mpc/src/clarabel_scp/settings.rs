@@ -1,10 +1,11 @@
-//! Clarabel's settings for the subproblems and the mapping of its statuses.
+//! Clarabel's own settings for the subproblems, from [`ClarabelSettings`], and the mapping of its
+//! statuses.
 
 use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, SolverStatus};
 
 use crate::error::MpcError;
 use crate::problem::SubproblemStatus;
-use crate::spec::SolverProfile;
+use crate::settings::{ClarabelSettings, SolverProfile};
 
 /// A clarabel status as a [`SubproblemStatus`].
 pub(super) fn subproblem_status(status: SolverStatus) -> SubproblemStatus {
@@ -22,13 +23,17 @@ pub(super) fn subproblem_status(status: SolverStatus) -> SubproblemStatus {
     }
 }
 
-/// The settings of a profile; `robust` for the retry of a failed subproblem.
-pub(super) fn settings(
-    profile: SolverProfile,
-    tolerance: f64,
-    max_iter: u32,
+/// Clarabel's settings for the subproblems of `settings`; `robust` for the retry of a failed
+/// subproblem.
+pub(super) fn clarabel_settings(
+    settings: &ClarabelSettings,
     robust: bool,
 ) -> Result<DefaultSettings<f64>, MpcError> {
+    let (profile, tolerance, max_iter) = (
+        settings.solver_profile,
+        settings.subproblem_tolerance,
+        settings.subproblem_max_iterations,
+    );
     // Data updates in place need presolve off and structural zeros kept, whatever the profile.
     let mut builder = DefaultSettingsBuilder::default();
     builder

@@ -1,12 +1,13 @@
-//! [`ClarabelMpc::solve`]: the sequential convex programming loop around the subproblems, from
+//! [`ClarabelMpc`]'s [`MpcSolver::plan`]: the sequential convex programming loop around the subproblems, from
 //! the first linearisation to the plan (or the fallback plan) returned.
 
 use super::ClarabelMpc;
-use crate::error::MpcError;
 use crate::plan::mul_add;
 use crate::problem::{
     Convergence, KeepOut, MpcInput, MpcSolution, MpcStatus, ScpStop, SolveFailure, SubproblemStatus,
 };
+use crate::settings::ClarabelSettings;
+use crate::solver::{CheckedInput, MpcSolver, solver_parts};
 use crate::spec::Objective;
 
 /// The state of one solve's sequential convex programming.
@@ -26,31 +27,26 @@ struct ScpRun {
     converged_by: Option<Convergence>,
 }
 
-impl ClarabelMpc {
-    /// Solves one MPC problem.
-    ///
-    /// Never panics and never returns NaN: if no acceptable plan exists, the solution carries
-    /// the fallback plan and a [`MpcStatus::Fallback`] status.
-    ///
-    /// # Errors
-    /// Bad input only: wrong sizes, non-finite numbers, unknown keep-out classes, more
-    /// keep-outs than a class's capacity.
-    pub fn solve(&mut self, input: &MpcInput<'_>) -> Result<MpcSolution, MpcError> {
-        self.model.check_input(input)?;
+impl MpcSolver for ClarabelMpc {
+    solver_parts!(ClarabelSettings);
+
+    /// Sequential convex programming from the warm start (or zero inputs): without an
+    /// acceptable plan, the fallback plan with a [`MpcStatus::Fallback`] status.
+    fn plan(&mut self, input: &CheckedInput<'_>) -> MpcSolution {
+        let input: &MpcInput<'_> = input;
         let (nx, nu, n) = (self.model.nx, self.model.nu, self.model.n);
-        self.stats.solves += 1;
+        self.solve_iterations = 0;
         self.assign_slots(input.keep_outs);
         self.write_solve_data(input);
 
         // First linearisation.
         let lin_inputs = self
             .model
-            .initial_inputs(input.warm_start, self.previous_inputs.as_deref());
+            .initial_inputs(input.warm_start, self.state.previous_inputs());
         let mut lin_states = Vec::with_capacity((n + 1) * nx);
         self.model
             .simulate(input.initial_state, &lin_inputs, &mut lin_states);
 
-        let iterations_before = self.stats.solver_iterations;
         let mut run = ScpRun {
             lin_inputs,
             lin_states,
@@ -64,14 +60,16 @@ impl ClarabelMpc {
             status: MpcStatus::NotConverged(ScpStop::IterationLimit),
             converged_by: None,
         };
-        for iteration in 0..self.model.spec.settings.max_iterations {
+        for iteration in 0..self.settings.max_linearisations {
             if self.scp_iteration(input, &mut run, iteration == 0) {
                 break;
             }
         }
-        Ok(self.finish(input, run, iterations_before))
+        self.finish(input, run)
     }
+}
 
+impl ClarabelMpc {
     /// Assigns the input's geometries to slots.
     fn assign_slots(&mut self, keep_outs: &[KeepOut]) {
         self.assignment.iter_mut().for_each(|a| *a = None);
@@ -149,7 +147,7 @@ impl ClarabelMpc {
         }
         let violation = self.read_plan(input.initial_state, &mut run.inputs, &mut run.states);
         let violation = self.tighten(input, run, origin_objective, violation);
-        if violation > self.model.spec.settings.feasibility_check_tolerance {
+        if violation > self.settings.shared.feasibility_check_tolerance {
             run.status = if run.have_plan {
                 MpcStatus::NotConverged(ScpStop::Subproblem(SubproblemStatus::Other))
             } else {
@@ -180,13 +178,12 @@ impl ClarabelMpc {
         origin_objective: f64,
         mut violation: f64,
     ) -> f64 {
-        let check_tol = self.model.spec.settings.feasibility_check_tolerance;
-        let mut backoff = self.model.spec.settings.hard_backoff;
+        let check_tol = self.settings.shared.feasibility_check_tolerance;
+        let mut backoff = self.settings.shared.hard_backoff;
         let mut tightenings = 0;
         while violation > check_tol && tightenings < 3 {
             tightenings += 1;
             run.tightenings += 1;
-            self.stats.tightenings += 1;
             backoff += 2.0 * violation;
             self.set_backoff(backoff);
             let solved = self.solve_subproblem(&mut run.retries, origin_objective);
@@ -195,7 +192,7 @@ impl ClarabelMpc {
             }
         }
         if tightenings > 0 {
-            self.set_backoff(self.model.spec.settings.hard_backoff);
+            self.set_backoff(self.settings.shared.hard_backoff);
         }
         violation
     }
@@ -203,8 +200,8 @@ impl ClarabelMpc {
     /// Accepts the subproblem's plan if it lowers the objective and tests convergence; true
     /// when SCP has converged.
     fn accept(&self, input: &MpcInput<'_>, run: &mut ScpRun, origin_objective: f64) -> bool {
-        let tolerance = self.model.spec.settings.tolerance;
-        let rel_tol = self.model.spec.settings.solver_tolerance;
+        let tolerance = self.settings.step_tolerance;
+        let rel_tol = self.settings.subproblem_tolerance;
         let moved = run
             .inputs
             .iter()
@@ -244,8 +241,8 @@ impl ClarabelMpc {
         false
     }
 
-    /// The solution: the last accepted plan (`lin_*`), or the fallback plan; counts the solve.
-    fn finish(&mut self, input: &MpcInput<'_>, run: ScpRun, iterations_before: u64) -> MpcSolution {
+    /// The solution: the last accepted plan (`lin_*`), or the fallback plan.
+    fn finish(&self, input: &MpcInput<'_>, run: ScpRun) -> MpcSolution {
         let (nx, n) = (self.model.nx, self.model.n);
         let ScpRun {
             lin_inputs,
@@ -266,14 +263,7 @@ impl ClarabelMpc {
                 .simulate(input.initial_state, &fallback, &mut states);
             (fallback, states)
         };
-        match status {
-            MpcStatus::Solved => self.stats.solved += 1,
-            MpcStatus::NotConverged(_) => self.stats.not_converged += 1,
-            MpcStatus::Fallback(_) => self.stats.fallbacks += 1,
-        }
-        self.stats.linearisations += u64::from(linearisations);
         let (objective, max_slack) = self.model.true_objective(input, &inputs, &states);
-        self.previous_inputs = status.has_plan().then(|| inputs.clone());
         MpcSolution {
             status,
             inputs,
@@ -281,7 +271,7 @@ impl ClarabelMpc {
             objective,
             max_slack,
             linearisations,
-            solver_iterations: (self.stats.solver_iterations - iterations_before) as u32,
+            solver_iterations: self.solve_iterations as u32,
             retries,
             tightenings,
             converged_by,

@@ -7,7 +7,7 @@ use clarabel::solver::{IPSolver, SolverStatus};
 use super::settings::subproblem_status;
 use super::{ClarabelMpc, PLAIN, SCALED};
 use crate::problem::{KeepOut, SubproblemStatus};
-use crate::spec::SolverProfile;
+use crate::settings::SolverProfile;
 
 impl ClarabelMpc {
     /// Writes the linearisation of every active keep-out about `states` into `A` and `b`.
@@ -91,7 +91,7 @@ impl ClarabelMpc {
             return Ok(());
         }
         self.active = SCALED;
-        self.stats.scaled_retries += 1;
+        self.state.stats_mut().scaled_retries += 1;
         self.solve_active(retries, objective_scale)
     }
 
@@ -107,21 +107,22 @@ impl ClarabelMpc {
         retries: &mut u32,
         objective_scale: f64,
     ) -> Result<(), SubproblemStatus> {
-        if self.model.spec.settings.solver_profile == SolverProfile::Tuned {
+        if self.settings.solver_profile == SolverProfile::Tuned {
             let tol_abs = self.scaling[self.active].cost
-                * self.model.spec.settings.solver_tolerance
+                * self.settings.subproblem_tolerance
                 * objective_scale.abs().max(1.0);
-            if (self.settings[self.active].tol_gap_abs - tol_abs).abs() > 1e-3 * tol_abs {
-                self.settings[self.active].tol_gap_abs = tol_abs;
+            if (self.subproblem_settings[self.active].tol_gap_abs - tol_abs).abs() > 1e-3 * tol_abs
+            {
+                self.subproblem_settings[self.active].tol_gap_abs = tol_abs;
                 self.robust_settings[self.active].tol_gap_abs = tol_abs;
                 self.solver[self.active]
-                    .update_settings(self.settings[self.active].clone())
+                    .update_settings(self.subproblem_settings[self.active].clone())
                     .map_err(|_| SubproblemStatus::Other)?;
             }
         }
         self.write_subproblem()?;
         self.solver[self.active].solve();
-        self.stats.solver_iterations += u64::from(self.solver[self.active].solution.iterations);
+        self.solve_iterations += u64::from(self.solver[self.active].solution.iterations);
         if self.solver[self.active].solution.status == SolverStatus::Solved {
             return Ok(());
         }
@@ -130,16 +131,16 @@ impl ClarabelMpc {
             return Err(first);
         }
         *retries += 1;
-        self.stats.retries += 1;
         let ok = self.solver[self.active]
             .update_settings(self.robust_settings[self.active].clone())
             .is_ok();
         if ok {
             self.solver[self.active].solve();
-            self.stats.solver_iterations += u64::from(self.solver[self.active].solution.iterations);
+            self.solve_iterations += u64::from(self.solver[self.active].solution.iterations);
         }
         let status = self.solver[self.active].solution.status;
-        let _ = self.solver[self.active].update_settings(self.settings[self.active].clone());
+        let _ =
+            self.solver[self.active].update_settings(self.subproblem_settings[self.active].clone());
         if ok && status == SolverStatus::Solved {
             Ok(())
         } else {

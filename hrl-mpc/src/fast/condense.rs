@@ -6,7 +6,7 @@ use nalgebra::DMatrix;
 
 use super::kernels::{mat_vec, simulate_into, to_flat};
 use super::{Dims, FastMpc, PAPER_DIMS, Work};
-use crate::plan::Model;
+use crate::plan::CheckedSpec;
 use crate::problem::MpcInput;
 use crate::spec::Objective;
 
@@ -29,7 +29,7 @@ pub(super) struct Condensed {
 
 impl Condensed {
     /// The condensed form of `model`'s dynamics and quadratic cost.
-    pub(super) fn new(model: &Model) -> Self {
+    pub(super) fn new(model: &CheckedSpec) -> Self {
         let (nx, nu, n) = (model.nx, model.nu, model.n);
         let nv = n * nu;
         let a = model.spec.dynamics.state_matrix().clone();
@@ -69,7 +69,7 @@ impl Condensed {
 /// The quadratic cost's Hessian in `U`, and its gradient at `U = 0` as maps of `x_0` and of the
 /// reference, from the powers `A^k` and the sensitivities `S_k`, `k = 0..=N`.
 fn quadratic_cost(
-    model: &Model,
+    model: &CheckedSpec,
     powers: &[DMatrix<f64>],
     sens: &[DMatrix<f64>],
 ) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
@@ -314,8 +314,8 @@ impl FastMpc {
 
 #[cfg(test)]
 mod tests {
-    use crate::DoubleIntegratorParams;
     use crate::fast::{FastMpc, PAPER_DIMS};
+    use crate::{DoubleIntegratorParams, MpcSolver};
 
     /// The fixed-size recursions of the paper's sizes against the generic products with `S_k`.
     #[test]

@@ -297,7 +297,7 @@ impl FastMpc {
 #[cfg(test)]
 mod tests {
     use crate::fast::FastMpc;
-    use crate::{DoubleIntegratorParams, MpcInput, WarmStart};
+    use crate::{DoubleIntegratorParams, MpcInput, MpcSolver, WarmStart};
 
     /// The planar-ball loops against the general ones: the same iterates to the bit, on
     /// tracking and shielding problems, cold and warm.

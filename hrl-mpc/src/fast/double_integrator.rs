@@ -151,9 +151,9 @@ impl FastMpc {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::DoubleIntegratorParams;
     use crate::fast::FastMpc;
     use crate::fast::kernels::simulate_into;
+    use crate::{DoubleIntegratorParams, MpcSolver};
 
     /// The double integrator's sparse kernels against the dense fixed-size ones, to the bit.
     #[test]

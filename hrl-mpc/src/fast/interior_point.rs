@@ -330,7 +330,7 @@ impl FastMpc {
         self.initial_duals(d, gamma, mu, w);
         let mut iterations = 0;
         loop {
-            if iterations >= self.max_iterations {
+            if iterations >= self.settings.max_newton_iterations {
                 // The stricter tolerance out of reach: a point that meets the scaled one is
                 // still a solution.
                 return if stopping.loosely_converged_at.is_some() {

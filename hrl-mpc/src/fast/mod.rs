@@ -26,10 +26,10 @@
 //! [`Mpc`](crate::Mpc) front end then hands it to clarabel). When no start candidate is strictly
 //! feasible (an agent at the world's edge moving out: braking still crosses it), the last one is
 //! first moved into the hard constraints' interior by Gauss–Newton on their shortfall (convex,
-//! so it finds the interior when there is one; [`MpcStats::restored`]), inside the state
+//! so it finds the interior when there is one; [`MpcStats::restored`](crate::MpcStats::restored)), inside the state
 //! bounds' back-off or, where that has none, inside the true bounds.
 //!
-//! With [`Starts::Sidesteps`](crate::Starts::Sidesteps) in the spec's settings a solve runs from
+//! With [`Starts::Sidesteps`](crate::Starts::Sidesteps) in its settings a solve runs from
 //! its usual start and from two sidestep starts (`starts.rs`) and keeps the plan of least
 //! objective; an extra start stops as soon as its iterate is within the merge distance of the
 //! best plan so far.
@@ -39,7 +39,7 @@
 //! non-negative, so the Lagrangian of the problem without keep-outs, at the interior-point
 //! multipliers, bounds every feasible plan's objective from below (`FastMpc::optimality_gap`).
 //! It is small when the keep-outs hardly bend the plan; the sidesteps are then skipped
-//! ([`ScpSettings::certified_gap`](crate::ScpSettings::certified_gap)).
+//! ([`FastSettings::certified_gap`](crate::FastSettings::certified_gap)).
 #![allow(clippy::needless_range_loop)] // step-indexed maths reads better with indices
 
 mod condense;
@@ -52,10 +52,11 @@ mod kernels;
 mod multistart;
 mod restore;
 
-use crate::MpcStats;
 use crate::error::MpcError;
-use crate::plan::Model;
-use crate::spec::{MpcSpec, Starts};
+use crate::plan::CheckedSpec;
+use crate::settings::{FastSettings, Starts};
+use crate::solver::SolverState;
+use crate::spec::MpcSpec;
 use crate::starts::Sidesteps;
 use condense::Condensed;
 use constraints::{Constraint, ConstraintSet, PlanarBall};
@@ -191,10 +192,12 @@ impl Work {
     }
 }
 
-/// The fast backend for one spec. Build once, solve many times.
+/// The fast backend for one spec, an [`MpcSolver`](crate::MpcSolver) with [`FastSettings`].
+/// Build once, solve many times.
 #[derive(Debug, Clone)]
 pub struct FastMpc {
-    model: Model,
+    model: CheckedSpec,
+    settings: FastSettings,
     nv: usize,
     /// The quadratic cost's gradient at `U = 0` is linear in the data:
     /// `grad0_state · x_0 + grad0_reference · reference` (row-major `nv × n_x`, `nv × n_ref`).
@@ -220,28 +223,25 @@ pub struct FastMpc {
     /// The dynamics' sparsity, when they are the planar double integrator.
     double_integrator: Option<DoubleIntegrator>,
     work: Work,
-    previous_inputs: Option<Vec<f64>>,
     /// The extra starts of [`Starts::Sidesteps`], `None` for [`Starts::One`].
     sidesteps: Option<Sidesteps>,
-    stats: MpcStats,
-    max_iterations: u32,
+    state: SolverState,
 }
 
 impl FastMpc {
-    /// Builds the fast backend, or says why `spec` does not fit it (then use
-    /// [`ClarabelMpc`](crate::ClarabelMpc)): every keep-out power must be ≥ 2 (smooth penalties).
-    ///
-    /// # Errors
-    /// An invalid spec; [`MpcError::InvalidSpec`] with the reason for an unsupported one.
-    pub fn new(spec: MpcSpec) -> Result<Self, MpcError> {
-        if let Err(Unsupported(why)) = Self::supports(&spec) {
+    /// Builds the fast backend ([`MpcSolver::with_settings`](crate::MpcSolver::with_settings)),
+    /// or says why `model` does not fit it (then use [`ClarabelMpc`](crate::ClarabelMpc)):
+    /// every keep-out power must be ≥ 2 (smooth penalties), and [`Starts::Sidesteps`] needs
+    /// what [`Starts`] says.
+    pub(super) fn build(model: CheckedSpec, settings: FastSettings) -> Result<Self, MpcError> {
+        if let Err(Unsupported(why)) = Self::supports(&model) {
             return Err(MpcError::InvalidSpec(format!(
                 "the fast path does not support this spec: {why}"
             )));
         }
-        let model = Model::new(spec)?;
-        // After the spec's validation: the sidesteps index its matrices by its velocity.
-        let sidesteps = match model.spec.settings.starts {
+        settings.validate()?;
+        // On a checked spec: the sidesteps index its matrices by its velocity.
+        let sidesteps = match settings.starts {
             Starts::One => None,
             Starts::Sidesteps => Some(Sidesteps::new(&model.spec).map_err(|why| {
                 MpcError::InvalidSpec(format!(
@@ -275,13 +275,12 @@ impl FastMpc {
         };
         // State constraints are tightened by the back-off; input constraints are met exactly by
         // projecting the inputs afterwards.
-        let hard_backoff = model.spec.settings.hard_backoff;
+        let hard_backoff = settings.shared.hard_backoff;
         let backoff = constraints
             .iter()
             .map(|c| if c.on_state { hard_backoff } else { 0.0 })
             .collect();
         let work = Work::new(d, con_idx.len(), backoff);
-        let max_iterations = model.spec.settings.solver_max_iterations.max(50);
         let double_integrator = DoubleIntegrator::detect(&a, &b, &powers_b);
         let hess_quad_factor = {
             let mut factor = hess_quad.clone();
@@ -303,11 +302,10 @@ impl FastMpc {
             con_centre,
             planar,
             work,
-            previous_inputs: None,
             sidesteps,
-            stats: MpcStats::default(),
-            max_iterations,
+            state: SolverState::default(),
             model,
+            settings,
         })
     }
 
@@ -325,21 +323,6 @@ impl FastMpc {
         }
     }
 
-    /// The spec this solver was built for.
-    pub fn spec(&self) -> &MpcSpec {
-        &self.model.spec
-    }
-
-    /// Lifetime counters (`solver_iterations` counts Newton iterations).
-    pub fn stats(&self) -> MpcStats {
-        self.stats
-    }
-
-    /// Forgets the previous plan.
-    pub fn reset(&mut self) {
-        self.previous_inputs = None;
-    }
-
     fn dims(&self) -> Dims {
         Dims {
             nx: self.model.nx,
@@ -355,8 +338,8 @@ impl FastMpc {
 mod tests {
     use super::*;
     use crate::{
-        ClarabelMpc, DoubleIntegratorParams, KeepOut, KeepOutGeometry, MpcInput, OBSTACLE_CLASS,
-        SEPARATION_CLASS, WarmStart,
+        ClarabelMpc, DoubleIntegratorParams, KeepOut, KeepOutGeometry, MpcInput, MpcSolver,
+        OBSTACLE_CLASS, SEPARATION_CLASS, WarmStart,
     };
 
     #[test]

@@ -2,10 +2,11 @@
 //! included) and the plan kept.
 
 use super::{FastMpc, Work};
-use crate::error::MpcError;
 use crate::problem::{
     Convergence, MpcInput, MpcSolution, MpcStatus, SolveFailure, SubproblemStatus,
 };
+use crate::settings::FastSettings;
+use crate::solver::{CheckedInput, MpcSolver, solver_parts};
 
 /// One interior-point solve's outcome ([`FastMpc::attempt`]).
 struct Attempt {
@@ -31,15 +32,14 @@ fn shrunk(inputs: &[f64]) -> Vec<f64> {
     inputs.iter().map(|v| SHRINK * v).collect()
 }
 
-impl FastMpc {
-    /// Solves one MPC problem.
-    ///
-    /// # Errors
-    /// Bad input only, as [`ClarabelMpc::solve`](crate::ClarabelMpc::solve).
-    pub fn solve(&mut self, input: &MpcInput<'_>) -> Result<MpcSolution, MpcError> {
-        self.model.check_input(input)?;
+impl MpcSolver for FastMpc {
+    solver_parts!(FastSettings);
+
+    /// The interior point from each start candidate (the sidesteps' too), the plan of least
+    /// objective kept: without one, the fallback plan with a [`MpcStatus::Fallback`] status.
+    fn plan(&mut self, input: &CheckedInput<'_>) -> MpcSolution {
+        let input: &MpcInput<'_> = input;
         let n = self.model.n;
-        self.stats.solves += 1;
         self.prepare(input);
         // The first strictly feasible start among: the warm start, the same shrunk into the
         // input constraints' interior, the braking plan shrunk likewise. Without a warm start,
@@ -50,7 +50,7 @@ impl FastMpc {
         let shrunk_brake = shrunk(&brake);
         let candidates = match self
             .model
-            .warm_inputs(input.warm_start, self.previous_inputs.as_deref())
+            .warm_inputs(input.warm_start, self.state.previous_inputs())
         {
             Some(warm) => {
                 let shrunk_warm = shrunk(&warm);
@@ -63,12 +63,12 @@ impl FastMpc {
         let mut iterations = best.iterations;
         let mut restored = best.restored;
         if let Some(sidesteps) = &self.sidesteps {
-            let certified_gap = self.model.spec.settings.certified_gap;
+            let certified_gap = self.settings.certified_gap;
             for side in [1.0, -1.0] {
                 // A plan no other start can improve on by more than the tolerance.
                 if best.status.has_plan() && best.gap <= certified_gap * best.objective.abs() {
                     if side == 1.0 {
-                        self.stats.certified += 1;
+                        self.state.stats_mut().certified += 1;
                     }
                     break;
                 }
@@ -105,19 +105,15 @@ impl FastMpc {
             ..
         } = best;
         let (objective, max_slack) = if status.has_plan() {
-            self.stats.solved += 1;
             (objective, max_slack)
         } else {
             inputs = brake;
             self.model
                 .simulate(input.initial_state, &inputs, &mut states);
-            self.stats.fallbacks += 1;
             self.model.true_objective(input, &inputs, &states)
         };
-        self.stats.solver_iterations += u64::from(iterations);
-        self.stats.restored += u64::from(restored);
-        self.previous_inputs = status.has_plan().then(|| inputs.clone());
-        Ok(MpcSolution {
+        self.state.stats_mut().restored += u64::from(restored);
+        MpcSolution {
             status,
             inputs,
             states,
@@ -130,9 +126,11 @@ impl FastMpc {
             horizon: n,
             converged_by: status.has_plan().then_some(Convergence::Kkt),
             optimality_gap: (status.has_plan() && gap.is_finite()).then_some(gap),
-        })
+        }
     }
+}
 
+impl FastMpc {
     /// One interior-point solve from the first strictly feasible of `candidates`, its plan
     /// checked against the hard constraints (a status without a plan when none is feasible,
     /// the iteration fails or the check does), and its optimality-gap bound if its objective
@@ -188,7 +186,7 @@ impl FastMpc {
             self.model
                 .simulate(input.initial_state, &inputs, &mut states);
             let violation = self.model.hard_violation(&inputs, &states);
-            if violation > self.model.spec.settings.feasibility_check_tolerance {
+            if violation > self.settings.shared.feasibility_check_tolerance {
                 status = MpcStatus::Fallback(SolveFailure::HardConstraintViolation { violation });
             } else {
                 (objective, max_slack) = self.model.true_objective(input, &inputs, &states);
