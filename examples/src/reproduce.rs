@@ -10,7 +10,7 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use hrl_envs::predator_prey::{EvalMetrics, Scheme};
+use hrl_envs::predator_prey::{EvalMetrics, Layout, Scheme};
 use hrl_learn::{CurveRow, Preset};
 
 use crate::experiment::{Experiment, PolicyChoice, parse_layout, parse_scheme};
@@ -99,91 +99,9 @@ pub fn run(options: &Options) -> Result<(), String> {
     for &layout_number in &options.layouts {
         let layout = parse_layout(layout_number)?;
         for &scheme in &schemes {
-            let mut exp = Experiment::new(scheme, layout, preset);
-            exp.mappo.seed = options.seed;
-            exp.mappo.total_steps = exp.decisions_for(options.steps);
-            let dir = options.out.join(exp.label());
-            let ckpt = dir.join("checkpoint");
-            let existing = hrl_learn::Checkpoint::load(&ckpt).ok();
-            // A run that exists is continued and evaluated with the settings it was trained
-            // with (stored in its checkpoint), not with today's defaults.
-            if let Some(c) = &existing {
-                exp = Experiment::from_meta(&c.meta)
-                    .map_err(|e| format!("{}: {e}", ckpt.display()))?;
-                if exp.scheme != scheme || exp.layout != layout {
-                    return Err(format!(
-                        "{} holds a {} run, expected {}",
-                        ckpt.display(),
-                        exp.label(),
-                        dir.file_name()
-                            .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
-                    ));
-                }
+            if let Some(result) = run_one(options, scheme, layout, preset)? {
+                results.push(result);
             }
-            // Learner steps (decisions) done, as the budget below.
-            let done_steps = existing.and_then(|c| c.training.map(|t| t.counters.env_steps));
-            let env_steps_of = |decisions: u64| decisions * exp.decision_hold();
-            let outcome = match done_steps {
-                None if options.evaluate_only => {
-                    println!("{}: no run in {}, skipped", exp.label(), dir.display());
-                    continue;
-                }
-                Some(done) if options.evaluate_only => {
-                    println!(
-                        "{}: evaluating as trained ({} steps)",
-                        exp.label(),
-                        env_steps_of(done)
-                    );
-                    None
-                }
-                Some(done) if done >= exp.decisions_for(options.steps) => {
-                    println!(
-                        "{}: trained already ({} steps), evaluating",
-                        exp.label(),
-                        env_steps_of(done)
-                    );
-                    None
-                }
-                Some(done) => {
-                    println!("{}: resuming at {} steps", exp.label(), env_steps_of(done));
-                    Some(exp.train(&dir, true, Some(options.steps))?)
-                }
-                None => {
-                    println!("{}: training {} steps", exp.label(), options.steps);
-                    Some(exp.train(&dir, false, None)?)
-                }
-            };
-            let curve = hrl_learn::curve::read_curve(&dir.join("curve.jsonl"))
-                .map_err(|e| e.to_string())?;
-            let wall_time_s = outcome
-                .map(|o| o.wall_time_s)
-                .or_else(|| curve.last().map(|r| r.wall_time_s))
-                .unwrap_or(0.0);
-            // The curve counts decisions; a decision held k steps is k environment steps.
-            let hold = exp.decision_hold();
-            let env_steps = curve.last().map_or(0, |r| r.env_steps * hold);
-            let policy = PolicyChoice::parse(&ckpt.to_string_lossy())?;
-            let (metrics, _) = exp.evaluate(&policy, options.episodes, EVAL_SEED, false)?;
-            let json_path = dir.join(format!("eval-{}.json", options.episodes));
-            let json = serde_json::to_string_pretty(&metrics).map_err(|e| e.to_string())?;
-            std::fs::write(&json_path, json)
-                .map_err(|e| format!("cannot write {}: {e}", json_path.display()))?;
-            println!(
-                "{}: full capture {:.1} %, avg. capture time {}, collision episodes per 1,000 {:.0}",
-                exp.label(),
-                100.0 * metrics.full_capture_rate,
-                fmt_opt(metrics.avg_capture_time, 1),
-                metrics.collision_episodes_per_1000
-            );
-            results.push(RunResult {
-                exp,
-                steps_to_80: hrl_learn::curve::steps_to_fraction_of_final(&curve, 0.8, 5)
-                    .map(|decisions| decisions * hold),
-                curve,
-                metrics,
-                wall_time_s,
-                env_steps,
-            });
         }
     }
     if results.is_empty() {
@@ -192,30 +110,154 @@ pub fn run(options: &Options) -> Result<(), String> {
             options.out.display()
         ));
     }
-    // The generalisation test: ROI-guided on layout 3 with random ROI radii.
-    let random_roi = match results
-        .iter()
-        .find(|r| r.exp.scheme == Scheme::Roi && u8::from(r.exp.layout) == 3)
-    {
-        Some(r) => {
-            let policy = PolicyChoice::parse(
-                &options
-                    .out
-                    .join(r.exp.label())
-                    .join("checkpoint")
-                    .to_string_lossy(),
-            )?;
-            Some(
-                r.exp
-                    .evaluate(&policy, options.episodes, EVAL_SEED, true)?
-                    .0,
-            )
-        }
-        None => None,
-    };
+    let random_roi = random_roi_metrics(options, &results)?;
     write_report(options, &results, random_roi.as_ref())
 }
 
+/// One scheme × layout: its run trained (or resumed) as far as the budget asks, then evaluated
+/// and its metrics written beside it; `None` when `evaluate_only` finds no run.
+fn run_one(
+    options: &Options,
+    scheme: Scheme,
+    layout: Layout,
+    preset: Preset,
+) -> Result<Option<RunResult>, String> {
+    let mut exp = Experiment::new(scheme, layout, preset);
+    exp.mappo.seed = options.seed;
+    exp.mappo.total_steps = exp.decisions_for(options.steps);
+    let dir = options.out.join(exp.label());
+    let ckpt = dir.join("checkpoint");
+    let existing = hrl_learn::Checkpoint::load(&ckpt).ok();
+    // A run that exists is continued and evaluated with the settings it was trained
+    // with (stored in its checkpoint), not with today's defaults.
+    if let Some(c) = &existing {
+        exp = Experiment::from_meta(&c.meta).map_err(|e| format!("{}: {e}", ckpt.display()))?;
+        if exp.scheme != scheme || exp.layout != layout {
+            return Err(format!(
+                "{} holds a {} run, expected {}",
+                ckpt.display(),
+                exp.label(),
+                dir.file_name()
+                    .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+            ));
+        }
+    }
+    // Learner steps (decisions) done, as the budget below.
+    let done_steps = existing.and_then(|c| c.training.map(|t| t.counters.env_steps));
+    let Some(trained_wall_time_s) = train_as_needed(options, &exp, &dir, done_steps)? else {
+        return Ok(None);
+    };
+    evaluate_run(options, exp, &dir, trained_wall_time_s).map(Some)
+}
+
+/// Trains, resumes or skips the run in `dir` that has done `done_steps` decisions: `None` when
+/// `evaluate_only` finds no run, else the wall time of this session's training, if any.
+fn train_as_needed(
+    options: &Options,
+    exp: &Experiment,
+    dir: &std::path::Path,
+    done_steps: Option<u64>,
+) -> Result<Option<Option<f64>>, String> {
+    let env_steps_of = |decisions: u64| decisions * exp.decision_hold();
+    let outcome = match done_steps {
+        None if options.evaluate_only => {
+            println!("{}: no run in {}, skipped", exp.label(), dir.display());
+            return Ok(None);
+        }
+        Some(done) if options.evaluate_only => {
+            println!(
+                "{}: evaluating as trained ({} steps)",
+                exp.label(),
+                env_steps_of(done)
+            );
+            None
+        }
+        Some(done) if done >= exp.decisions_for(options.steps) => {
+            println!(
+                "{}: trained already ({} steps), evaluating",
+                exp.label(),
+                env_steps_of(done)
+            );
+            None
+        }
+        Some(done) => {
+            println!("{}: resuming at {} steps", exp.label(), env_steps_of(done));
+            Some(exp.train(dir, true, Some(options.steps))?)
+        }
+        None => {
+            println!("{}: training {} steps", exp.label(), options.steps);
+            Some(exp.train(dir, false, None)?)
+        }
+    };
+    Ok(Some(outcome.map(|o| o.wall_time_s)))
+}
+
+/// Evaluates the run in `dir` over the options' episodes, writes `eval-EPISODES.json` beside
+/// it and prints its figures.
+fn evaluate_run(
+    options: &Options,
+    exp: Experiment,
+    dir: &std::path::Path,
+    trained_wall_time_s: Option<f64>,
+) -> Result<RunResult, String> {
+    let curve =
+        hrl_learn::curve::read_curve(&dir.join("curve.jsonl")).map_err(|e| e.to_string())?;
+    let wall_time_s = trained_wall_time_s
+        .or_else(|| curve.last().map(|r| r.wall_time_s))
+        .unwrap_or(0.0);
+    // The curve counts decisions; a decision held k steps is k environment steps.
+    let hold = exp.decision_hold();
+    let env_steps = curve.last().map_or(0, |r| r.env_steps * hold);
+    let policy = PolicyChoice::parse(&dir.join("checkpoint").to_string_lossy())?;
+    let (metrics, _) = exp.evaluate(&policy, options.episodes, EVAL_SEED, false)?;
+    let json_path = dir.join(format!("eval-{}.json", options.episodes));
+    let json = serde_json::to_string_pretty(&metrics).map_err(|e| e.to_string())?;
+    std::fs::write(&json_path, json)
+        .map_err(|e| format!("cannot write {}: {e}", json_path.display()))?;
+    println!(
+        "{}: full capture {:.1} %, avg. capture time {}, collision episodes per 1,000 {:.0}",
+        exp.label(),
+        100.0 * metrics.full_capture_rate,
+        fmt_opt(metrics.avg_capture_time, 1),
+        metrics.collision_episodes_per_1000
+    );
+    Ok(RunResult {
+        exp,
+        steps_to_80: hrl_learn::curve::steps_to_fraction_of_final(&curve, 0.8, 5)
+            .map(|decisions| decisions * hold),
+        curve,
+        metrics,
+        wall_time_s,
+        env_steps,
+    })
+}
+
+/// The generalisation test: ROI-guided on layout 3 with random ROI radii, if that run is here.
+fn random_roi_metrics(
+    options: &Options,
+    results: &[RunResult],
+) -> Result<Option<EvalMetrics>, String> {
+    let Some(r) = results
+        .iter()
+        .find(|r| r.exp.scheme == Scheme::Roi && u8::from(r.exp.layout) == 3)
+    else {
+        return Ok(None);
+    };
+    let policy = PolicyChoice::parse(
+        &options
+            .out
+            .join(r.exp.label())
+            .join("checkpoint")
+            .to_string_lossy(),
+    )?;
+    Ok(Some(
+        r.exp
+            .evaluate(&policy, options.episodes, EVAL_SEED, true)?
+            .0,
+    ))
+}
+
+/// `out/results.md` (the tables, the curve figures beside it), then `out/results.json`.
 fn write_report(
     options: &Options,
     results: &[RunResult],
@@ -224,6 +266,26 @@ fn write_report(
     std::fs::create_dir_all(&options.out)
         .map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
     let mut md = String::new();
+    report_header(&mut md, options);
+    steps_table(&mut md, results);
+    metrics_table(&mut md, options, results);
+    if let Some(m) = random_roi {
+        random_roi_table(&mut md, m);
+    }
+    curve_figures(&mut md, options, results)?;
+    let _ = writeln!(
+        md,
+        "Machine: {} threads (rayon).",
+        rayon::current_num_threads()
+    );
+    let path = options.out.join("results.md");
+    std::fs::write(&path, md).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    println!("results: {}", path.display());
+    write_summary(options, results, random_roi)
+}
+
+/// The title and the command that generated the report, with its budget.
+fn report_header(md: &mut String, options: &Options) {
     let (command, budget) = if options.evaluate_only {
         (
             format!(
@@ -253,6 +315,10 @@ fn write_report(
         md,
         "# Predator–prey: the paper's results and ours\n\nGenerated by `cargo run --release --example predator_prey -- {command}.\nThe paper trains 20 M steps per run with the paper preset; {budget}.\n"
     );
+}
+
+/// Table 1: environment steps to 80 % of the final reward, per scheme.
+fn steps_table(md: &mut String, results: &[RunResult]) {
     let _ = writeln!(
         md,
         "## Table 1: environment steps to 80 % of the final reward [millions]\n"
@@ -287,6 +353,10 @@ fn write_report(
             fmt_opt(mean, 3)
         );
     }
+}
+
+/// Table 2: each run's evaluation beside the paper's.
+fn metrics_table(md: &mut String, options: &Options, results: &[RunResult]) {
     let _ = writeln!(
         md,
         "\n## Table 2: {} evaluation episodes per run (paper: 1,000)\n\n| layout | scheme | full capture [%] paper / ours | avg. capture time paper / ours | collision episodes per 1,000 paper / ours | mean normalised reward (ours) | env steps trained [M] | training wall time [s] |\n| --- | --- | --- | --- | --- | --- | --- | --- |",
@@ -310,18 +380,24 @@ fn write_report(
             r.wall_time_s
         );
     }
-    if let Some(m) = random_roi {
-        let _ = writeln!(
-            md,
-            "\n## ROI radius drawn from [5, 15] m (layout 3, ROI-guided trained at 10 m)\n\n| | paper | ours |\n| --- | --- | --- |\n| full capture [%] | {:.1} | {:.2} |\n| avg. capture time | {:.2} | {} |\n| collision events in all episodes | {:.0} | {:.0} |",
-            PAPER_RANDOM_ROI.0,
-            100.0 * m.full_capture_rate,
-            PAPER_RANDOM_ROI.1,
-            fmt_opt(m.avg_capture_time, 2),
-            PAPER_RANDOM_ROI.2,
-            m.collision_events_per_1000 * m.episodes as f64 / 1000.0
-        );
-    }
+}
+
+/// The randomised-radius test beside the paper's.
+fn random_roi_table(md: &mut String, m: &EvalMetrics) {
+    let _ = writeln!(
+        md,
+        "\n## ROI radius drawn from [5, 15] m (layout 3, ROI-guided trained at 10 m)\n\n| | paper | ours |\n| --- | --- | --- |\n| full capture [%] | {:.1} | {:.2} |\n| avg. capture time | {:.2} | {} |\n| collision events in all episodes | {:.0} | {:.0} |",
+        PAPER_RANDOM_ROI.0,
+        100.0 * m.full_capture_rate,
+        PAPER_RANDOM_ROI.1,
+        fmt_opt(m.avg_capture_time, 2),
+        PAPER_RANDOM_ROI.2,
+        m.collision_events_per_1000 * m.episodes as f64 / 1000.0
+    );
+}
+
+/// One training-curve figure per layout, written beside the report and linked from it.
+fn curve_figures(md: &mut String, options: &Options, results: &[RunResult]) -> Result<(), String> {
     let _ = writeln!(md, "\n## Training curves\n");
     let mut layouts: Vec<u8> = results.iter().map(|r| u8::from(r.exp.layout)).collect();
     layouts.dedup();
@@ -336,15 +412,7 @@ fn write_report(
             .map_err(|e| e.to_string())?;
         let _ = writeln!(md, "![layout {layout}](curves_layout{layout}.svg)\n");
     }
-    let _ = writeln!(
-        md,
-        "Machine: {} threads (rayon).",
-        rayon::current_num_threads()
-    );
-    let path = options.out.join("results.md");
-    std::fs::write(&path, md).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-    println!("results: {}", path.display());
-    write_summary(options, results, random_roi)
+    Ok(())
 }
 
 /// `out/results.json`: what `results.md` shows, machine-readable (docs/results.md is built
