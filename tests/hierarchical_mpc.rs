@@ -155,22 +155,28 @@ fn check_log(log: &[Rc<RefCell<Vec<Record>>>]) {
     }
 }
 
+/// One recording MPC controller of `kind` per log, room for one neighbour.
+fn recording_controllers(
+    kind: MpcKind,
+    p: DoubleIntegratorParams,
+    logs: &[Rc<RefCell<Vec<Record>>>],
+) -> Vec<Option<Recording<MpcController>>> {
+    logs.iter()
+        .map(|log| {
+            Some(Recording {
+                inner: MpcController::new(MpcControllerConfig::new(kind, p).with_capacity(1, 0))
+                    .expect("valid MPC parameters"),
+                log: Rc::clone(log),
+            })
+        })
+        .collect()
+}
+
 #[test]
 fn tracking_mpc_drives_roi_targets_to_the_waypoints() {
     let p = params();
     let logs: Vec<_> = (0..2).map(|_| Rc::new(RefCell::new(Vec::new()))).collect();
-    let mut controllers: Vec<_> = logs
-        .iter()
-        .map(|log| {
-            Some(Recording {
-                inner: MpcController::new(
-                    MpcControllerConfig::new(MpcKind::Tracking, p).with_capacity(1, 0),
-                )
-                .unwrap(),
-                log: Rc::clone(log),
-            })
-        })
-        .collect();
+    let mut controllers = recording_controllers(MpcKind::Tracking, p, &logs);
     let mut env = Hierarchical::new(
         Waypoints::new(2),
         RoiTargets(DiskRoi::new(1.0).unwrap()),
@@ -203,18 +209,7 @@ fn tracking_mpc_drives_roi_targets_to_the_waypoints() {
 fn shielding_mpc_filters_random_accelerations_within_the_limits() {
     let p = params();
     let logs: Vec<_> = (0..2).map(|_| Rc::new(RefCell::new(Vec::new()))).collect();
-    let mut controllers: Vec<_> = logs
-        .iter()
-        .map(|log| {
-            Some(Recording {
-                inner: MpcController::new(
-                    MpcControllerConfig::new(MpcKind::Shielding, p).with_capacity(1, 0),
-                )
-                .unwrap(),
-                log: Rc::clone(log),
-            })
-        })
-        .collect();
+    let mut controllers = recording_controllers(MpcKind::Shielding, p, &logs);
     let mut env = Hierarchical::new(Waypoints::new(2), AccelerationBox, |i| {
         controllers[i].take().unwrap()
     });

@@ -481,6 +481,19 @@ struct PenaltyCase {
 const INPUT_RADIUS: f64 = 2.0;
 
 impl PenaltyCase {
+    /// `R0 = I`, margin 1, `w = 2`, `ε = 0.5`, with this power, obstacle and proposal.
+    fn unit(power: f64, obstacle: [f64; 2], u_ref: [f64; 2]) -> Self {
+        Self {
+            r: 1.0,
+            margin: 1.0,
+            weight: 2.0,
+            scale: 0.5,
+            power,
+            obstacle,
+            u_ref,
+        }
+    }
+
     fn spec(&self) -> MpcSpec {
         MpcSpec {
             dynamics: LinearDynamics::new(DMatrix::identity(2, 2), DMatrix::identity(2, 2))
@@ -631,15 +644,7 @@ const POWERS: [f64; 6] = [1.0, 2.0, 3.0, 4.0, 8.0, 1.5];
 #[test]
 fn slack_penalties_match_their_closed_form_when_active() {
     for power in POWERS {
-        let case = PenaltyCase {
-            r: 1.0,
-            margin: 1.0,
-            weight: 2.0,
-            scale: 0.5,
-            power,
-            obstacle: [1.2, 0.0],
-            u_ref: [1.0, 0.0],
-        };
+        let case = PenaltyCase::unit(power, [1.2, 0.0], [1.0, 0.0]);
         // q = 1 is an exact penalty here (its slope at ξ = 0 beats the tracking gradient):
         // the optimum sits on the keep-out boundary. Every q > 1 has zero slope at ξ = 0.
         case.check(Some(power > 1.0));
@@ -656,15 +661,7 @@ fn slack_penalties_match_their_closed_form_when_active() {
 #[test]
 fn slack_penalties_match_their_closed_form_when_inactive() {
     for power in POWERS {
-        let far = PenaltyCase {
-            r: 1.0,
-            margin: 1.0,
-            weight: 2.0,
-            scale: 0.5,
-            power,
-            obstacle: [3.5, 0.0],
-            u_ref: [1.0, 0.0],
-        };
+        let far = PenaltyCase::unit(power, [3.5, 0.0], [1.0, 0.0]);
         far.check(Some(false));
         // Only the k = 0 term is active: ξ_0 = 1 − 0.8² = 0.36 enters as a constant.
         let start_inside = PenaltyCase {
@@ -984,78 +981,60 @@ fn invalid_preset_parameters_are_errors_naming_the_field() {
 #[test]
 fn preset_parameters_out_of_range_are_errors_naming_the_field() {
     let p = DoubleIntegratorParams::predator();
-    let tracking = |params: DoubleIntegratorParams| params.tracking_spec(1, 1);
-    assert_mentions(
-        &err_text(tracking(DoubleIntegratorParams { d_safe: 0.0, ..p })),
-        &["d_safe"],
-    );
-    assert_mentions(
-        &err_text(tracking(DoubleIntegratorParams { q_power: 0.5, ..p })),
-        &["q_power", "0.5"],
-    );
-    assert_mentions(
-        &err_text(tracking(DoubleIntegratorParams {
-            q_power: f64::NAN,
-            ..p
-        })),
-        &["power"],
-    );
-    assert_mentions(
-        &err_text(tracking(DoubleIntegratorParams { eps_obs: 0.0, ..p })),
-        &["eps_obs"],
-    );
-    assert_mentions(
-        &err_text(tracking(DoubleIntegratorParams { w_sep: -1.0, ..p })),
-        &["w_sep"],
-    );
-    assert_mentions(
-        &err_text(tracking(DoubleIntegratorParams { dt: 0.0, ..p })),
-        &["dt"],
-    );
-    assert_mentions(
-        &err_text(tracking(DoubleIntegratorParams { dt: -1.0, ..p })),
-        &["dt"],
-    );
-    assert_mentions(
-        &err_text(
-            p.shielding_spec(0, 0)
-                .and_then(|_| DoubleIntegratorParams { dt: f64::NAN, ..p }.shielding_spec(0, 0)),
+    type Case = (DoubleIntegratorParams, &'static [&'static str]);
+    let tracking: [Case; 11] = [
+        (DoubleIntegratorParams { d_safe: 0.0, ..p }, &["d_safe"]),
+        (
+            DoubleIntegratorParams { q_power: 0.5, ..p },
+            &["q_power", "0.5"],
         ),
-        &["dt"],
-    );
-    assert_mentions(
-        &err_text(tracking(DoubleIntegratorParams { u_max: 0.0, ..p })),
-        &["u_max"],
-    );
-    assert_mentions(
-        &err_text(tracking(DoubleIntegratorParams { v_max: -2.0, ..p })),
-        &["v_max"],
-    );
-    assert_mentions(
-        &err_text(tracking(DoubleIntegratorParams {
-            r_world: f64::INFINITY,
-            ..p
-        })),
-        &["r_world"],
-    );
-    // Indefinite Q through the presets, R0 through shielding.
-    assert_mentions(
-        &err_text(tracking(DoubleIntegratorParams {
-            q: [1.0, -1.0],
-            ..p
-        })),
-        &["Q", "eigenvalue"],
-    );
-    assert_mentions(
-        &err_text(
+        (
+            DoubleIntegratorParams {
+                q_power: f64::NAN,
+                ..p
+            },
+            &["power"],
+        ),
+        (DoubleIntegratorParams { eps_obs: 0.0, ..p }, &["eps_obs"]),
+        (DoubleIntegratorParams { w_sep: -1.0, ..p }, &["w_sep"]),
+        (DoubleIntegratorParams { dt: 0.0, ..p }, &["dt"]),
+        (DoubleIntegratorParams { dt: -1.0, ..p }, &["dt"]),
+        (DoubleIntegratorParams { u_max: 0.0, ..p }, &["u_max"]),
+        (DoubleIntegratorParams { v_max: -2.0, ..p }, &["v_max"]),
+        (
+            DoubleIntegratorParams {
+                r_world: f64::INFINITY,
+                ..p
+            },
+            &["r_world"],
+        ),
+        // Indefinite Q through the presets.
+        (
+            DoubleIntegratorParams {
+                q: [1.0, -1.0],
+                ..p
+            },
+            &["Q", "eigenvalue"],
+        ),
+    ];
+    for (params, words) in tracking {
+        assert_mentions(&err_text(params.tracking_spec(1, 1)), words);
+    }
+    // R0 through shielding.
+    let shielding: [Case; 2] = [
+        (DoubleIntegratorParams { dt: f64::NAN, ..p }, &["dt"]),
+        (
             DoubleIntegratorParams {
                 r0: [-1.0, 1.0],
                 ..p
-            }
-            .shielding_spec(0, 0),
+            },
+            &["R0"],
         ),
-        &["R0"],
-    );
+    ];
+    assert!(p.shielding_spec(0, 0).is_ok());
+    for (params, words) in shielding {
+        assert_mentions(&err_text(params.shielding_spec(0, 0)), words);
+    }
 }
 
 /// Hand-edited specs are validated when checked, before any solver is built.
