@@ -1,4 +1,5 @@
-//! [`ClarabelMpc::new`]: the second-order cone program's structure, built once: the objective's
+//! [`ClarabelMpc`]'s construction (what [`MpcSolver::new`](crate::MpcSolver::new) and
+//! `with_settings` call): the second-order cone program's structure, built once: the objective's
 //! `P` and `q`, the constraint rows grouped by cone ([`Constraints`]), the scaled copy and the
 //! two solvers.
 

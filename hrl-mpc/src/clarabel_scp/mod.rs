@@ -17,7 +17,7 @@
 //! (the sparse builder), `build.rs` ([`ClarabelMpc::new`]: objective, constraint rows by cone,
 //! solvers), `scaling.rs` (the scaled formulation), `settings.rs` (clarabel's settings and
 //! statuses), `subproblem.rs` (one convex subproblem: linearisation, data, solve and retries)
-//! and `solve.rs` ([`ClarabelMpc::solve`], the SCP loop).
+//! and `solve.rs` (its [`MpcSolver`](crate::MpcSolver) implementation: `plan`, the SCP loop).
 #![warn(missing_docs)]
 
 mod build;
