@@ -3,6 +3,8 @@
 
 use tch::{Kind, Tensor};
 
+use crate::LearnError;
+
 /// Adam over a fixed, ordered set of named parameters.
 #[derive(Debug)]
 pub struct Adam {
@@ -40,6 +42,61 @@ impl Adam {
                 let _ = g.detach_().zero_();
             }
         }
+    }
+
+    /// Replaces every gradient by its sum over the ranks of `comm` (one reduction of all of
+    /// them, in the parameters' order; a parameter without a gradient contributes zeros).
+    ///
+    /// # Errors
+    /// libtorch failed to copy the gradients.
+    pub fn all_reduce_grads(&mut self, comm: &dyn crate::Communicator) -> Result<(), LearnError> {
+        let mut flat = Vec::new();
+        for (_, p) in &self.params {
+            let g = p.grad();
+            if g.defined() {
+                flat.extend(Vec::<f32>::try_from(&g.flatten(0, -1))?);
+            } else {
+                flat.extend(std::iter::repeat_n(0.0, p.numel()));
+            }
+        }
+        comm.all_reduce_sum_f32(&mut flat);
+        let mut at = 0;
+        tch::no_grad(|| {
+            for (_, p) in &self.params {
+                let n = p.numel();
+                let mut g = p.grad();
+                if g.defined() {
+                    let summed = Tensor::from_slice(&flat[at..at + n])
+                        .view(g.size().as_slice())
+                        .to_device(g.device());
+                    g.copy_(&summed);
+                }
+                at += n;
+            }
+        });
+        Ok(())
+    }
+
+    /// The parameters, flattened one after the other in their order (by name).
+    ///
+    /// # Errors
+    /// libtorch failed to copy them.
+    pub fn flat_params(&self) -> Result<Vec<f32>, LearnError> {
+        let mut flat = Vec::new();
+        for (_, p) in &self.params {
+            flat.extend(Vec::<f32>::try_from(&p.detach().flatten(0, -1))?);
+        }
+        Ok(flat)
+    }
+
+    /// The sum of all parameters, in f64 (a fingerprint of the parameters).
+    pub fn param_sum(&self) -> f64 {
+        tch::no_grad(|| {
+            self.params
+                .iter()
+                .map(|(_, p)| p.sum(Kind::Double).double_value(&[]))
+                .sum()
+        })
     }
 
     /// Scales the gradients so that their global norm is at most `max_norm` (`0`: no

@@ -34,6 +34,11 @@ pub enum LearnError {
         /// What is wrong with it.
         reason: String,
     },
+    /// The ranks of a distributed run disagree or cannot run together (e.g. more ranks than
+    /// environment copies, ranks resumed from different checkpoints, or parameters that
+    /// diverged), described.
+    #[error("distributed training: {0}")]
+    Distributed(String),
     /// A plot could not be drawn.
     #[error("plot {path}: {reason}")]
     Plot {

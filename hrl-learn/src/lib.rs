@@ -46,12 +46,15 @@
 
 mod adam;
 pub mod checkpoint;
+mod comm;
 mod config;
 pub mod curve;
 mod dist;
 mod error;
 mod gae;
 mod memory;
+#[cfg(feature = "mpi")]
+mod mpi;
 mod nets;
 mod policy;
 mod ppo;
@@ -63,6 +66,7 @@ mod trainer;
 mod value_norm;
 
 pub use checkpoint::{Checkpoint, Counters, PolicyMeta, TrainingState};
+pub use comm::{Communicator, SingleProcess, copies_per_rank, env_shard};
 pub use config::{
     Activation, DeviceChoice, MAX_EPOCHS, MAX_N_ENVS, MAX_STEPS_PER_UPDATE, MappoConfig, ParamDist,
     Preset, WeightInit,
@@ -70,8 +74,11 @@ pub use config::{
 pub use curve::CurveRow;
 pub use error::LearnError;
 pub use memory::retain_freed_memory;
+#[cfg(feature = "mpi")]
+pub use mpi::MpiCommunicator;
 pub use policy::{PolicySnapshot, TrainedPolicy};
 pub use progress::ProgressObserver;
+pub use rollout::{Rollout, RolloutColumns};
 pub use run::{Quiet, RunDir, TrainObserver};
 pub use trainer::Mappo;
 pub use value_norm::ValueNorm;

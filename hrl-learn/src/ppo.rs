@@ -16,7 +16,7 @@ use crate::gae::{StepEnd, gae};
 use crate::nets::{TorchThreads, matrix};
 use crate::rollout::Rollout;
 use crate::seeds::{self, mix};
-use crate::{LearnError, Mappo};
+use crate::{Communicator, LearnError, Mappo, ValueNorm};
 
 impl<E: MultiAgentEnv + Send> Mappo<E> {
     /// The PPO step (epochs × minibatches on both networks) on `rollout`, without advancing
@@ -30,33 +30,21 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
 
     pub(crate) fn learn_losses(&mut self, batch: &Rollout) -> Result<Losses, LearnError> {
         let _threads = TorchThreads::limit(self.config.learn_torch_threads);
-        let n = self.config.rollout_len() * self.config.n_envs * self.n_agents;
         let (advantages, targets) = self.advantages_and_targets(batch);
         let tensors = self.update_tensors(batch, &advantages, &targets);
-        let mut rng = ChaCha8Rng::seed_from_u64(mix(
-            self.config.seed,
-            &[seeds::MINIBATCH_ORDER, self.counters.updates],
-        ));
-        let mut order: Vec<i64> = (0..n as i64).collect();
-        let mb_size = n / self.config.minibatches;
+        let plan = self.minibatch_plan(batch);
         let mut totals = Losses::default();
         let mut count = 0.0;
         // The mean KL of the last epoch, to adapt the penalty's weight (RLlib's `update_kl`).
         let (mut last_epoch_kl, mut last_epoch_count) = (0.0, 0.0);
         totals.kl_coef = self.kl_coef;
-        for epoch in 0..self.config.epochs {
-            order.shuffle(&mut rng);
+        for (epoch, minibatches) in plan.iter().enumerate() {
             (last_epoch_kl, last_epoch_count) = (0.0, 0.0);
-            for mb in 0..self.config.minibatches {
-                let lo = mb * mb_size;
-                let hi = if mb + 1 == self.config.minibatches {
-                    n
-                } else {
-                    lo + mb_size
-                };
-                let idx = Tensor::from_slice(&order[lo..hi]).to_device(self.device);
+            for (mb, minibatch) in minibatches.iter().enumerate() {
+                let idx = Tensor::from_slice(&minibatch.local).to_device(self.device);
                 let first = epoch == 0 && mb == 0;
-                if let Some(kl) = self.minibatch_step(&tensors, &idx, first, &mut totals) {
+                let mean = MaskedMean::new(tensors.active.index_select(0, &idx), minibatch.active);
+                if let Some(kl) = self.minibatch_step(&tensors, &idx, &mean, first, &mut totals)? {
                     last_epoch_kl += kl;
                     last_epoch_count += 1.0;
                 }
@@ -64,6 +52,9 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             }
         }
         totals.average_over(count);
+        if self.comm.size() > 1 {
+            totals.sum_over_ranks(self.comm.as_ref(), &mut last_epoch_kl);
+        }
         if self.config.kl_coef > 0.0 && last_epoch_count > 0.0 {
             self.kl_coef = adapt_kl_coef(
                 self.kl_coef,
@@ -74,12 +65,72 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         Ok(totals)
     }
 
+    /// The minibatches of every epoch: the seeded permutation of the global batch (the same
+    /// on every rank), cut into `minibatches` parts, each as the local indices of the samples
+    /// this rank holds, in the permutation's order, and (with more than one rank) the part's
+    /// count of active samples over all ranks.
+    fn minibatch_plan(&self, batch: &Rollout) -> Vec<Vec<Minibatch>> {
+        let (n_envs, n_agents) = (self.config.n_envs, self.n_agents);
+        let n = self.config.rollout_len() * n_envs * n_agents;
+        let (first, local_envs) = (self.first_env, self.slots.len());
+        // Global sample (t · n_envs + e) · n_agents + a is local (t · local_envs + e −
+        // first) · n_agents + a when this rank holds copy e.
+        let local = |s: i64| {
+            let s = s as usize;
+            let (a, step) = (s % n_agents, s / n_agents);
+            let (t, e) = (step / n_envs, step % n_envs);
+            (first..first + local_envs)
+                .contains(&e)
+                .then(|| ((t * local_envs + e - first) * n_agents + a) as i64)
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(mix(
+            self.config.seed,
+            &[seeds::MINIBATCH_ORDER, self.counters.updates],
+        ));
+        let mut order: Vec<i64> = (0..n as i64).collect();
+        let mb_size = n / self.config.minibatches;
+        let mut plan = Vec::with_capacity(self.config.epochs);
+        for _ in 0..self.config.epochs {
+            order.shuffle(&mut rng);
+            let minibatches: Vec<Minibatch> = (0..self.config.minibatches)
+                .map(|mb| {
+                    let lo = mb * mb_size;
+                    let hi = if mb + 1 == self.config.minibatches {
+                        n
+                    } else {
+                        lo + mb_size
+                    };
+                    let local: Vec<i64> = order[lo..hi].iter().filter_map(|s| local(*s)).collect();
+                    let active = if self.comm.size() > 1 {
+                        local
+                            .iter()
+                            .map(|s| f64::from(batch.active[*s as usize]))
+                            .sum()
+                    } else {
+                        f64::NAN
+                    };
+                    Minibatch { local, active }
+                })
+                .collect();
+            plan.push(minibatches);
+        }
+        if self.comm.size() > 1 {
+            let mut active: Vec<f64> = plan.iter().flatten().map(|m| m.active).collect();
+            self.comm.all_reduce_sum_f64(&mut active);
+            for (m, total) in plan.iter_mut().flatten().zip(active) {
+                m.active = total;
+            }
+        }
+        plan
+    }
+
     /// GAE along each (env, agent) sequence of `batch`: the advantages (normalised as
     /// configured) and the critic's targets (the returns, normalised by the value normaliser,
     /// which first learns the active samples' returns, as configured).
     fn advantages_and_targets(&mut self, batch: &Rollout) -> (Vec<f32>, Vec<f32>) {
+        // This rank's copies: GAE runs along each copy's own sequences.
         let (n_envs, n_agents, t_len) =
-            (self.config.n_envs, self.n_agents, self.config.rollout_len());
+            (self.slots.len(), self.n_agents, self.config.rollout_len());
         let n_samples = t_len * n_envs * n_agents;
         let mut advantages = vec![0.0_f32; n_samples];
         let mut returns = vec![0.0_f32; n_samples];
@@ -118,7 +169,10 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             .map(|(r, _)| *r)
             .collect();
         if self.config.value_norm {
-            self.value_norm.update(&active_returns);
+            // The batch's moments over all ranks.
+            let mut sums = ValueNorm::sums(&active_returns);
+            self.comm.all_reduce_sum_f64(&mut sums);
+            self.value_norm.update_with_sums(sums);
         }
         let targets: Vec<f32> = if self.config.value_norm {
             returns
@@ -137,6 +191,9 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                     n += 1.0;
                 }
             }
+            let mut sums = [sum, sum_sq, n];
+            self.comm.all_reduce_sum_f64(&mut sums);
+            let [sum, sum_sq, n] = sums;
             let mean = sum / n.max(1.0);
             let std = (sum_sq / n.max(1.0) - mean * mean).max(0.0).sqrt();
             for a in &mut advantages {
@@ -186,17 +243,18 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         &mut self,
         t: &UpdateTensors,
         idx: &Tensor,
+        mean: &MaskedMean,
         first: bool,
         totals: &mut Losses,
-    ) -> Option<f64> {
-        let mean = MaskedMean::new(t.active.index_select(0, idx));
-        let actor = self.actor_step(t, idx, &mean);
-        let (value_loss, critic_grad_norm) = self.critic_step(t, idx, &mean);
+    ) -> Result<Option<f64>, LearnError> {
+        let actor = self.actor_step(t, idx, mean)?;
+        let (value_loss, critic_grad_norm) = self.critic_step(t, idx, mean)?;
         let eps = self.config.clip_range;
         // Statistics.
-        tch::no_grad(|| {
+        Ok(tch::no_grad(|| {
             let ratio_dev = (&actor.ratio - 1.0).abs();
-            if first {
+            // (A rank may hold none of a minibatch's samples.)
+            if first && ratio_dev.numel() > 0 {
                 totals.first_ratio_dev = (&ratio_dev * &mean.mask).max().double_value(&[]);
             }
             totals.policy_loss += actor.policy_loss.double_value(&[]);
@@ -233,12 +291,17 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             totals.actor_grad_norm += actor.grad_norm;
             totals.critic_grad_norm += critic_grad_norm;
             kl
-        })
+        }))
     }
 
     /// The actor's step on the minibatch `idx`: the clipped surrogate (joint or per head),
     /// the entropy bonus and, with the penalty on, the KL to the rollout policy.
-    fn actor_step(&mut self, t: &UpdateTensors, idx: &Tensor, mean: &MaskedMean) -> ActorStep {
+    fn actor_step(
+        &mut self,
+        t: &UpdateTensors,
+        idx: &Tensor,
+        mean: &MaskedMean,
+    ) -> Result<ActorStep, LearnError> {
         let (eps, kind) = (self.config.clip_range, self.config.param_dist);
         let out = self.actor.forward(&t.obs.index_select(0, idx));
         let dist = t.masked(ActionDist::from_output(&out, &self.spec, kind), idx);
@@ -285,9 +348,12 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         };
         self.actor_opt.zero_grad();
         actor_loss.backward();
+        if self.comm.size() > 1 {
+            self.actor_opt.all_reduce_grads(self.comm.as_ref())?;
+        }
         let grad_norm = self.actor_opt.clip_grad_norm(self.config.max_grad_norm);
         self.actor_opt.step();
-        ActorStep {
+        Ok(ActorStep {
             dist,
             log_ratio,
             ratio,
@@ -298,13 +364,18 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             index_entropy,
             kl,
             grad_norm,
-        }
+        })
     }
 
     /// The critic's step on the minibatch `idx`: the (Huber, as configured) value loss on the
     /// normalised targets, clipped around the rollout's values as configured. Returns the
     /// loss and the gradient's norm before clipping.
-    fn critic_step(&mut self, t: &UpdateTensors, idx: &Tensor, mean: &MaskedMean) -> (Tensor, f64) {
+    fn critic_step(
+        &mut self,
+        t: &UpdateTensors,
+        idx: &Tensor,
+        mean: &MaskedMean,
+    ) -> Result<(Tensor, f64), LearnError> {
         let value = self
             .critic
             .forward(&t.critic_in.index_select(0, idx))
@@ -327,9 +398,12 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         let value_loss = mean.of(&value_loss);
         self.critic_opt.zero_grad();
         (&value_loss * self.config.value_loss_coef).backward();
+        if self.comm.size() > 1 {
+            self.critic_opt.all_reduce_grads(self.comm.as_ref())?;
+        }
         let grad_norm = self.critic_opt.clip_grad_norm(self.config.max_grad_norm);
         self.critic_opt.step();
-        (value_loss, grad_norm)
+        Ok((value_loss, grad_norm))
     }
 }
 
@@ -371,8 +445,14 @@ struct MaskedMean {
 }
 
 impl MaskedMean {
-    fn new(mask: Tensor) -> Self {
-        let denom = mask.sum(Kind::Float).clamp_min(1.0);
+    /// The mean over the samples of `mask`, of a minibatch with `active` active samples over
+    /// all ranks (ignored for one rank, whose mask holds all of them).
+    fn new(mask: Tensor, active: f64) -> Self {
+        let denom = if active.is_nan() {
+            mask.sum(Kind::Float).clamp_min(1.0)
+        } else {
+            Tensor::from(active.max(1.0) as f32).to_device(mask.device())
+        };
         Self { mask, denom }
     }
 
@@ -380,6 +460,15 @@ impl MaskedMean {
     fn of(&self, x: &Tensor) -> Tensor {
         (x * &self.mask).sum(Kind::Float) / &self.denom
     }
+}
+
+/// One minibatch of an update, as one rank sees it.
+struct Minibatch {
+    /// The local indices of this rank's samples of the minibatch.
+    local: Vec<i64>,
+    /// The minibatch's active samples over all ranks; NaN with one rank (the mean counts
+    /// them on the device, as it always has).
+    active: f64,
 }
 
 /// What the actor's step leaves for the statistics.
@@ -433,24 +522,47 @@ impl Losses {
     /// The sums of `count` minibatches' statistics made their means (all but the first
     /// minibatch's ratio deviation and the KL weight).
     fn average_over(&mut self, count: f64) {
-        for x in [
+        for x in self.minibatch_means() {
+            *x /= count;
+        }
+        self.actor_grad_norm /= count;
+        self.critic_grad_norm /= count;
+    }
+
+    /// The statistics that are means over a minibatch's samples, summed over minibatches.
+    fn minibatch_means(&mut self) -> [&mut f64; 12] {
+        [
             &mut self.policy_loss,
             &mut self.value_loss,
             &mut self.entropy,
             &mut self.index_entropy,
             &mut self.approx_kl,
             &mut self.clip_fraction,
-            &mut self.actor_grad_norm,
-            &mut self.critic_grad_norm,
             &mut self.params_entropy,
             &mut self.params_approx_kl,
             &mut self.params_clip_fraction,
             &mut self.index_approx_kl,
             &mut self.index_clip_fraction,
             &mut self.kl,
-        ] {
-            *x /= count;
+        ]
+    }
+
+    /// The ranks' statistics made those of the whole batch: each rank's minibatch means are
+    /// its samples' parts of the global means, so they add up (as does `last_epoch_kl`); the
+    /// first minibatch's ratio deviation is the largest over ranks; the gradient norms, taken
+    /// after the gradients were summed, are the same on every rank already.
+    fn sum_over_ranks(&mut self, comm: &dyn Communicator, last_epoch_kl: &mut f64) {
+        let mut fields = self.minibatch_means();
+        let mut sums: Vec<f64> = fields.iter().map(|x| **x).collect();
+        sums.push(*last_epoch_kl);
+        comm.all_reduce_sum_f64(&mut sums);
+        for (x, sum) in fields.iter_mut().zip(&sums) {
+            **x = *sum;
         }
+        *last_epoch_kl = sums[sums.len() - 1];
+        let mut max = [self.first_ratio_dev];
+        comm.all_reduce_max_f64(&mut max);
+        self.first_ratio_dev = max[0];
     }
 }
 

@@ -4,6 +4,8 @@
 //! the sampled actions' log-probabilities are computed, and truncated episodes bootstrapped
 //! from the critic.
 
+use std::ops::Range;
+
 use hrl_core::{CollisionWith, CoreError, Event, HybridAction, MultiAgentEnv, StepOutcome};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -56,16 +58,57 @@ pub struct Rollout {
     pub(crate) active: Vec<f32>,
 }
 
+/// A read-only view of a [`Rollout`]'s samples (sample-major, as the rollout stores them),
+/// e.g. to compare the rollouts of two runs bit for bit.
+#[derive(Debug, Clone, Copy)]
+pub struct RolloutColumns<'a> {
+    /// Each sample's observation.
+    pub obs: &'a [f32],
+    /// Each sample's critic input.
+    pub critic_in: &'a [f32],
+    /// Each sample's sampled index.
+    pub index: &'a [i64],
+    /// Each sample's sampled continuous parameters (raw, as the distribution drew them).
+    pub params: &'a [f32],
+    /// Each sample's log-probability under the rollout policy.
+    pub log_prob: &'a [f32],
+    /// Each sample's value (de-normalised).
+    pub value: &'a [f32],
+    /// Each sample's reward.
+    pub reward: &'a [f32],
+    /// The mean return over agents of every episode that ended, in the order they ended.
+    pub episode_returns: &'a [f64],
+    /// The length of every episode that ended.
+    pub episode_lengths: &'a [usize],
+}
+
+impl Rollout {
+    /// The samples' columns.
+    pub fn columns(&self) -> RolloutColumns<'_> {
+        RolloutColumns {
+            obs: &self.obs,
+            critic_in: &self.critic_in,
+            index: &self.index,
+            params: &self.params,
+            log_prob: &self.log_prob,
+            value: &self.value,
+            reward: &self.reward,
+            episode_returns: &self.stats.returns,
+            episode_lengths: &self.stats.lengths,
+        }
+    }
+}
+
 impl<E: MultiAgentEnv + Send> Mappo<E> {
-    /// Resets environment copy `env_idx` for its episode `episode_idx` of this update, seeded
-    /// by (seed, update, env, episode).
+    /// Resets this rank's environment copy `env_idx` for its episode `episode_idx` of this
+    /// update, seeded by (seed, update, env, episode) with the copy's index among all copies.
     fn start_episode(&mut self, env_idx: usize, episode_idx: u64) {
         let seed = mix(
             self.config.seed,
             &[
                 seeds::EPISODE,
                 self.counters.updates,
-                env_idx as u64,
+                (self.first_env + env_idx) as u64,
                 episode_idx,
             ],
         );
@@ -232,8 +275,9 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
 
     fn collect_on_worker(&mut self) -> Result<Rollout, LearnError> {
         let _threads = TorchThreads::limit(self.config.rollout_torch_threads);
+        // This rank's copies (all of them in one process).
         let (n_envs, n_agents, t_len) =
-            (self.config.n_envs, self.n_agents, self.config.rollout_len());
+            (self.slots.len(), self.n_agents, self.config.rollout_len());
         let rows = n_envs * n_agents;
         let width = self.critic_width();
         let mut batch = self.empty_rollout(t_len * rows);
@@ -243,7 +287,8 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         for e in 0..n_envs {
             self.start_episode(e, 0);
         }
-        let mut sampler = Sampler::new(&self.config, self.counters.updates, rows);
+        let copies = self.env_range();
+        let mut sampler = Sampler::new(&self.config, self.counters.updates, copies, rows);
         let mut actions = vec![HybridAction::default(); rows];
         for t in 0..t_len {
             let base = t * rows;
@@ -356,7 +401,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         batch: &mut Rollout,
         base: usize,
     ) -> Result<(ActionDist, Heads), LearnError> {
-        let rows = self.config.n_envs * self.n_agents;
+        let rows = self.slots.len() * self.n_agents;
         let (obs_len, head) = (self.obs_len, head_width(&self.spec));
         let k = self.spec.n_choices.unwrap_or(0);
         let obs = &batch.obs[base * obs_len..(base + rows) * obs_len];
@@ -431,7 +476,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         base: usize,
     ) -> Result<Vec<Result<StepOutcome, CoreError>>, LearnError> {
         let n_agents = self.n_agents;
-        let rows = self.config.n_envs * n_agents;
+        let rows = self.slots.len() * n_agents;
         let mut slots = std::mem::take(&mut self.slots);
         let mut outcomes = Vec::new();
         let torch_part = rayon::in_place_scope(|scope| {
@@ -589,17 +634,20 @@ struct Sampler {
 }
 
 impl Sampler {
-    /// The generators of update `updates`' rollout, for `rows` (env, agent) pairs.
-    fn new(config: &MappoConfig, updates: u64, rows: usize) -> Self {
+    /// The generators of update `updates`' rollout of the environment `copies` (indices
+    /// among all copies), for `rows` (env, agent) pairs.
+    fn new(config: &MappoConfig, updates: u64, copies: Range<usize>, rows: usize) -> Self {
         let stream = |salt: u64, e: usize| {
             ChaCha8Rng::seed_from_u64(mix(config.seed, &[salt, updates, e as u64]))
         };
         let hold = config.index_draw_hold;
         Self {
-            rngs: (0..config.n_envs)
+            rngs: copies
+                .clone()
                 .map(|e| stream(seeds::ACTION_SAMPLING, e))
                 .collect(),
-            draw_rngs: (0..if hold > 1 { config.n_envs } else { 0 })
+            draw_rngs: copies
+                .filter(|_| hold > 1)
                 .map(|e| stream(seeds::HELD_INDEX_DRAW, e))
                 .collect(),
             index_draws: vec![0.0_f64; rows],

@@ -8,7 +8,8 @@ use std::time::Instant;
 use hrl_core::MultiAgentEnv;
 
 use crate::curve::{self, CurveRow};
-use crate::{LearnError, Mappo, MappoConfig};
+use crate::rollout::{EpisodeStats, Rollout};
+use crate::{Communicator, LearnError, Mappo, MappoConfig};
 
 /// Called after every update (progress bars, loggers): a cold, configurable edge, so `dyn`.
 pub trait TrainObserver {
@@ -62,17 +63,27 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
     ///
     /// # Errors
     /// An environment error, or files that cannot be written.
+    ///
+    /// With several ranks ([`new_on`](Self::new_on)), every rank calls it; rank 0 alone
+    /// writes into `run` and tells `observer`, and all ranks return together once it has
+    /// written. A rank that gets an error must [`abort`](crate::Communicator::abort) the job.
     pub fn train(
         &mut self,
         run: Option<&RunDir>,
         observer: &mut dyn TrainObserver,
     ) -> Result<(), LearnError> {
+        let root = self.comm.rank() == 0;
+        let run = run.filter(|_| root);
+        let observer: &mut dyn TrainObserver = if root { observer } else { &mut Quiet };
         if let Some(run) = run {
             std::fs::create_dir_all(run.root()).map_err(|e| LearnError::io(run.root(), e))?;
             curve::truncate_curve(&run.curve(), self.counters.updates)?;
         }
         let result = self.train_loop(run, observer);
         observer.on_finish();
+        if result.is_ok() {
+            self.comm.barrier();
+        }
         result
     }
 
@@ -114,34 +125,40 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
     pub fn update(&mut self) -> Result<CurveRow, LearnError> {
         let started = Instant::now();
         let batch = self.collect()?;
+        self.finish_update(batch, started)
+    }
+
+    /// The second half of [`update`](Self::update): the PPO update on `batch` (this
+    /// learner's [`collect`](Self::collect) of the next update), the counters advanced and
+    /// the curve row (its wall time counted from now).
+    ///
+    /// # Errors
+    /// libtorch failed, or (with several ranks) the ranks' parameters diverged.
+    pub fn update_with(&mut self, batch: Rollout) -> Result<CurveRow, LearnError> {
+        self.finish_update(batch, Instant::now())
+    }
+
+    fn finish_update(&mut self, batch: Rollout, started: Instant) -> Result<CurveRow, LearnError> {
         let losses = self.learn_losses(&batch)?;
-        let stats = batch.stats;
+        self.check_ranks_agree()?;
+        let stats = EpisodeSums::over_ranks(&batch.stats, self.comm.as_ref());
         let steps = self.config.steps_per_update as u64;
         self.counters.updates += 1;
         self.counters.env_steps += steps;
-        self.counters.episodes += stats.returns.len() as u64;
+        self.counters.episodes += stats.episodes;
         let elapsed = started.elapsed().as_secs_f64();
         self.counters.wall_time_s += elapsed;
-        let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
         let has_index = self.spec.n_choices.is_some();
-        let index_agreement = (stats.hinted > 0).then(|| stats.agreed as f64 / stats.hinted as f64);
-        let success: Vec<f64> = stats
-            .successes
-            .iter()
-            .map(|s| f64::from(u8::from(*s)))
-            .collect();
-        let collisions: Vec<f64> = stats.collisions.iter().map(|c| *c as f64).collect();
-        let lengths: Vec<f64> = stats.lengths.iter().map(|c| *c as f64).collect();
         Ok(CurveRow {
             update: self.counters.updates,
             env_steps: self.counters.env_steps,
             wall_time_s: self.counters.wall_time_s,
-            episodes: stats.returns.len() as u64,
-            mean_reward: mean(&stats.returns),
-            mean_normalized_reward: mean(&stats.normalized),
-            success_rate: mean(&success),
-            collisions_per_episode: mean(&collisions),
-            mean_episode_len: mean(&lengths),
+            episodes: stats.episodes,
+            mean_reward: stats.mean(EpisodeSums::RETURN),
+            mean_normalized_reward: stats.mean(EpisodeSums::NORMALIZED),
+            success_rate: stats.mean(EpisodeSums::SUCCESS),
+            collisions_per_episode: stats.mean(EpisodeSums::COLLISIONS),
+            mean_episode_len: stats.mean(EpisodeSums::LENGTH),
             policy_loss: losses.policy_loss,
             value_loss: losses.value_loss,
             entropy: losses.entropy,
@@ -162,9 +179,90 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             index_clip_fraction: has_index.then_some(losses.index_clip_fraction),
             kl: (self.config.kl_coef > 0.0).then_some(losses.kl),
             kl_coef: (self.config.kl_coef > 0.0).then_some(losses.kl_coef),
-            index_agreement,
+            index_agreement: stats.index_agreement(),
             steps_per_s: steps as f64 / elapsed.max(1e-9),
         })
+    }
+
+    /// With several ranks, checks that every rank holds rank 0's parameters after an update
+    /// (their sums, in f64, are equal): the summed gradients and the Adam step are the same on
+    /// every rank, so they differ only if the MPI library's sums did. Collective.
+    fn check_ranks_agree(&self) -> Result<(), LearnError> {
+        if self.comm.size() == 1 {
+            return Ok(());
+        }
+        let mine = [self.actor_opt.param_sum(), self.critic_opt.param_sum()];
+        let (differing, root) = crate::comm::differ_from_root(self.comm.as_ref(), mine);
+        if differing > 0 {
+            return Err(LearnError::Distributed(format!(
+                "after update {}, {} of {} ranks hold other parameters than rank 0 (rank {}: \
+                 actor and critic sums {:?}, rank 0: {:?})",
+                self.counters.updates + 1,
+                differing,
+                self.comm.size(),
+                self.comm.rank(),
+                mine,
+                root
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// The sums and counts of the statistics of a rollout's finished episodes, over all ranks.
+struct EpisodeSums {
+    /// (sum, count) of each statistic, indexed by the constants below.
+    sums: [(f64, f64); 5],
+    episodes: u64,
+    hinted: f64,
+    agreed: f64,
+}
+
+impl EpisodeSums {
+    const RETURN: usize = 0;
+    const NORMALIZED: usize = 1;
+    const SUCCESS: usize = 2;
+    const COLLISIONS: usize = 3;
+    const LENGTH: usize = 4;
+
+    /// The sums of this rank's `stats`, summed over the ranks of `comm`.
+    fn over_ranks(stats: &EpisodeStats, comm: &dyn Communicator) -> Self {
+        let sum = |v: &[f64]| (v.iter().sum::<f64>(), v.len() as f64);
+        let success: Vec<f64> = stats
+            .successes
+            .iter()
+            .map(|s| f64::from(u8::from(*s)))
+            .collect();
+        let collisions: Vec<f64> = stats.collisions.iter().map(|c| *c as f64).collect();
+        let lengths: Vec<f64> = stats.lengths.iter().map(|c| *c as f64).collect();
+        let sums = [
+            sum(&stats.returns),
+            sum(&stats.normalized),
+            sum(&success),
+            sum(&collisions),
+            sum(&lengths),
+        ];
+        let mut flat: Vec<f64> = sums.iter().flat_map(|(s, n)| [*s, *n]).collect();
+        flat.extend([stats.hinted as f64, stats.agreed as f64]);
+        comm.all_reduce_sum_f64(&mut flat);
+        let pair = |i: usize| (flat[2 * i], flat[2 * i + 1]);
+        Self {
+            sums: [pair(0), pair(1), pair(2), pair(3), pair(4)],
+            episodes: flat[2 * Self::RETURN + 1] as u64,
+            hinted: flat[10],
+            agreed: flat[11],
+        }
+    }
+
+    /// The mean of statistic `which` over the episodes that have it (none without).
+    fn mean(&self, which: usize) -> Option<f64> {
+        let (sum, n) = self.sums[which];
+        (n > 0.0).then(|| sum / n)
+    }
+
+    /// The fraction of the active decisions with an index hint that chose it.
+    fn index_agreement(&self) -> Option<f64> {
+        (self.hinted > 0.0).then(|| self.agreed / self.hinted)
     }
 }
 

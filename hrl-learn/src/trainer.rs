@@ -11,6 +11,7 @@ use tch::nn;
 
 use crate::adam::Adam;
 use crate::checkpoint::{self, Checkpoint, Counters, PolicyMeta, TrainingState};
+use crate::comm::{Communicator, SingleProcess, env_shard};
 use crate::dist::head_width;
 use crate::nets::{Init, Mlp};
 use crate::seeds::{self, mix};
@@ -53,7 +54,11 @@ pub struct Mappo<E> {
     pub(crate) critic_opt: Adam,
     pub(crate) value_norm: ValueNorm,
     pub(crate) kl_coef: f64,
+    /// This rank's environment copies: copy `first_env + i` of the `n_envs` is `slots[i]`.
     pub(crate) slots: Vec<Slot<E>>,
+    pub(crate) first_env: usize,
+    /// The ranks that train this learner together ([`SingleProcess`] by default).
+    pub(crate) comm: Box<dyn Communicator>,
     pub(crate) counters: Counters,
     pub(crate) meta: serde_json::Value,
 }
@@ -64,6 +69,7 @@ impl<E> std::fmt::Debug for Mappo<E> {
             .field("config", &self.config)
             .field("spec", &self.spec)
             .field("counters", &self.counters)
+            .field("comm", &self.comm)
             .finish_non_exhaustive()
     }
 }
@@ -76,14 +82,30 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
     /// Invalid settings, environments that disagree on their sizes, or an unavailable device.
     pub fn new(
         config: MappoConfig,
+        make_env: impl FnMut(usize) -> Result<E, LearnError>,
+        meta: serde_json::Value,
+    ) -> Result<Self, LearnError> {
+        Self::new_on(Box::new(SingleProcess), config, make_env, meta)
+    }
+
+    /// [`new`](Self::new) as one rank of the ranks of `comm`: this rank builds and steps its
+    /// share ([`env_shard`](crate::env_shard)) of the `config.n_envs` copies, `make_env`
+    /// called with their indices among all copies.
+    ///
+    /// # Errors
+    /// As [`new`](Self::new), or more ranks than copies.
+    pub fn new_on(
+        comm: Box<dyn Communicator>,
+        config: MappoConfig,
         mut make_env: impl FnMut(usize) -> Result<E, LearnError>,
         meta: serde_json::Value,
     ) -> Result<Self, LearnError> {
         config.validate()?;
+        let shard = env_shard(config.n_envs, comm.rank(), comm.size())?;
         crate::retain_freed_memory();
         let device = config.device.device()?;
-        let mut slots = Vec::with_capacity(config.n_envs);
-        for e in 0..config.n_envs {
+        let mut slots = Vec::with_capacity(shard.len());
+        for e in shard.clone() {
             let env = make_env(e)?;
             slots.push(Slot {
                 episode_return: vec![0.0; env.n_agents()],
@@ -101,7 +123,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                 "{n_agents} agents with observations of length {obs_len}, expected at least one of each"
             )));
         }
-        for (e, slot) in slots.iter().enumerate() {
+        for (e, slot) in shard.clone().zip(&slots) {
             let env = &slot.env;
             if env.action_spec() != spec
                 || env.n_agents() != n_agents
@@ -109,7 +131,8 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                 || env.global_state_len() != state_len
             {
                 return Err(LearnError::EnvMismatch(format!(
-                    "environment copy {e} differs from copy 0 in its agents, observation, state or action sizes"
+                    "environment copy {e} differs from copy {} in its agents, observation, state or action sizes",
+                    shard.start
                 )));
             }
         }
@@ -161,6 +184,8 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             actor_opt,
             critic_opt,
             slots,
+            first_env: shard.start,
+            comm,
             counters: Counters::default(),
             meta,
         })
@@ -177,6 +202,21 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         make_env: impl FnMut(usize) -> Result<E, LearnError>,
         total_steps: Option<u64>,
     ) -> Result<Self, LearnError> {
+        Self::resume_on(Box::new(SingleProcess), dir, make_env, total_steps)
+    }
+
+    /// [`resume`](Self::resume) as one rank of the ranks of `comm` (as
+    /// [`new_on`](Self::new_on)): every rank reads the checkpoint in `dir` (on a file system
+    /// they share), and they check that they read the same one.
+    ///
+    /// # Errors
+    /// As [`resume`](Self::resume), or ranks that read different checkpoints.
+    pub fn resume_on(
+        comm: Box<dyn Communicator>,
+        dir: &Path,
+        make_env: impl FnMut(usize) -> Result<E, LearnError>,
+        total_steps: Option<u64>,
+    ) -> Result<Self, LearnError> {
         let ckpt = Checkpoint::load(dir)?;
         let training = ckpt.training.clone().ok_or_else(|| {
             LearnError::checkpoint(
@@ -188,7 +228,7 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
         if let Some(steps) = total_steps {
             config.total_steps = steps;
         }
-        let mut learner = Self::new(config, make_env, ckpt.meta.clone())?;
+        let mut learner = Self::new_on(comm, config, make_env, ckpt.meta.clone())?;
         if learner.n_agents != training.n_agents
             || learner.state_len != training.global_state_len
             || learner.obs_len != ckpt.policy.observation_len
@@ -227,7 +267,56 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
             learner.kl_coef = kl_coef;
         }
         learner.counters = training.counters;
+        learner.check_same_checkpoint(dir, &ckpt)?;
         Ok(learner)
+    }
+
+    /// Checks that every rank resumed from the same checkpoint: its update and the CRC-32 of
+    /// its tensors, as rank 0 read them. Collective; nothing to check for one rank.
+    fn check_same_checkpoint(&self, dir: &Path, ckpt: &Checkpoint) -> Result<(), LearnError> {
+        if self.comm.size() == 1 {
+            return Ok(());
+        }
+        let mine = [self.counters.updates as f64, f64::from(ckpt.tensors_crc32)];
+        let (differing, root) = crate::comm::differ_from_root(self.comm.as_ref(), mine);
+        if differing > 0 {
+            return Err(LearnError::Distributed(format!(
+                "{} of {} ranks read another checkpoint from {} than rank 0 (rank {} read \
+                 update {} with tensors CRC {:08x}, rank 0 update {} with CRC {:08x}): every \
+                 rank must see the same run directory (a shared file system)",
+                differing,
+                self.comm.size(),
+                dir.display(),
+                self.comm.rank(),
+                mine[0],
+                ckpt.tensors_crc32,
+                root[0],
+                root[1] as u32,
+            )));
+        }
+        Ok(())
+    }
+
+    /// The ranks this learner trains on (one [`SingleProcess`] unless built with
+    /// [`new_on`](Self::new_on) or [`resume_on`](Self::resume_on)).
+    pub fn communicator(&self) -> &dyn Communicator {
+        self.comm.as_ref()
+    }
+
+    /// The environment copies this rank steps, among all `n_envs`.
+    pub fn env_range(&self) -> std::ops::Range<usize> {
+        self.first_env..self.first_env + self.slots.len()
+    }
+
+    /// The actor's and then the critic's parameters, flattened in the optimisers' order (by
+    /// name), e.g. to compare two learners.
+    ///
+    /// # Errors
+    /// libtorch failed to copy them.
+    pub fn parameters(&self) -> Result<Vec<f32>, LearnError> {
+        let mut out = self.actor_opt.flat_params()?;
+        out.extend(self.critic_opt.flat_params()?);
+        Ok(out)
     }
 
     /// The settings.

@@ -28,12 +28,28 @@ impl ValueNorm {
 
     /// Folds a batch of targets into the statistics (one EMA step with the batch's moments).
     pub fn update(&mut self, targets: &[f32]) {
-        if targets.is_empty() {
+        self.update_with_sums(Self::sums(targets));
+    }
+
+    /// The sums a batch of targets adds to the statistics: of the targets, of their squares,
+    /// and their count (summed over the parts of a batch split across ranks, they are the
+    /// whole batch's).
+    pub fn sums(targets: &[f32]) -> [f64; 3] {
+        [
+            targets.iter().map(|t| f64::from(*t)).sum::<f64>(),
+            targets.iter().map(|t| f64::from(*t).powi(2)).sum::<f64>(),
+            targets.len() as f64,
+        ]
+    }
+
+    /// [`update`](Self::update) with a batch's [`sums`](Self::sums) (nothing for an empty
+    /// batch).
+    pub fn update_with_sums(&mut self, [sum, sum_sq, n]: [f64; 3]) {
+        if n <= 0.0 {
             return;
         }
-        let n = targets.len() as f64;
-        let mean = targets.iter().map(|t| f64::from(*t)).sum::<f64>() / n;
-        let mean_sq = targets.iter().map(|t| f64::from(*t).powi(2)).sum::<f64>() / n;
+        let mean = sum / n;
+        let mean_sq = sum_sq / n;
         let w = self.beta;
         self.running_mean = w * self.running_mean + (1.0 - w) * mean;
         self.running_mean_sq = w * self.running_mean_sq + (1.0 - w) * mean_sq;
