@@ -11,6 +11,8 @@ pub mod experiment;
 pub mod pads;
 #[path = "src/reproduce.rs"]
 pub mod reproduce;
+#[path = "src/training.rs"]
+pub mod training;
 
 /// Ends a program: success, or the error as one line on stderr (`error: ...`) and a failure
 /// exit code — never a backtrace.

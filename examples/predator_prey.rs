@@ -19,7 +19,7 @@ use hrl_envs::predator_prey::Scheme;
 use hrl_examples::experiment::{
     Experiment, FileOverrides, PolicyChoice, parse_layout, parse_scheme,
 };
-use hrl_learn::Preset;
+use hrl_learn::{Communicator as _, Preset};
 
 /// The predator–prey benchmark: ROI-guided, end-to-end and shielding MAPPO on three layouts.
 ///
@@ -211,7 +211,23 @@ fn print_metrics(title: &str, metrics: &hrl_envs::predator_prey::EvalMetrics) {
     println!("{title}\n\n{}", metrics.to_markdown());
 }
 
+/// `train` as one rank of this process's job (with the `mpi` feature an MPI job, else one
+/// process): a rank whose training fails reports it and ends the whole job, so that no rank
+/// waits for it.
 fn train(args: TrainArgs) -> Result<(), String> {
+    let job = hrl_examples::training::start_job()?;
+    match train_rank(args, &job) {
+        Ok(()) => Ok(()),
+        Err(e) if job.size() > 1 => {
+            eprintln!("error (rank {} of {}): {e}", job.rank(), job.size());
+            job.abort(1)
+        }
+        Err(e) => Err(e),
+    }
+}
+
+fn train_rank(args: TrainArgs, job: &hrl_examples::training::Job) -> Result<(), String> {
+    let root = job.rank() == 0;
     let mut exp = args.experiment.experiment()?;
     if let Some(seed) = args.seed {
         exp.mappo.seed = seed;
@@ -234,6 +250,18 @@ fn train(args: TrainArgs) -> Result<(), String> {
     let decisions = args
         .steps
         .map_or(exp.mappo.total_steps, |s| exp.decisions_for(s));
+    if !root {
+        exp.train_on(
+            hrl_examples::training::communicator(job),
+            &out,
+            args.resume,
+            args.steps,
+        )?;
+        return Ok(());
+    }
+    if let Some(line) = hrl_examples::training::describe_job(job, exp.mappo.n_envs)? {
+        println!("{line}");
+    }
     println!(
         "training {} ({} env steps{}, {} envs, {} per update) into {}",
         exp.label(),
@@ -247,7 +275,12 @@ fn train(args: TrainArgs) -> Result<(), String> {
         exp.mappo.steps_per_update,
         out.display()
     );
-    let outcome = exp.train(&out, args.resume, args.steps)?;
+    let outcome = exp.train_on(
+        hrl_examples::training::communicator(job),
+        &out,
+        args.resume,
+        args.steps,
+    )?;
     println!(
         "trained in {:.0} s; curve {}, plot {}, checkpoint {}",
         outcome.wall_time_s,

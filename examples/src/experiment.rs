@@ -720,17 +720,6 @@ mod tests {
     }
 }
 
-/// What a training run produced.
-#[derive(Debug, Clone)]
-pub struct TrainOutcome {
-    /// The run directory (curve, plot, checkpoint).
-    pub run: hrl_learn::RunDir,
-    /// The curve.
-    pub curve: Vec<hrl_learn::CurveRow>,
-    /// Seconds of training in total.
-    pub wall_time_s: f64,
-}
-
 impl Experiment {
     /// Environment steps per learner step: each decision is held this long
     /// ([`SchemeSettings::action_repeat`]; 1 unless set), so the learner's counts, its curve's
@@ -742,67 +731,6 @@ impl Experiment {
     /// The learner steps (decisions) that make `env_steps` environment steps, rounded up.
     pub fn decisions_for(&self, env_steps: u64) -> u64 {
         env_steps.div_ceil(self.decision_hold())
-    }
-
-    /// Trains (or with `resume`, continues the run in `out` up to `total_env_steps`
-    /// environment steps when given, else to the learner's `total_steps` decisions), with a
-    /// progress bar, writing curve, plot and checkpoints into `out`.
-    ///
-    /// # Errors
-    /// An `out` that already holds a run (without `resume`), a missing or mismatched
-    /// checkpoint (with it), or a failure during training.
-    pub fn train(
-        &self,
-        out: &Path,
-        resume: bool,
-        total_env_steps: Option<u64>,
-    ) -> Result<TrainOutcome, String> {
-        if total_env_steps == Some(0) {
-            return Err("0 training steps: expected at least 1 environment step".into());
-        }
-        let total_steps = total_env_steps.map(|steps| self.decisions_for(steps));
-        let run = hrl_learn::RunDir::new(out);
-        let make_env = |_| {
-            self.make_env()
-                .map_err(hrl_learn::LearnError::InvalidConfig)
-        };
-        let mut learner = if resume {
-            hrl_learn::Mappo::resume(&run.checkpoint(), make_env, total_steps)
-                .map_err(|e| format!("--resume: {e}"))?
-        } else {
-            if run.checkpoint().join("checkpoint.json").exists() {
-                return Err(format!(
-                    "{} already holds a training run: pass --resume to continue it, or choose another --out",
-                    out.display()
-                ));
-            }
-            let mut mappo = self.mappo.clone();
-            if let Some(steps) = total_steps {
-                mappo.total_steps = steps;
-            }
-            hrl_learn::Mappo::new(mappo, make_env, self.to_meta()).map_err(|e| e.to_string())?
-        };
-        std::fs::create_dir_all(out)
-            .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-        // The file says what this invocation trains: its budget is the learner's, which a
-        // `--steps` given here overrides.
-        let total = learner.config().total_steps;
-        let mut written = self.clone();
-        written.mappo.total_steps = total;
-        let text = toml::to_string(&written).map_err(|e| e.to_string())?;
-        std::fs::write(out.join("experiment.toml"), text)
-            .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
-        let mut progress = hrl_learn::ProgressObserver::new(total, learner.counters().env_steps, 1)
-            .with_decision_hold(self.decision_hold());
-        learner
-            .train(Some(&run), &mut progress)
-            .map_err(|e| e.to_string())?;
-        let curve = hrl_learn::curve::read_curve(&run.curve()).map_err(|e| e.to_string())?;
-        Ok(TrainOutcome {
-            wall_time_s: learner.counters().wall_time_s,
-            run,
-            curve,
-        })
     }
 }
 
