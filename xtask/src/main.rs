@@ -12,6 +12,7 @@
 //!                              cargo clippy --workspace --all-targets -- -D warnings
 //!                              cargo doc --workspace --no-deps
 //!                              cargo test --workspace --release
+//!                              (where mpirun is on the PATH) the MPI equivalence test
 //! ```
 //!
 //! Extra arguments are appended verbatim to the cargo command, so `cargo xtask test -- --nocapture`
@@ -44,7 +45,9 @@ Tasks:
                    and a rendered episode): cargo run --release --example predator_prey [ARGS...]
   ci               what CI runs: cargo fmt --all -- --check,
                    cargo clippy --workspace --all-targets -- -D warnings,
-                   cargo doc --workspace --no-deps, then `test`
+                   cargo doc --workspace --no-deps, then `test`, then (where mpirun
+                   is on the PATH) the MPI equivalence test: cargo test --release
+                   --workspace --features hrl-learn/mpi --test mpi_equivalence
   help             print this message (also -h, --help)
 
 ARGS are appended verbatim to the cargo command; put program or test-harness arguments
@@ -123,9 +126,35 @@ impl Task {
             ]
             .into_iter()
             .chain(test(extra))
+            .chain(mpirun_on_path().then(mpi_equivalence))
             .collect(),
         }
     }
+}
+
+/// The MPI equivalence test (issue 25: two ranks give one process's rollouts and first
+/// update), which starts `mpirun -np 2` itself; `ci` runs it last, where `mpirun` is on the
+/// `PATH` (`.ci/run` installs Open MPI where it can). `--workspace` with the feature named by
+/// package: the same selection of every other dependency as the test run before it.
+fn mpi_equivalence() -> Vec<OsString> {
+    with_extra(
+        &[
+            "test",
+            "--release",
+            "--workspace",
+            "--features",
+            "hrl-learn/mpi",
+            "--test",
+            "mpi_equivalence",
+        ],
+        &[],
+    )
+}
+
+/// Whether an `mpirun` is on the `PATH`.
+fn mpirun_on_path() -> bool {
+    std::env::var_os("PATH")
+        .is_some_and(|path| std::env::split_paths(&path).any(|dir| dir.join("mpirun").is_file()))
 }
 
 /// Where the CLI checks of [`CLI_CHECKS`] write (cleared before they run).
@@ -516,6 +545,7 @@ mod tests {
             ]
             .into_iter()
             .chain(release_checks())
+            .chain(mpirun_on_path().then(mpi_equivalence))
             .collect::<Vec<_>>()
         );
         let test = Task::Test.steps(&[]);
