@@ -68,16 +68,18 @@ impl MpiCommunicator {
     }
 
     /// Shares this host's cores among the job's ranks on it: unless `RAYON_NUM_THREADS` is
-    /// set, each rank's rollout workers (rayon) and libtorch's intra-op threads (where the
-    /// settings leave them at libtorch's default) get the host's cores divided by its ranks
-    /// (at least one). Returns the thread count, or `None` where `RAYON_NUM_THREADS` decides.
+    /// set or the rank is alone on its host, each rank's rollout workers (rayon) and
+    /// libtorch's intra-op threads (where the settings leave them at libtorch's default) get
+    /// the host's cores divided by its ranks (at least one). Returns the thread count, or `None` where the defaults stay.
     /// Collective; call it before anything runs on rayon's pool.
     ///
     /// # Errors
     /// rayon's global pool was built already.
     pub fn share_host_cores(&self) -> Result<Option<usize>, LearnError> {
         let ranks_here = self.ranks_on_this_host();
-        if std::env::var_os("RAYON_NUM_THREADS").is_some() {
+        // One rank on the host keeps the defaults of one process (and its results: setting
+        // libtorch's thread count also fixes MKL's settings of the calling thread).
+        if ranks_here == 1 || std::env::var_os("RAYON_NUM_THREADS").is_some() {
             return Ok(None);
         }
         let cores = std::thread::available_parallelism().map_or(1, usize::from);

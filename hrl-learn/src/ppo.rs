@@ -101,24 +101,22 @@ impl<E: MultiAgentEnv + Send> Mappo<E> {
                         lo + mb_size
                     };
                     let local: Vec<i64> = order[lo..hi].iter().filter_map(|s| local(*s)).collect();
-                    let active = if self.comm.size() > 1 {
+                    let active = (self.comm.size() > 1).then(|| {
                         local
                             .iter()
                             .map(|s| f64::from(batch.active[*s as usize]))
                             .sum()
-                    } else {
-                        f64::NAN
-                    };
+                    });
                     Minibatch { local, active }
                 })
                 .collect();
             plan.push(minibatches);
         }
         if self.comm.size() > 1 {
-            let mut active: Vec<f64> = plan.iter().flatten().map(|m| m.active).collect();
+            let mut active: Vec<f64> = plan.iter().flatten().filter_map(|m| m.active).collect();
             self.comm.all_reduce_sum_f64(&mut active);
             for (m, total) in plan.iter_mut().flatten().zip(active) {
-                m.active = total;
+                m.active = Some(total);
             }
         }
         plan
@@ -446,12 +444,11 @@ struct MaskedMean {
 
 impl MaskedMean {
     /// The mean over the samples of `mask`, of a minibatch with `active` active samples over
-    /// all ranks (ignored for one rank, whose mask holds all of them).
-    fn new(mask: Tensor, active: f64) -> Self {
-        let denom = if active.is_nan() {
-            mask.sum(Kind::Float).clamp_min(1.0)
-        } else {
-            Tensor::from(active.max(1.0) as f32).to_device(mask.device())
+    /// all ranks (`None` for one rank: the mask holds all of them, and the mean counts them).
+    fn new(mask: Tensor, active: Option<f64>) -> Self {
+        let denom = match active {
+            Some(active) => Tensor::from(active.max(1.0) as f32).to_device(mask.device()),
+            None => mask.sum(Kind::Float).clamp_min(1.0),
         };
         Self { mask, denom }
     }
@@ -466,9 +463,9 @@ impl MaskedMean {
 struct Minibatch {
     /// The local indices of this rank's samples of the minibatch.
     local: Vec<i64>,
-    /// The minibatch's active samples over all ranks; NaN with one rank (the mean counts
+    /// The minibatch's active samples over all ranks; `None` with one rank (the mean counts
     /// them on the device, as it always has).
-    active: f64,
+    active: Option<f64>,
 }
 
 /// What the actor's step leaves for the statistics.
