@@ -427,15 +427,7 @@ mod tests {
     fn roi_targets_take_a_design_owned_or_boxed_through_one_bound() {
         fn spec_and_target<R: AsRoiSpace>(map: &mut RoiTargets<R>) -> (ActionSpec, Command) {
             map.reset(5);
-            let scene = Scene::new(
-                0,
-                crate::AgentState::default(),
-                ControlLimits {
-                    max_acceleration: 1.0,
-                    max_speed: 1.0,
-                },
-                1.0,
-            );
+            let scene = crate::testing::unit_scene();
             let refs = [Vec2::new(1.0, 0.0), Vec2::new(0.0, 3.0)];
             let action = HybridAction::new(1, [1.0, 0.25]);
             (

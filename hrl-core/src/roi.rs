@@ -106,19 +106,10 @@ impl RoiSpace for DiskRoi {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{AgentState, ControlLimits};
     use proptest::prelude::*;
 
     fn scene() -> Scene {
-        Scene::new(
-            0,
-            AgentState::default(),
-            ControlLimits {
-                max_acceleration: 1.0,
-                max_speed: 1.0,
-            },
-            1.0,
-        )
+        crate::testing::unit_scene()
     }
 
     #[test]

@@ -1,5 +1,6 @@
 //! A small, real environment for tests, examples and the conformance check: agents with
-//! double-integrator dynamics in a disk world, rewarded for reaching waypoints.
+//! double-integrator dynamics in a disk world, rewarded for reaching waypoints; and a plain scene
+//! for unit tests of ROI designs.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -8,6 +9,20 @@ use crate::{
     AgentState, Command, ControlLimits, Environment, Event, Scene, StepOutcome, Vec2, WorldDisk,
     kinematics,
 };
+
+/// A scene for agent 0 at rest at the origin with unit limits (acceleration and speed 1),
+/// `dt = 1` and nothing around it: the plain scene of an ROI design's unit tests.
+pub fn unit_scene() -> Scene {
+    Scene::new(
+        0,
+        AgentState::default(),
+        ControlLimits {
+            max_acceleration: 1.0,
+            max_speed: 1.0,
+        },
+        1.0,
+    )
+}
 
 /// `n_agents` agents and three waypoints in a disk world of radius 10 m. Each step costs every
 /// agent `0.1 × (distance to its nearest waypoint) / 10`; the episode terminates when every

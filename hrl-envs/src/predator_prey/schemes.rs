@@ -519,18 +519,9 @@ impl MultiAgentEnv for SchemeEnv {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use hrl_core::{AgentState, ControlLimits};
 
     fn scene() -> Scene {
-        Scene::new(
-            0,
-            AgentState::default(),
-            ControlLimits {
-                max_acceleration: 1.0,
-                max_speed: 1.0,
-            },
-            1.0,
-        )
+        hrl_core::testing::unit_scene()
     }
 
     #[test]
