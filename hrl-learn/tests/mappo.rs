@@ -104,14 +104,32 @@ fn a_resumed_run_gives_the_same_curve_as_an_uninterrupted_one() {
     let _ = std::fs::remove_dir_all(resumed.root());
 }
 
+/// A learner after one update, saved in full to `dir/full` and as a policy to `dir/policy`.
+fn saved_learner(name: &str) -> (std::path::PathBuf, Mappo<Env>, PolicySnapshot) {
+    let dir = temp_dir(name);
+    let mut learner =
+        Mappo::new(config(), make_env, serde_json::Value::Null).expect("a valid learner");
+    learner.update().expect("one update");
+    learner.save(&dir.join("full")).expect("a full checkpoint");
+    let snapshot = learner.snapshot().expect("a policy snapshot");
+    snapshot
+        .save(&dir.join("policy"))
+        .expect("a policy checkpoint");
+    (dir, learner, snapshot)
+}
+
+/// `checkpoint.json` in `dir` with the value at `pointer` replaced.
+fn edit_checkpoint(dir: &std::path::Path, pointer: &str, value: serde_json::Value) {
+    let path = dir.join("checkpoint.json");
+    let text = std::fs::read_to_string(&path).expect("a checkpoint.json");
+    let mut json: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+    *json.pointer_mut(pointer).expect("the field to edit") = value;
+    std::fs::write(&path, json.to_string()).expect("the edited checkpoint.json");
+}
+
 #[test]
-fn a_saved_policy_acts_like_the_learner_and_bad_checkpoints_are_clear_errors() {
-    let dir = temp_dir("policy");
-    let mut learner = Mappo::new(config(), make_env, serde_json::Value::Null).unwrap();
-    learner.update().unwrap();
-    learner.save(&dir.join("full")).unwrap();
-    let snapshot = learner.snapshot().unwrap();
-    snapshot.save(&dir.join("policy")).unwrap();
+fn a_saved_policy_acts_like_the_learner() {
+    let (dir, _learner, snapshot) = saved_learner("policy");
     let loaded = PolicySnapshot::load(&dir.join("policy")).unwrap();
     assert_eq!(loaded.policy, snapshot.policy);
     // Same deterministic actions from the snapshot and from the saved policy.
@@ -135,6 +153,12 @@ fn a_saved_policy_acts_like_the_learner_and_bad_checkpoints_are_clear_errors() {
             .is_err()
     );
 
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_checkpoints_are_clear_errors() {
+    let (dir, learner, _snapshot) = saved_learner("bad-checkpoints");
     // A policy-only checkpoint cannot be resumed.
     let err = Mappo::resume(&dir.join("policy"), make_env, None)
         .unwrap_err()
@@ -157,16 +181,32 @@ fn a_saved_policy_acts_like_the_learner_and_bad_checkpoints_are_clear_errors() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("corrupt"), "{err}");
+    // A JSON that is not a checkpoint.
+    std::fs::write(full.join("checkpoint.json"), "{\"format\": \"other\"}").unwrap();
+    let err = PolicySnapshot::load(&full).unwrap_err().to_string();
+    assert!(err.contains("not an hrl-learn checkpoint"), "{err}");
+    // A checkpoint for another environment size.
+    learner.save(&dir.join("two")).unwrap();
+    let three = |_: usize| -> Result<Env, LearnError> {
+        Ok(Hierarchical::new(
+            Waypoints::new(3),
+            AccelerationBox,
+            |_| PassThrough::default(),
+        ))
+    };
+    let err = Mappo::resume(&dir.join("two"), three, None)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("made for 2 agents"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn edited_sizes_are_refused_before_a_network_is_built() {
+    let (dir, learner, snapshot) = saved_learner("edited-sizes");
     // Issue 23: sizes edited in checkpoint.json are refused before a network is built from
     // them (hidden [1000000, 1000000] made eval panic in tch on a 4 TB allocation); widths the
     // training configs allow but that the tensor file cannot hold are refused too.
-    let edit = |dir: &std::path::Path, pointer: &str, value: serde_json::Value| {
-        let path = dir.join("checkpoint.json");
-        let mut json: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
-        *json.pointer_mut(pointer).unwrap() = value;
-        std::fs::write(&path, json.to_string()).unwrap();
-    };
     for (name, pointer, value, expected) in [
         (
             "huge",
@@ -195,12 +235,12 @@ fn a_saved_policy_acts_like_the_learner_and_bad_checkpoints_are_clear_errors() {
     ] {
         let copy = dir.join(name);
         snapshot.save(&copy).unwrap();
-        edit(&copy, pointer, value);
+        edit_checkpoint(&copy, pointer, value);
         let err = PolicySnapshot::load(&copy).unwrap_err().to_string();
         assert!(err.contains(expected), "{name}: {err}");
     }
     learner.save(&dir.join("critic")).unwrap();
-    edit(
+    edit_checkpoint(
         &dir.join("critic"),
         "/training/config/critic_hidden",
         serde_json::json!([65_536, 65_536]),
@@ -209,7 +249,7 @@ fn a_saved_policy_acts_like_the_learner_and_bad_checkpoints_are_clear_errors() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("parameters"), "{err}");
-    edit(
+    edit_checkpoint(
         &dir.join("critic"),
         "/training/config/n_envs",
         serde_json::json!(100_000),
@@ -218,23 +258,6 @@ fn a_saved_policy_acts_like_the_learner_and_bad_checkpoints_are_clear_errors() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("n_envs"), "{err}");
-    // A JSON that is not a checkpoint.
-    std::fs::write(full.join("checkpoint.json"), "{\"format\": \"other\"}").unwrap();
-    let err = PolicySnapshot::load(&full).unwrap_err().to_string();
-    assert!(err.contains("not an hrl-learn checkpoint"), "{err}");
-    // A checkpoint for another environment size.
-    learner.save(&dir.join("two")).unwrap();
-    let three = |_: usize| -> Result<Env, LearnError> {
-        Ok(Hierarchical::new(
-            Waypoints::new(3),
-            AccelerationBox,
-            |_| PassThrough::default(),
-        ))
-    };
-    let err = Mappo::resume(&dir.join("two"), three, None)
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("made for 2 agents"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
