@@ -258,7 +258,10 @@ pub enum Fallback {
 /// reference, keep-out geometries), which [`MpcInput`](crate::MpcInput) carries, and the
 /// solvers' settings ([`MpcSettings`](crate::MpcSettings)). Solvers are built from it once
 /// checked ([`check`](Self::check)).
+/// Deserialising refuses unknown fields, so a spec written before the solvers' settings moved out
+/// of it (a `settings` key) is an error naming the key, not settings silently dropped.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MpcSpec {
     /// The dynamics.
     pub dynamics: LinearDynamics,
@@ -424,5 +427,30 @@ impl MpcSpec {
             check_indices("brake fallback velocity", velocity, nx)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::DoubleIntegratorParams;
+
+    /// A spec survives a JSON round trip, and one with a key it does not have (the `settings`
+    /// of specs before the solver trait) is refused with the key named.
+    #[test]
+    fn specs_round_trip_and_unknown_keys_are_refused() {
+        let spec = DoubleIntegratorParams::predator()
+            .tracking_spec(1, 3)
+            .expect("the paper's tracking spec")
+            .into_spec();
+        let json = serde_json::to_value(&spec).expect("a spec serialises");
+        let back: MpcSpec = serde_json::from_value(json.clone()).expect("and reads back");
+        assert_eq!(back, spec);
+        let mut old = json;
+        old["settings"] = serde_json::json!({"max_iterations": 50});
+        let err = serde_json::from_value::<MpcSpec>(old)
+            .expect_err("an unknown key is refused")
+            .to_string();
+        assert!(err.contains("settings"), "{err}");
     }
 }
