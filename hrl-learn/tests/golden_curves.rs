@@ -5,9 +5,14 @@
 //! rows committed in `tests/golden/`, every field but the wall-clock ones, compared as the JSON
 //! text (serde_json writes the shortest string that reads back as the same `f64`).
 //!
-//! The files were written by the code before the speed-ups (2026-12-21, b2a7a56). Results are
-//! libtorch's CPU kernels on this machine class (x86-64 with AVX2): on another CPU they may
-//! differ in the last bits without anything being wrong, and the failure message says so.
+//! libtorch picks its CPU kernels by the instruction set (ATen's `AVX2` / `AVX512` dispatch,
+//! MKL's code paths), and the two round differently in the last bits, so there is one set of
+//! files per class: `tests/golden/` for x86-64 with AVX2 and without AVX-512 (written on the
+//! project's AMD EPYC VMs by the code before the speed-ups, 2026-12-21, b2a7a56), and
+//! `tests/golden/avx512/` for CPUs with AVX-512 (written on an Intel Xeon VM, 2026-12-22, by
+//! 49e500d, whose curves on the AVX2 machines are b2a7a56's to the bit). On any other CPU the
+//! curves may differ in the last bits without anything being wrong, and the failure message
+//! says so.
 //! A change that is *meant* to move results rewrites them with
 //! `HRL_BLESS_GOLDEN=1 cargo test -p hrl-learn --test golden_curves`, and its commit says which
 //! committed results it moves.
@@ -50,6 +55,16 @@ fn small(config: MappoConfig) -> MappoConfig {
     }
 }
 
+/// The golden files of this CPU's class (see the module docs).
+fn golden_dir() -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        return dir.join("avx512");
+    }
+    dir
+}
+
 fn check(name: &str, config: MappoConfig, settings: SchemeSettings) {
     let mut learner = Mappo::new(config, make_env(settings), serde_json::Value::Null)
         .expect("the learner builds");
@@ -58,9 +73,7 @@ fn check(name: &str, config: MappoConfig, settings: SchemeSettings) {
         learner.update().expect("update 2"),
     ];
     let got = serde_json::to_string_pretty(&comparable(&rows)).expect("rows serialise") + "\n";
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/golden")
-        .join(format!("{name}.json"));
+    let path = golden_dir().join(format!("{name}.json"));
     if std::env::var_os("HRL_BLESS_GOLDEN").is_some() {
         std::fs::create_dir_all(path.parent().expect("a parent")).expect("golden folder");
         std::fs::write(&path, &got).expect("golden written");
@@ -76,12 +89,17 @@ fn check(name: &str, config: MappoConfig, settings: SchemeSettings) {
             .unwrap_or(0);
         panic!(
             "{name}: the curve moved from {} (first difference at line {}: got `{}`, committed \
-             `{}`). If this CPU is not x86-64 with AVX2, libtorch's kernels may round \
-             differently; otherwise a change altered the run.",
+             `{}`). These files are for x86-64 {}; on another CPU class libtorch's \
+             kernels may round differently; otherwise a change altered the run.",
             path.display(),
             line + 1,
             got.lines().nth(line).unwrap_or("").trim(),
             want.lines().nth(line).unwrap_or("").trim(),
+            if path.ends_with(format!("avx512/{name}.json")) {
+                "with AVX-512"
+            } else {
+                "with AVX2 and without AVX-512"
+            },
         );
     }
 }
