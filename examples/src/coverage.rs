@@ -114,6 +114,95 @@ pub(crate) fn check_each(
         .try_for_each(|&(name, value)| check(name, value, ok(value), expected))
 }
 
+/// The [`RobotWorld`] of a task config: its fields of the same names.
+macro_rules! robot_world {
+    ($config:expr) => {
+        $crate::coverage::RobotWorld {
+            world_radius: $config.world_radius,
+            obstacle_radius: $config.obstacle_radius,
+            body_radius: $config.body_radius,
+            dt: $config.dt,
+            max_acceleration: $config.max_acceleration,
+            max_speed: $config.max_speed,
+            separation: $config.separation,
+            obstacle_clearance: $config.obstacle_clearance,
+            step_reward: $config.step_reward,
+            collision_reward: $config.collision_reward,
+        }
+    };
+}
+pub(crate) use robot_world;
+
+/// The fields the tutorial tasks (coverage, pads) share: the world, the bodies, the robots'
+/// limits, the MPC's keep-out distances and the two rewards every task has. Each config's
+/// `validate` checks them through [`RobotWorld::validate`], and its `mpc_params` is
+/// [`RobotWorld::mpc_params`].
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct RobotWorld {
+    pub(crate) world_radius: f64,
+    pub(crate) obstacle_radius: f64,
+    pub(crate) body_radius: f64,
+    pub(crate) dt: f64,
+    pub(crate) max_acceleration: f64,
+    pub(crate) max_speed: f64,
+    pub(crate) separation: f64,
+    pub(crate) obstacle_clearance: f64,
+    pub(crate) step_reward: f64,
+    pub(crate) collision_reward: f64,
+}
+
+impl RobotWorld {
+    /// Checks the shared fields, with the task's own lengths (`more_positive`, each `> 0`) and
+    /// rewards (`more_rewards`, each finite) beside them: lengths, then rewards, then the
+    /// obstacle clearance.
+    ///
+    /// # Errors
+    /// The first invalid field, named, with what was expected.
+    pub(crate) fn validate(
+        &self,
+        more_positive: &[(&'static str, f64)],
+        more_rewards: &[(&'static str, f64)],
+    ) -> Result<(), CoreError> {
+        let positive = [
+            ("world_radius", self.world_radius),
+            ("obstacle_radius", self.obstacle_radius),
+            ("body_radius", self.body_radius),
+            ("dt", self.dt),
+            ("max_acceleration", self.max_acceleration),
+            ("max_speed", self.max_speed),
+            ("separation", self.separation),
+        ];
+        check_each(&positive, |v| v > 0.0, "a finite number > 0")?;
+        check_each(more_positive, |v| v > 0.0, "a finite number > 0")?;
+        let rewards = [
+            ("step_reward", self.step_reward),
+            ("collision_reward", self.collision_reward),
+        ];
+        check_each(&rewards, |_| true, "a finite number")?;
+        check_each(more_rewards, |_| true, "a finite number")?;
+        check(
+            "obstacle_clearance",
+            self.obstacle_clearance,
+            self.obstacle_clearance >= self.obstacle_radius + self.body_radius,
+            "a finite number ≥ obstacle_radius + body_radius",
+        )
+    }
+
+    /// The tracking MPC's parameters: the paper's weights, these limits, world and keep-out
+    /// distances.
+    pub(crate) fn mpc_params(&self) -> DoubleIntegratorParams {
+        DoubleIntegratorParams {
+            dt: self.dt,
+            u_max: self.max_acceleration,
+            v_max: self.max_speed,
+            r_world: self.world_radius,
+            d_safe: self.separation,
+            r_obs: self.obstacle_clearance,
+            ..DoubleIntegratorParams::predator()
+        }
+    }
+}
+
 impl CoverageConfig {
     /// Checks every field.
     ///
@@ -132,34 +221,9 @@ impl CoverageConfig {
             self.max_steps >= 1,
             "an integer ≥ 1",
         )?;
-        check_each(
-            &[
-                ("world_radius", self.world_radius),
-                ("obstacle_radius", self.obstacle_radius),
-                ("body_radius", self.body_radius),
-                ("visit_radius", self.visit_radius),
-                ("dt", self.dt),
-                ("max_acceleration", self.max_acceleration),
-                ("max_speed", self.max_speed),
-                ("separation", self.separation),
-            ],
-            |v| v > 0.0,
-            "a finite number > 0",
-        )?;
-        check_each(
-            &[
-                ("step_reward", self.step_reward),
-                ("visit_reward", self.visit_reward),
-                ("collision_reward", self.collision_reward),
-            ],
-            |_| true,
-            "a finite number",
-        )?;
-        check(
-            "obstacle_clearance",
-            self.obstacle_clearance,
-            self.obstacle_clearance >= self.obstacle_radius + self.body_radius,
-            "a finite number ≥ obstacle_radius + body_radius",
+        self.robot_world().validate(
+            &[("visit_radius", self.visit_radius)],
+            &[("visit_reward", self.visit_reward)],
         )?;
         check(
             "world_radius",
@@ -173,15 +237,12 @@ impl CoverageConfig {
     /// The tracking MPC's parameters for this task (the paper's weights, this task's limits,
     /// world and keep-out distances).
     pub fn mpc_params(&self) -> DoubleIntegratorParams {
-        DoubleIntegratorParams {
-            dt: self.dt,
-            u_max: self.max_acceleration,
-            v_max: self.max_speed,
-            r_world: self.world_radius,
-            d_safe: self.separation,
-            r_obs: self.obstacle_clearance,
-            ..DoubleIntegratorParams::predator()
-        }
+        self.robot_world().mpc_params()
+    }
+
+    /// The fields every robot-world tutorial task shares.
+    pub(crate) fn robot_world(&self) -> RobotWorld {
+        robot_world!(self)
     }
 
     /// Length of one robot's observation: own position and velocity (4); per other robot its

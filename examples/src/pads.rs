@@ -26,7 +26,7 @@ use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::coverage::{CoverageError, check, check_each, sample};
+use crate::coverage::{CoverageError, RobotWorld, check, robot_world, sample};
 
 /// How the per-step reward is shaped beyond the time cost.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -150,28 +150,8 @@ impl PadsConfig {
             (5..=100).contains(&self.prediction_steps),
             "an integer in 5..=100 (at least the MPC's horizon)",
         )?;
-        check_each(
-            &[
-                ("world_radius", self.world_radius),
-                ("pad_radius", self.pad_radius),
-                ("obstacle_radius", self.obstacle_radius),
-                ("body_radius", self.body_radius),
-                ("dt", self.dt),
-                ("max_acceleration", self.max_acceleration),
-                ("max_speed", self.max_speed),
-                ("separation", self.separation),
-            ],
-            |v| v > 0.0,
-            "a finite number > 0",
-        )?;
-        check_each(
-            &[
-                ("step_reward", self.step_reward),
-                ("collision_reward", self.collision_reward),
-            ],
-            |_| true,
-            "a finite number",
-        )?;
+        self.robot_world()
+            .validate(&[("pad_radius", self.pad_radius)], &[])?;
         if let RewardShaping::PadDistance { weight } = self.shaping {
             check(
                 "shaping.weight",
@@ -185,12 +165,6 @@ impl PadsConfig {
             self.obstacle_speed,
             (0.0..self.max_speed).contains(&self.obstacle_speed),
             "a finite number in [0, max_speed) (robots must be able to get out of its way)",
-        )?;
-        check(
-            "obstacle_clearance",
-            self.obstacle_clearance,
-            self.obstacle_clearance >= self.obstacle_radius + self.body_radius,
-            "a finite number ≥ obstacle_radius + body_radius",
         )?;
         check(
             "orbit_radius",
@@ -223,15 +197,12 @@ impl PadsConfig {
     /// The tracking MPC's parameters for this task (the paper's weights, this task's limits,
     /// world and keep-out distances).
     pub fn mpc_params(&self) -> DoubleIntegratorParams {
-        DoubleIntegratorParams {
-            dt: self.dt,
-            u_max: self.max_acceleration,
-            v_max: self.max_speed,
-            r_world: self.world_radius,
-            d_safe: self.separation,
-            r_obs: self.obstacle_clearance,
-            ..DoubleIntegratorParams::predator()
-        }
+        self.robot_world().mpc_params()
+    }
+
+    /// The fields every robot-world tutorial task shares.
+    fn robot_world(&self) -> RobotWorld {
+        robot_world!(self)
     }
 
     /// Length of one robot's observation: own position and velocity (4); per other robot its
