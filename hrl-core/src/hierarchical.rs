@@ -105,6 +105,19 @@ impl CommandMap for AccelerationBox {
     }
 }
 
+/// A rule that picks an agent's reference index in place of the policy's, once per decision:
+/// `rule(env, agent_idx, chosen)` is the index used ([`Hierarchical::with_index_rule`]).
+pub struct IndexRule<E>(Box<IndexRuleFn<E>>);
+
+/// The function behind an [`IndexRule`].
+type IndexRuleFn<E> = dyn Fn(&E, usize, usize) -> usize + Send + Sync;
+
+impl<E> std::fmt::Debug for IndexRule<E> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("IndexRule(..)")
+    }
+}
+
 /// An environment driven through a command map and per-agent low-level controllers: each
 /// [`step`](MultiAgentEnv::step) maps every agent's action to a command, runs its controller
 /// once on its scene, and steps the environment with the resulting accelerations (once, or
@@ -125,6 +138,10 @@ pub struct Hierarchical<E, M, C> {
     action_repeat: NonZeroUsize,
     /// Whether each agent's own position is one more reference, after the environment's.
     own_reference: bool,
+    /// Who picks the reference index, if not the policy.
+    index_rule: Option<IndexRule<E>>,
+    /// The actions with the rule's indices (reused between steps).
+    decided: Vec<HybridAction>,
 }
 
 impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C> {
@@ -167,6 +184,8 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C>
             shared_plans: vec![Vec::new(); n],
             action_repeat: NonZeroUsize::MIN,
             own_reference: false,
+            index_rule: None,
+            decided: Vec::new(),
             env,
             command_map,
         })
@@ -210,6 +229,21 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C>
     #[must_use]
     pub fn with_own_reference(mut self, own: bool) -> Self {
         self.own_reference = own;
+        self
+    }
+
+    /// With a rule, each agent's reference index is `rule(env, agent_idx, chosen)` instead of
+    /// the policy's `chosen`: computed once per decision, before its first environment step, and
+    /// held with the rest of the action under an [`action_repeat`](Self::with_action_repeat)
+    /// (for example the nearest reference not yet reached, an ablation in which the policy only
+    /// places the point). The actions are checked against the action spec before the rule, and
+    /// the rule must return an index within it. None by default: the policy's index.
+    #[must_use]
+    pub fn with_index_rule(
+        mut self,
+        rule: impl Fn(&E, usize, usize) -> usize + Send + Sync + 'static,
+    ) -> Self {
+        self.index_rule = Some(IndexRule(Box::new(rule)));
         self
     }
 
@@ -345,6 +379,18 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> MultiAgentEnv for Hie
         for (agent_idx, action) in actions.iter().enumerate() {
             spec.check(agent_idx, action)?;
         }
+        let mut decided = std::mem::take(&mut self.decided);
+        let actions = match &self.index_rule {
+            Some(IndexRule(rule)) => {
+                decided.resize_with(n, || HybridAction::new(0, Vec::new()));
+                for (agent_idx, (to, from)) in decided.iter_mut().zip(actions).enumerate() {
+                    to.index = rule(&self.env, agent_idx, from.index);
+                    to.params.clone_from(&from.params);
+                }
+                &decided[..]
+            }
+            None => actions,
+        };
         let mut total = self.step_once(actions);
         for _ in 1..self.action_repeat.get() {
             if total.done() {
@@ -358,6 +404,7 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> MultiAgentEnv for Hie
             total.terminated = next.terminated;
             total.truncated = next.truncated;
         }
+        self.decided = decided;
         Ok(total)
     }
 }
@@ -599,6 +646,57 @@ mod tests {
         let (k, out) = last.expect("the episode ends");
         assert!(out.truncated && !out.terminated, "{out:?}");
         assert_eq!(k, 33);
+    }
+
+    /// Issue 22: an index rule replaces the policy's index once per decision (not per held
+    /// environment step), and the composed environment then moves exactly as if the policy
+    /// had chosen the rule's index.
+    #[test]
+    fn an_index_rule_picks_the_reference_once_per_decision() {
+        use std::sync::Arc;
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        let make = || {
+            Hierarchical::new(
+                Waypoints::new(2),
+                RoiTargets(DiskRoi::new(1.0).unwrap()),
+                |_| PassThrough::default(),
+            )
+            .with_action_repeat(NonZeroUsize::new(3).unwrap())
+        };
+        let calls = Arc::new(AtomicUsize::new(0));
+        let counted = Arc::clone(&calls);
+        let mut ruled = make().with_index_rule(move |env: &Waypoints, agent_idx, chosen| {
+            counted.fetch_add(1, Ordering::Relaxed);
+            assert!(agent_idx < env.n_agents());
+            (chosen + 1) % 3
+        });
+        let mut plain = make();
+        ruled.reset(4);
+        plain.reset(4);
+        let chosen = [
+            HybridAction::new(0, [0.9, 0.7]),
+            HybridAction::new(2, [0.9, 0.1]),
+        ];
+        let as_ruled = [
+            HybridAction::new(1, [0.9, 0.7]),
+            HybridAction::new(0, [0.9, 0.1]),
+        ];
+        for step in 1..=4 {
+            let a = ruled.step(&chosen).unwrap();
+            let b = plain.step(&as_ruled).unwrap();
+            assert_eq!(a.rewards, b.rewards);
+            assert_eq!(ruled.env().agents(), plain.env().agents());
+            assert_eq!(ruled.last_commands(), plain.last_commands());
+            // Two agents, one call each per decision, whatever the repeat.
+            assert_eq!(calls.load(Ordering::Relaxed), 2 * step);
+        }
+        // An index out of the spec is refused before the rule sees it.
+        let bad = [
+            HybridAction::new(0, [0.5, 0.5]),
+            HybridAction::new(7, [0.5, 0.5]),
+        ];
+        assert!(ruled.step(&bad).is_err());
+        assert_eq!(calls.load(Ordering::Relaxed), 8);
     }
 
     #[test]

@@ -72,7 +72,9 @@ pub use controller::{
 pub use environment::{Environment, MultiAgentEnv};
 pub use error::CoreError;
 pub use evaluation::{EpisodeRecord, EvalSettings, EvalSummary, evaluate, policy_rng, run_episode};
-pub use hierarchical::{AccelerationBox, AsRoiSpace, CommandMap, Hierarchical, RoiTargets};
+pub use hierarchical::{
+    AccelerationBox, AsRoiSpace, CommandMap, Hierarchical, IndexRule, RoiTargets,
+};
 pub use policy::{Policy, RandomPolicy};
 pub use roi::{DiskRoi, RoiSpace, disk_point};
 pub use roi_designs::{AnnulusSector, SectorHeading, VoronoiDisk};

@@ -357,15 +357,21 @@ impl SchemeEnv {
         };
         // The controllers are built (and so validated) as the schemes are composed.
         Ok(match scheme {
-            Scheme::Roi => SchemeEnv::Roi(
-                Hierarchical::try_new(env, RoiTargets(settings.roi), |_| {
+            Scheme::Roi => {
+                let composed = Hierarchical::try_new(env, RoiTargets(settings.roi), |_| {
                     make_mpc(MpcKind::Tracking)
                 })?
                 .with_shared_plans(share_plans)
                 .with_action_repeat(repeat)
-                .with_own_reference(settings.own_reference),
-                roi_index,
-            ),
+                .with_own_reference(settings.own_reference);
+                let composed = match roi_index {
+                    RoiIndex::Policy => composed,
+                    rule => composed.with_index_rule(move |env, agent_idx, chosen| {
+                        rule.reference(env, agent_idx, chosen)
+                    }),
+                };
+                SchemeEnv::Roi(composed, roi_index)
+            }
             Scheme::EndToEnd => SchemeEnv::EndToEnd(
                 Hierarchical::new(env, AccelerationBox, |_| PassThrough::default())
                     .with_action_repeat(repeat),
@@ -490,29 +496,10 @@ impl MultiAgentEnv for SchemeEnv {
             _ => out.fill(true),
         }
     }
+    /// ROI-guided under an index rule other than the policy's: the rule picks the reference
+    /// prey once per decision ([`Hierarchical::with_index_rule`]).
     fn step(&mut self, actions: &[HybridAction]) -> Result<StepOutcome, CoreError> {
-        match self {
-            SchemeEnv::Roi(
-                e,
-                rule @ (RoiIndex::NearestUncaught
-                | RoiIndex::PolicyUncaught
-                | RoiIndex::Own
-                | RoiIndex::Group),
-            ) => {
-                let rule = *rule;
-                let env = e.env();
-                let chosen: Vec<HybridAction> = actions
-                    .iter()
-                    .enumerate()
-                    .map(|(agent_idx, a)| HybridAction {
-                        index: rule.reference(env, agent_idx, a.index),
-                        params: a.params.clone(),
-                    })
-                    .collect();
-                e.step(&chosen)
-            }
-            other => dispatch!(other, e => e.step(actions)),
-        }
+        dispatch!(self, e => e.step(actions))
     }
 }
 
