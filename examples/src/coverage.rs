@@ -114,6 +114,64 @@ pub(crate) fn check_each(
         .try_for_each(|&(name, value)| check(name, value, ok(value), expected))
 }
 
+/// The robots' part each tutorial task's observation starts with: the robot's own position (by
+/// the world's radius) and velocity (by `max_speed`), then every other robot's position relative
+/// to it (by the world's diameter) and velocity, in robot order.
+pub(crate) fn robots_view(
+    robots: &[AgentState],
+    agent_idx: usize,
+    world_radius: f64,
+    max_speed: f64,
+    values: &mut Vec<f64>,
+) {
+    let (r, two_r, v_max) = (world_radius, 2.0 * world_radius, max_speed);
+    let me = robots[agent_idx];
+    values.extend([
+        me.position.x / r,
+        me.position.y / r,
+        me.velocity.x / v_max,
+        me.velocity.y / v_max,
+    ]);
+    for (j, other) in robots.iter().enumerate() {
+        if j != agent_idx {
+            let d = (other.position - me.position) / two_r;
+            values.extend([d.x, d.y, other.velocity.x / v_max, other.velocity.y / v_max]);
+        }
+    }
+}
+
+/// Every robot's position (by the world's radius) and velocity (by `max_speed`): the start of
+/// each tutorial task's global state.
+pub(crate) fn robot_states(
+    robots: &[AgentState],
+    world_radius: f64,
+    max_speed: f64,
+) -> impl Iterator<Item = f64> + '_ {
+    robots.iter().flat_map(move |a| {
+        [
+            a.position.x / world_radius,
+            a.position.y / world_radius,
+            a.velocity.x / max_speed,
+            a.velocity.y / max_speed,
+        ]
+    })
+}
+
+/// `values` written into `out` as `f32`, as many as both have.
+pub(crate) fn write_f32(out: &mut [f32], values: impl IntoIterator<Item = f64>) {
+    for (o, v) in out.iter_mut().zip(values) {
+        *o = v as f32;
+    }
+}
+
+/// The circular world of `radius` about the origin.
+pub(crate) fn world_disk(radius: f64) -> WorldDisk {
+    WorldDisk {
+        center: Vec2::zeros(),
+        radius,
+    }
+}
+
 /// The [`RobotWorld`] of a task config: its fields of the same names.
 macro_rules! robot_world {
     ($config:expr) => {
@@ -465,18 +523,7 @@ impl Environment for Coverage {
         let (r, two_r, v_max) = (c.world_radius, 2.0 * c.world_radius, c.max_speed);
         let me = self.robots[agent_idx];
         let mut values = Vec::with_capacity(out.len());
-        values.extend([
-            me.position.x / r,
-            me.position.y / r,
-            me.velocity.x / v_max,
-            me.velocity.y / v_max,
-        ]);
-        for (j, other) in self.robots.iter().enumerate() {
-            if j != agent_idx {
-                let d = (other.position - me.position) / two_r;
-                values.extend([d.x, d.y, other.velocity.x / v_max, other.velocity.y / v_max]);
-            }
-        }
+        robots_view(&self.robots, agent_idx, r, v_max, &mut values);
         for k in 0..c.n_waypoints {
             let w = self.slot_waypoint(k);
             let d = (self.waypoints[w] - me.position) / two_r;
@@ -487,25 +534,13 @@ impl Environment for Coverage {
             values.extend([d.x, d.y]);
         }
         values.push(self.t as f64 / c.max_steps as f64);
-        for (o, v) in out.iter_mut().zip(values) {
-            *o = v as f32;
-        }
+        write_f32(out, values);
     }
 
     fn global_state(&self, out: &mut [f32]) {
         let c = &self.config;
         let (r, v_max) = (c.world_radius, c.max_speed);
-        let values = self
-            .robots
-            .iter()
-            .flat_map(|a| {
-                [
-                    a.position.x / r,
-                    a.position.y / r,
-                    a.velocity.x / v_max,
-                    a.velocity.y / v_max,
-                ]
-            })
+        let values = robot_states(&self.robots, r, v_max)
             .chain(self.waypoints.iter().flat_map(|w| [w.x / r, w.y / r]))
             .chain(self.visited.iter().map(|v| f64::from(u8::from(*v))))
             .chain(self.obstacles.iter().flat_map(|o| {
@@ -513,16 +548,11 @@ impl Environment for Coverage {
                 [q.x / r, q.y / r]
             }))
             .chain([self.t as f64 / c.max_steps as f64]);
-        for (o, v) in out.iter_mut().zip(values) {
-            *o = v as f32;
-        }
+        write_f32(out, values);
     }
 
     fn scene(&self, agent_idx: usize, scene: &mut Scene) {
-        let world = WorldDisk {
-            center: Vec2::zeros(),
-            radius: self.config.world_radius,
-        };
+        let world = world_disk(self.config.world_radius);
         kinematics::fill_scene(
             scene,
             agent_idx,

@@ -26,7 +26,10 @@ use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::coverage::{CoverageError, RobotWorld, check, robot_world, sample};
+use crate::coverage::{
+    CoverageError, RobotWorld, check, robot_states, robot_world, robots_view, sample, world_disk,
+    write_f32,
+};
 
 /// How the per-step reward is shaped beyond the time cost.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -412,18 +415,7 @@ impl Environment for Pads {
         let (r, two_r, v_max) = (c.world_radius, 2.0 * c.world_radius, c.max_speed);
         let me = self.robots[agent_idx];
         let mut values = Vec::with_capacity(out.len());
-        values.extend([
-            me.position.x / r,
-            me.position.y / r,
-            me.velocity.x / v_max,
-            me.velocity.y / v_max,
-        ]);
-        for (j, other) in self.robots.iter().enumerate() {
-            if j != agent_idx {
-                let d = (other.position - me.position) / two_r;
-                values.extend([d.x, d.y, other.velocity.x / v_max, other.velocity.y / v_max]);
-            }
-        }
+        robots_view(&self.robots, agent_idx, r, v_max, &mut values);
         for (pad, occupied) in self.pads.iter().zip(&self.occupied) {
             let d = (pad - me.position) / two_r;
             values.extend([d.x, d.y, f64::from(u8::from(*occupied))]);
@@ -432,40 +424,23 @@ impl Environment for Pads {
         let v = self.obstacle_velocity() / v_max;
         values.extend([d.x, d.y, v.x, v.y]);
         values.push(self.t as f64 / c.max_steps as f64);
-        for (o, v) in out.iter_mut().zip(values) {
-            *o = v as f32;
-        }
+        write_f32(out, values);
     }
 
     fn global_state(&self, out: &mut [f32]) {
         let c = &self.config;
         let (r, v_max) = (c.world_radius, c.max_speed);
         let (q, v) = (self.obstacle_center_in(0.0), self.obstacle_velocity());
-        let values = self
-            .robots
-            .iter()
-            .flat_map(|a| {
-                [
-                    a.position.x / r,
-                    a.position.y / r,
-                    a.velocity.x / v_max,
-                    a.velocity.y / v_max,
-                ]
-            })
+        let values = robot_states(&self.robots, r, v_max)
             .chain(self.pads.iter().flat_map(|p| [p.x / r, p.y / r]))
             .chain(self.occupied.iter().map(|o| f64::from(u8::from(*o))))
             .chain([q.x / r, q.y / r, v.x / v_max, v.y / v_max])
             .chain([self.t as f64 / c.max_steps as f64]);
-        for (o, v) in out.iter_mut().zip(values) {
-            *o = v as f32;
-        }
+        write_f32(out, values);
     }
 
     fn scene(&self, agent_idx: usize, scene: &mut Scene) {
-        let world = WorldDisk {
-            center: Vec2::zeros(),
-            radius: self.config.world_radius,
-        };
+        let world = world_disk(self.config.world_radius);
         kinematics::fill_scene(
             scene,
             agent_idx,
