@@ -26,9 +26,9 @@ use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::coverage::{
-    CoverageError, RobotWorld, check, robot_states, robot_world, robots_view, sample, world_disk,
-    write_f32,
+use crate::coverage::CoverageError;
+use crate::tutorial_world::{
+    RobotWorld, check, robot_states, robot_world, robots_view, sample, world_disk, write_f32,
 };
 
 /// How the per-step reward is shaped beyond the time cost.
