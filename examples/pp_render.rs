@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use hrl_core::MultiAgentEnv;
+use hrl_core::Episodic;
 use hrl_envs::predator_prey::render::{RenderOptions, animated_svg, summary_svg};
 use hrl_envs::predator_prey::{
     Layout, PredatorPreyConfig, Scheme, SchemeEnv, SchemeSettings, ScriptedPincer, run_episode,

@@ -8,8 +8,8 @@ use std::rc::Rc;
 use hrl_core::testing::Waypoints;
 use hrl_core::{
     AccelerationBox, Command, ControlLimits, ControlOutcome, ControllerConfig, ControllerStats,
-    DiskRoi, Environment, Event, Hierarchical, HybridAction, LowLevelController, MultiAgentEnv,
-    Policy, RandomPolicy, RoiTargets, Scene, Vec2,
+    DiskRoi, Environment, Episodic, Event, Hierarchical, HybridAction, LowLevelController,
+    MultiAgentEnv, Policy, RandomPolicy, RoiTargets, Scene, Vec2,
 };
 use hrl_mpc::{DoubleIntegratorParams, MpcController, MpcControllerConfig, MpcKind};
 use rand::SeedableRng;

@@ -13,8 +13,8 @@ use std::fmt;
 
 use hrl_core::{
     ActionSpec, AgentState, CollisionWith, Command, ControlLimits, CoreError, DiskRoi, Environment,
-    EpisodeRecord, EvalSettings, Event, Hierarchical, HybridAction, Obstacle, Policy, RoiTargets,
-    Scene, StepOutcome, Vec2, WorldDisk, kinematics, policy_rng,
+    EpisodeRecord, Episodic, EvalSettings, Event, Hierarchical, HybridAction, Obstacle, Policy,
+    RoiTargets, Scene, StepOutcome, Vec2, WorldDisk, kinematics, policy_rng,
 };
 use hrl_mpc::{DoubleIntegratorParams, MpcController, MpcControllerConfig, MpcError, MpcKind};
 use rand::{RngCore, SeedableRng};
@@ -261,7 +261,7 @@ impl Coverage {
     }
 }
 
-impl Environment for Coverage {
+impl Episodic for Coverage {
     fn n_agents(&self) -> usize {
         self.config.n_robots
     }
@@ -360,6 +360,12 @@ impl Environment for Coverage {
         write_f32(out, values);
     }
 
+    fn task_completed(&self) -> Option<bool> {
+        Some(self.visited.iter().all(|v| *v))
+    }
+}
+
+impl Environment for Coverage {
     fn scene(&self, agent_idx: usize, scene: &mut Scene) {
         let world = world_disk(self.config.world_radius);
         kinematics::fill_scene(
@@ -384,10 +390,6 @@ impl Environment for Coverage {
 
     fn control_limits(&self, _agent_idx: usize) -> ControlLimits {
         self.limits()
-    }
-
-    fn task_completed(&self) -> Option<bool> {
-        Some(self.visited.iter().all(|v| *v))
     }
 
     fn step(&mut self, controls: &[Vec2], _commands: &[Command]) -> StepOutcome {

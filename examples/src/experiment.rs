@@ -21,7 +21,7 @@
 
 use std::path::{Path, PathBuf};
 
-use hrl_core::{MultiAgentEnv, Policy, RandomPolicy};
+use hrl_core::{Episodic, MultiAgentEnv, Policy, RandomPolicy};
 use hrl_envs::predator_prey::render::{RenderOptions, animated_svg, summary_svg};
 use hrl_envs::predator_prey::{
     EpisodeSummary, EvalMetrics, Layout, PredatorPreyConfig, RandomRadiusDisk, Scheme, SchemeEnv,

@@ -18,8 +18,8 @@
 
 use hrl_core::{
     ActionSpec, AgentState, CollisionWith, Command, ControlLimits, CoreError, DiskRoi, Environment,
-    Event, Hierarchical, HybridAction, Obstacle, Policy, RoiTargets, Scene, StepOutcome, Vec2,
-    WorldDisk, kinematics,
+    Episodic, Event, Hierarchical, HybridAction, Obstacle, Policy, RoiTargets, Scene, StepOutcome,
+    Vec2, WorldDisk, kinematics,
 };
 use hrl_mpc::{DoubleIntegratorParams, MpcController, MpcControllerConfig, MpcKind};
 use rand::{Rng, RngCore, SeedableRng};
@@ -348,7 +348,7 @@ impl Pads {
     }
 }
 
-impl Environment for Pads {
+impl Episodic for Pads {
     fn n_agents(&self) -> usize {
         self.config.n_robots
     }
@@ -439,6 +439,12 @@ impl Environment for Pads {
         write_f32(out, values);
     }
 
+    fn task_completed(&self) -> Option<bool> {
+        Some(self.occupied.iter().all(|o| *o))
+    }
+}
+
+impl Environment for Pads {
     fn scene(&self, agent_idx: usize, scene: &mut Scene) {
         let world = world_disk(self.config.world_radius);
         kinematics::fill_scene(
@@ -467,10 +473,6 @@ impl Environment for Pads {
 
     fn control_limits(&self, _agent_idx: usize) -> ControlLimits {
         self.limits()
-    }
-
-    fn task_completed(&self) -> Option<bool> {
-        Some(self.occupied.iter().all(|o| *o))
     }
 
     fn step(&mut self, controls: &[Vec2], _commands: &[Command]) -> StepOutcome {

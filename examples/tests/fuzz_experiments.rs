@@ -15,7 +15,7 @@
 // The harness builds its fixtures outside `#[test]` functions, where a failure is a bug of the
 // harness itself: unwrapping is the clearest report.
 #![allow(clippy::unwrap_used)]
-use hrl_core::MultiAgentEnv;
+use hrl_core::Episodic;
 use hrl_examples::experiment::Experiment;
 use proptest::prelude::*;
 use proptest::test_runner::FileFailurePersistence;

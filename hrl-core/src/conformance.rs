@@ -188,7 +188,7 @@ fn compare_snapshots<E: Environment>(a: &E, b: &E, t: usize) -> Result<(), Strin
 mod tests {
     use super::*;
     use crate::testing::Waypoints;
-    use crate::{ControlLimits, StepOutcome};
+    use crate::{ControlLimits, Episodic, StepOutcome};
 
     /// Waypoints with one contract broken.
     struct Broken {
@@ -203,25 +203,33 @@ mod tests {
         stale_prediction: bool,
     }
 
-    impl Environment for Broken {
+    impl Episodic for Broken {
         fn n_agents(&self) -> usize {
             self.inner.n_agents()
         }
+
         fn observation_len(&self) -> usize {
             self.inner.observation_len()
         }
+
         fn global_state_len(&self) -> usize {
             self.inner.global_state_len()
         }
+
         fn reset(&mut self, seed: u64) {
             self.inner.reset(seed);
         }
+
         fn observe(&self, agent_idx: usize, out: &mut [f32]) {
             self.inner.observe(agent_idx, out);
         }
+
         fn global_state(&self, out: &mut [f32]) {
             self.inner.global_state(out);
         }
+    }
+
+    impl Environment for Broken {
         fn scene(&self, agent_idx: usize, scene: &mut Scene) {
             let (limits, obstacles) = (scene.limits, scene.obstacles.clone());
             self.inner.scene(agent_idx, scene);
@@ -237,15 +245,19 @@ mod tests {
                 scene.obstacles.push(Obstacle::moving_disk(c, 1.0, ahead));
             }
         }
+
         fn references(&self, agent_idx: usize, out: &mut Vec<Vec2>) {
             self.inner.references(agent_idx, out);
         }
+
         fn n_references(&self) -> usize {
             self.inner.n_references()
         }
+
         fn control_limits(&self, agent_idx: usize) -> ControlLimits {
             self.inner.control_limits(agent_idx)
         }
+
         fn step(&mut self, controls: &[Vec2], commands: &[Command]) -> StepOutcome {
             let mut out = self.inner.step(controls, commands);
             if self.nan_rewards {

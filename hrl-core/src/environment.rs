@@ -5,12 +5,12 @@ use crate::{
     ActionSpec, Command, ControlLimits, CoreError, HybridAction, Scene, StepOutcome, Vec2,
 };
 
-/// A multi-agent world whose learned agents are driven by accelerations.
-///
-/// An implementation owns the world state, the non-learned entities (e.g. heuristic prey) and
-/// the reward. A minimal implementation provides the methods without defaults; the
-/// composition [`Hierarchical`](crate::Hierarchical) turns it into a [`MultiAgentEnv`].
-pub trait Environment {
+/// What a learner sees of any multi-agent episode, whether it steps accelerations
+/// ([`Environment`]) or policy actions ([`MultiAgentEnv`]): the agents, their observations and
+/// the global state, the episode's start, and what it tells at its end. Both traits extend it,
+/// so a world and its composition ([`Hierarchical`](crate::Hierarchical)) say these things once
+/// each, in the same words.
+pub trait Episodic {
     /// Number of learned agents.
     fn n_agents(&self) -> usize;
 
@@ -29,6 +29,34 @@ pub trait Environment {
     /// Writes the global state into `out` (length [`global_state_len`](Self::global_state_len)).
     fn global_state(&self, out: &mut [f32]);
 
+    /// The worst and the best episode return one agent can get, `(worst, best)`, when the
+    /// environment knows them; learners report `(return − worst) / (best − worst)` as the
+    /// normalised reward. `None` (the default) when there are no such bounds.
+    fn return_bounds(&self) -> Option<(f64, f64)> {
+        None
+    }
+
+    /// Whether the current episode's task is complete (e.g. every prey caught), for a success
+    /// rate; `None` (the default) for environments without a notion of success.
+    fn task_completed(&self) -> Option<bool> {
+        None
+    }
+
+    /// Whether agent `agent_idx` is done for the rest of the episode (its samples are then
+    /// masked out of a learner's losses); `false` (the default) for environments whose agents
+    /// act until the episode ends.
+    fn agent_done(&self, _agent_idx: usize) -> bool {
+        false
+    }
+}
+
+/// A multi-agent world whose learned agents are driven by accelerations.
+///
+/// An implementation owns the world state, the non-learned entities (e.g. heuristic prey) and
+/// the reward. A minimal implementation provides the methods without defaults, these and
+/// [`Episodic`]'s; the composition [`Hierarchical`](crate::Hierarchical) turns it into a
+/// [`MultiAgentEnv`].
+pub trait Environment: Episodic {
     /// Fills `scene` with what agent `agent_idx`'s low-level controller needs. Every field is
     /// the environment's to write, each call: `agent_idx`, the agent's state, its `limits` (as
     /// [`control_limits`](Self::control_limits)), `dt`, the neighbours, the obstacles (a
@@ -49,66 +77,16 @@ pub trait Environment {
     /// Actuation limits of agent `agent_idx`.
     fn control_limits(&self, agent_idx: usize) -> ControlLimits;
 
-    /// The worst and the best episode return one agent can get, `(worst, best)`, when the
-    /// environment knows them; learners report `(return − worst) / (best − worst)` as the
-    /// normalised reward. `None` (the default) when there are no such bounds.
-    fn return_bounds(&self) -> Option<(f64, f64)> {
-        None
-    }
-
-    /// Whether the current episode's task is complete (e.g. every prey caught), for a success
-    /// rate; `None` (the default) for environments without a notion of success.
-    fn task_completed(&self) -> Option<bool> {
-        None
-    }
-
-    /// Whether agent `agent_idx` is done for the rest of the episode (its samples are then
-    /// masked out of a learner's losses); `false` (the default) for environments whose agents
-    /// act until the episode ends.
-    fn agent_done(&self, _agent_idx: usize) -> bool {
-        false
-    }
-
     /// Advances the world by one step with one acceleration per learned agent. `commands`
     /// are the high-level commands that produced them, for observations that include them.
     fn step(&mut self, controls: &[Vec2], commands: &[Command]) -> StepOutcome;
 }
 
-/// The environment a learner steps: observations in, policy actions out.
-pub trait MultiAgentEnv {
-    /// Number of learned agents.
-    fn n_agents(&self) -> usize;
-    /// Length of one agent's observation vector.
-    fn observation_len(&self) -> usize;
-    /// Length of the global state vector.
-    fn global_state_len(&self) -> usize;
+/// The environment a learner steps: observations in, policy actions out (and, as every
+/// episode, [`Episodic`]).
+pub trait MultiAgentEnv: Episodic {
     /// What each agent's action must look like.
     fn action_spec(&self) -> ActionSpec;
-    /// Starts a new episode; the same `seed` gives the same episode.
-    fn reset(&mut self, seed: u64);
-    /// Writes agent `agent_idx`'s observation into `out`.
-    fn observe(&self, agent_idx: usize, out: &mut [f32]);
-    /// Writes the global state into `out`.
-    fn global_state(&self, out: &mut [f32]);
-    /// The worst and the best episode return one agent can get, `(worst, best)`, when the
-    /// environment knows them; learners report `(return − worst) / (best − worst)` as the
-    /// normalised reward. `None` (the default) when there are no such bounds.
-    fn return_bounds(&self) -> Option<(f64, f64)> {
-        None
-    }
-
-    /// Whether the current episode's task is complete (e.g. every prey caught), for a success
-    /// rate; `None` (the default) for environments without a notion of success.
-    fn task_completed(&self) -> Option<bool> {
-        None
-    }
-
-    /// Whether agent `agent_idx` is done for the rest of the episode (its samples are then
-    /// masked out of a learner's losses); `false` (the default) for environments whose agents
-    /// act until the episode ends.
-    fn agent_done(&self, _agent_idx: usize) -> bool {
-        false
-    }
 
     /// The reference index a simple rule would choose for agent `agent_idx` now (predator–prey:
     /// the nearest prey not yet caught), for learners' diagnostics: how often a policy's index

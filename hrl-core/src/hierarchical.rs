@@ -7,7 +7,7 @@ use std::num::NonZeroUsize;
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    ActionSpec, Command, ControlLimits, CoreError, Environment, Event, HybridAction,
+    ActionSpec, Command, ControlLimits, CoreError, Environment, Episodic, Event, HybridAction,
     LowLevelController, MultiAgentEnv, RoiSpace, Scene, StepOutcome, Vec2,
 };
 
@@ -320,7 +320,7 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> Hierarchical<E, M, C>
     }
 }
 
-impl<E: Environment, M: CommandMap, C: LowLevelController> MultiAgentEnv for Hierarchical<E, M, C> {
+impl<E: Environment, M: CommandMap, C: LowLevelController> Episodic for Hierarchical<E, M, C> {
     fn n_agents(&self) -> usize {
         self.env.n_agents()
     }
@@ -331,11 +331,6 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> MultiAgentEnv for Hie
 
     fn global_state_len(&self) -> usize {
         self.env.global_state_len()
-    }
-
-    fn action_spec(&self) -> ActionSpec {
-        self.command_map
-            .action_spec(self.env.n_references() + usize::from(self.own_reference))
     }
 
     fn reset(&mut self, seed: u64) {
@@ -364,6 +359,13 @@ impl<E: Environment, M: CommandMap, C: LowLevelController> MultiAgentEnv for Hie
 
     fn agent_done(&self, agent_idx: usize) -> bool {
         self.env.agent_done(agent_idx)
+    }
+}
+
+impl<E: Environment, M: CommandMap, C: LowLevelController> MultiAgentEnv for Hierarchical<E, M, C> {
+    fn action_spec(&self) -> ActionSpec {
+        self.command_map
+            .action_spec(self.env.n_references() + usize::from(self.own_reference))
     }
 
     fn step(&mut self, actions: &[HybridAction]) -> Result<StepOutcome, CoreError> {

@@ -22,7 +22,9 @@
 //!
 //! ```
 //! use hrl_core::testing::Waypoints;
-//! use hrl_core::{DiskRoi, Hierarchical, MultiAgentEnv, PassThrough, Policy, RandomPolicy, RoiTargets};
+//! use hrl_core::{
+//!     DiskRoi, Episodic, Hierarchical, MultiAgentEnv, PassThrough, Policy, RandomPolicy, RoiTargets,
+//! };
 //! use rand::SeedableRng;
 //!
 //! // Two agents, ROI-guided targets around three waypoints, tracked by a PD law.
@@ -69,7 +71,7 @@ pub use action::{ActionSpec, HybridAction};
 pub use controller::{
     ControlOutcome, ControllerConfig, ControllerStats, LowLevelController, PassThrough,
 };
-pub use environment::{Environment, MultiAgentEnv};
+pub use environment::{Environment, Episodic, MultiAgentEnv};
 pub use error::CoreError;
 pub use evaluation::{EpisodeRecord, EvalSettings, EvalSummary, evaluate, policy_rng, run_episode};
 pub use hierarchical::{

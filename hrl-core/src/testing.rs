@@ -6,8 +6,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::{
-    AgentState, Command, ControlLimits, Environment, Event, Scene, StepOutcome, Vec2, WorldDisk,
-    kinematics,
+    AgentState, Command, ControlLimits, Environment, Episodic, Event, Scene, StepOutcome, Vec2,
+    WorldDisk, kinematics,
 };
 
 /// A scene for agent 0 at rest at the origin with unit limits (acceleration and speed 1),
@@ -71,7 +71,7 @@ fn random_point(rng: &mut ChaCha8Rng, radius: f64) -> Vec2 {
     Vec2::new(r * a.cos(), r * a.sin())
 }
 
-impl Environment for Waypoints {
+impl Episodic for Waypoints {
     fn n_agents(&self) -> usize {
         self.agents.len()
     }
@@ -118,7 +118,9 @@ impl Environment for Waypoints {
             *o = (values.next().unwrap_or(0.0) / WORLD_RADIUS) as f32;
         }
     }
+}
 
+impl Environment for Waypoints {
     fn scene(&self, agent_idx: usize, scene: &mut Scene) {
         let world = WorldDisk {
             center: Vec2::zeros(),

@@ -2,7 +2,7 @@
 //! and the prey heuristic alone.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use hrl_core::{AgentState, HybridAction, MultiAgentEnv, Policy, RandomPolicy, Vec2};
+use hrl_core::{AgentState, Episodic, HybridAction, MultiAgentEnv, Policy, RandomPolicy, Vec2};
 use hrl_envs::predator_prey::{
     Layout, PredatorPreyConfig, Scheme, SchemeEnv, SchemeSettings, ScriptedPincer, prey_action,
 };

@@ -13,7 +13,7 @@
 //! many episodes in parallel and reports the paper's metrics.
 //!
 //! ```
-//! use hrl_core::MultiAgentEnv;
+//! use hrl_core::{Episodic, MultiAgentEnv};
 //! use hrl_envs::predator_prey::{Layout, PredatorPreyConfig, Scheme, SchemeEnv, ScriptedPincer};
 //! use hrl_core::Policy;
 //! use rand::SeedableRng;

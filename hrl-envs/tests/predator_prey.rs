@@ -1,7 +1,7 @@
 //! Invariants of the predator–prey benchmark.
 
 use hrl_core::{
-    AgentState, CollisionWith, Command, Environment, Event, HybridAction, MultiAgentEnv,
+    AgentState, CollisionWith, Command, Environment, Episodic, Event, HybridAction, MultiAgentEnv,
     RandomPolicy, Vec2, conformance::check_environment,
 };
 use hrl_envs::predator_prey::{

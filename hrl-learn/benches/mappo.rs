@@ -11,7 +11,7 @@
 //! `cargo bench -p hrl-learn --bench mappo` (figures in docs/learning.md).
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use hrl_core::{MultiAgentEnv, Policy};
+use hrl_core::{Episodic, MultiAgentEnv, Policy};
 use hrl_envs::predator_prey::{Layout, PredatorPreyConfig, Scheme, SchemeEnv, SchemeSettings};
 use hrl_learn::{DeviceChoice, LearnError, Mappo, MappoConfig, Preset, TrainedPolicy};
 use rand::SeedableRng;

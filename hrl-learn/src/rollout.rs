@@ -658,7 +658,7 @@ impl Sampler {
 
 #[cfg(test)]
 mod tests {
-    use hrl_core::{ActionSpec, HybridAction, MultiAgentEnv};
+    use hrl_core::{ActionSpec, Episodic, HybridAction, MultiAgentEnv};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
@@ -747,32 +747,42 @@ mod tests {
     /// The ROI test environment with index 0 never available.
     struct NoFirstIndex(RoiEnv);
 
-    impl MultiAgentEnv for NoFirstIndex {
+    impl Episodic for NoFirstIndex {
         fn n_agents(&self) -> usize {
             self.0.n_agents()
         }
+
         fn observation_len(&self) -> usize {
             self.0.observation_len()
         }
+
         fn global_state_len(&self) -> usize {
             self.0.global_state_len()
         }
-        fn action_spec(&self) -> ActionSpec {
-            self.0.action_spec()
-        }
+
         fn reset(&mut self, seed: u64) {
             self.0.reset(seed);
         }
+
         fn observe(&self, agent_idx: usize, out: &mut [f32]) {
             self.0.observe(agent_idx, out);
         }
+
         fn global_state(&self, out: &mut [f32]) {
             self.0.global_state(out);
         }
+    }
+
+    impl MultiAgentEnv for NoFirstIndex {
+        fn action_spec(&self) -> ActionSpec {
+            self.0.action_spec()
+        }
+
         fn available_indices(&self, _agent_idx: usize, out: &mut [bool]) {
             out.fill(true);
             out[0] = false;
         }
+
         fn step(
             &mut self,
             actions: &[HybridAction],

@@ -23,7 +23,7 @@ use std::sync::OnceLock;
 mod common;
 
 use common::make_env;
-use hrl_core::{MultiAgentEnv, Policy};
+use hrl_core::{Episodic, MultiAgentEnv, Policy};
 use hrl_learn::{Mappo, MappoConfig, PolicySnapshot, Preset, TrainedPolicy};
 use proptest::prelude::*;
 use proptest::test_runner::FileFailurePersistence;

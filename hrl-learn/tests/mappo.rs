@@ -7,8 +7,8 @@ mod common;
 use common::{Env, comparable, make_env, temp_dir};
 use hrl_core::testing::Waypoints;
 use hrl_core::{
-    AccelerationBox, ActionSpec, CoreError, Hierarchical, HybridAction, MultiAgentEnv, PassThrough,
-    Policy, StepOutcome,
+    AccelerationBox, ActionSpec, CoreError, Episodic, Hierarchical, HybridAction, MultiAgentEnv,
+    PassThrough, Policy, StepOutcome,
 };
 use hrl_learn::{
     Checkpoint, LearnError, Mappo, MappoConfig, PolicySnapshot, Preset, Quiet, RunDir,
@@ -284,31 +284,41 @@ struct PaidSecondAgent {
     agent_1_done: bool,
 }
 
-impl MultiAgentEnv for PaidSecondAgent {
+impl Episodic for PaidSecondAgent {
     fn n_agents(&self) -> usize {
         self.inner.n_agents()
     }
+
     fn observation_len(&self) -> usize {
         self.inner.observation_len()
     }
+
     fn global_state_len(&self) -> usize {
         self.inner.global_state_len()
     }
-    fn action_spec(&self) -> ActionSpec {
-        self.inner.action_spec()
-    }
+
     fn reset(&mut self, seed: u64) {
         self.inner.reset(seed);
     }
+
     fn observe(&self, agent_idx: usize, out: &mut [f32]) {
         self.inner.observe(agent_idx, out);
     }
+
     fn global_state(&self, out: &mut [f32]) {
         self.inner.global_state(out);
     }
+
     fn agent_done(&self, agent_idx: usize) -> bool {
         self.agent_1_done && agent_idx == 1
     }
+}
+
+impl MultiAgentEnv for PaidSecondAgent {
+    fn action_spec(&self) -> ActionSpec {
+        self.inner.action_spec()
+    }
+
     fn step(&mut self, actions: &[HybridAction]) -> Result<StepOutcome, CoreError> {
         let mut outcome = self.inner.step(actions)?;
         outcome.rewards[1] = self.agent_1_reward;

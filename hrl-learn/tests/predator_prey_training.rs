@@ -14,7 +14,7 @@
 //! is five standard errors of the evaluation difference, and the worst measured seed clears
 //! it by 0.076 (about three combined standard deviations of seed spread and evaluation).
 
-use hrl_core::{MultiAgentEnv, RandomPolicy};
+use hrl_core::{Episodic, MultiAgentEnv, RandomPolicy};
 use hrl_envs::predator_prey::{
     Layout, PredatorPreyConfig, Scheme, SchemeEnv, SchemeSettings, evaluate,
 };

@@ -1,8 +1,8 @@
 //! The predator–prey environment itself.
 
 use hrl_core::{
-    AgentState, CollisionWith, Command, ControlLimits, Environment, Event, Obstacle, Scene,
-    StepOutcome, Vec2, WorldDisk, clamp_norm, kinematics,
+    AgentState, CollisionWith, Command, ControlLimits, Environment, Episodic, Event, Obstacle,
+    Scene, StepOutcome, Vec2, WorldDisk, clamp_norm, kinematics,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -344,7 +344,7 @@ impl PredatorPrey {
     }
 }
 
-impl Environment for PredatorPrey {
+impl Episodic for PredatorPrey {
     fn n_agents(&self) -> usize {
         self.config.n_predators
     }
@@ -463,7 +463,9 @@ impl Environment for PredatorPrey {
         }
         out[at] = (self.t as f64 / c.max_steps as f64) as f32;
     }
+}
 
+impl Environment for PredatorPrey {
     fn scene(&self, agent_idx: usize, scene: &mut Scene) {
         let world = WorldDisk {
             center: Vec2::zeros(),

@@ -1,8 +1,8 @@
 //! The paper's three action schemes as compositions of the same environment.
 
 use hrl_core::{
-    AccelerationBox, ActionSpec, CoreError, Hierarchical, HybridAction, MultiAgentEnv, PassThrough,
-    RoiSpace, RoiTargets, Scene, StepOutcome, Vec2,
+    AccelerationBox, ActionSpec, CoreError, Episodic, Hierarchical, HybridAction, MultiAgentEnv,
+    PassThrough, RoiSpace, RoiTargets, Scene, StepOutcome, Vec2,
 };
 use hrl_mpc::{DoubleIntegratorParams, MpcController, MpcControllerConfig, MpcKind};
 use rand::{Rng, SeedableRng};
@@ -439,37 +439,49 @@ impl SchemeEnv {
     }
 }
 
-impl MultiAgentEnv for SchemeEnv {
+impl Episodic for SchemeEnv {
     fn n_agents(&self) -> usize {
         dispatch!(self, e => e.n_agents())
     }
+
     fn observation_len(&self) -> usize {
         dispatch!(self, e => e.observation_len())
     }
+
     fn global_state_len(&self) -> usize {
         dispatch!(self, e => e.global_state_len())
     }
-    fn action_spec(&self) -> ActionSpec {
-        dispatch!(self, e => e.action_spec())
-    }
+
     fn reset(&mut self, seed: u64) {
         dispatch!(self, e => e.reset(seed))
     }
+
     fn observe(&self, agent_idx: usize, out: &mut [f32]) {
         dispatch!(self, e => e.observe(agent_idx, out))
     }
+
     fn global_state(&self, out: &mut [f32]) {
         dispatch!(self, e => e.global_state(out))
     }
+
     fn return_bounds(&self) -> Option<(f64, f64)> {
         dispatch!(self, e => e.return_bounds())
     }
+
     fn task_completed(&self) -> Option<bool> {
         dispatch!(self, e => e.task_completed())
     }
+
     fn agent_done(&self, agent_idx: usize) -> bool {
         dispatch!(self, e => e.agent_done(agent_idx))
     }
+}
+
+impl MultiAgentEnv for SchemeEnv {
+    fn action_spec(&self) -> ActionSpec {
+        dispatch!(self, e => e.action_spec())
+    }
+
     /// ROI-guided: the nearest prey not yet caught (`None` once every prey is caught); the
     /// acceleration schemes have no index.
     fn index_hint(&self, agent_idx: usize) -> Option<usize> {
@@ -481,6 +493,7 @@ impl MultiAgentEnv for SchemeEnv {
             _ => None,
         }
     }
+
     /// ROI-guided: the prey not yet caught (every prey once all are caught).
     fn available_indices(&self, _agent_idx: usize, out: &mut [bool]) {
         match self {
@@ -496,6 +509,7 @@ impl MultiAgentEnv for SchemeEnv {
             _ => out.fill(true),
         }
     }
+
     /// ROI-guided under an index rule other than the policy's: the rule picks the reference
     /// prey once per decision ([`Hierarchical::with_index_rule`]).
     fn step(&mut self, actions: &[HybridAction]) -> Result<StepOutcome, CoreError> {
