@@ -14,7 +14,7 @@ pub mod reproduce;
 #[path = "src/training.rs"]
 pub mod training;
 #[path = "src/tutorial_world.rs"]
-pub mod tutorial_world;
+mod tutorial_world;
 
 /// Ends a program: success, or the error as one line on stderr (`error: ...`) and a failure
 /// exit code — never a backtrace.

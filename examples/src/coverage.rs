@@ -142,7 +142,7 @@ impl CoverageConfig {
 }
 
 /// The coverage world (see the module docs). Build with [`Coverage::new`], then
-/// [`reset`](Environment::reset) before stepping.
+/// [`reset`](hrl_core::Episodic::reset) before stepping.
 #[derive(Debug, Clone)]
 pub struct Coverage {
     config: CoverageConfig,

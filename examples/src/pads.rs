@@ -219,7 +219,7 @@ impl PadsConfig {
 }
 
 /// The pads world (see the module docs). Build with [`Pads::new`], then
-/// [`reset`](Environment::reset) before stepping.
+/// [`reset`](hrl_core::Episodic::reset) before stepping.
 #[derive(Debug, Clone)]
 pub struct Pads {
     config: PadsConfig,

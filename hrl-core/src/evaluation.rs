@@ -35,16 +35,16 @@ use crate::{CollisionWith, CoreError, Event, HybridAction, MultiAgentEnv, Policy
 /// What one episode measured, counted from its step outcomes.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct EpisodeRecord {
-    /// The episode's seed (passed to [`MultiAgentEnv::reset`]).
+    /// The episode's seed (passed to [`Episodic::reset`](crate::Episodic::reset)).
     pub seed: u64,
     /// Steps of the [`MultiAgentEnv`] (the policy's decisions).
     pub decisions: usize,
     /// Each agent's return.
     pub returns: Vec<f64>,
-    /// The agents' mean return normalised by [`MultiAgentEnv::return_bounds`],
+    /// The agents' mean return normalised by [`Episodic::return_bounds`](crate::Episodic::return_bounds),
     /// `(mean − worst) / (best − worst)`, when the environment has such bounds.
     pub normalized_return: Option<f64>,
-    /// [`MultiAgentEnv::task_completed`] at the end of the episode.
+    /// [`Episodic::task_completed`](crate::Episodic::task_completed) at the end of the episode.
     pub task_completed: Option<bool>,
     /// Collision events with another agent (each agent of a colliding pair reports one).
     pub agent_collisions: usize,

@@ -39,7 +39,7 @@ const WORLD_RADIUS: f64 = 10.0;
 const DT: f64 = 1.0;
 
 impl Waypoints {
-    /// An environment with `n_agents` agents (call [`Environment::reset`] before stepping).
+    /// An environment with `n_agents` agents (call [`Episodic::reset`] before stepping).
     pub fn new(n_agents: usize) -> Self {
         Self {
             agents: vec![AgentState::default(); n_agents],

@@ -125,7 +125,7 @@ fn compare(comm: &MpiCommunicator) -> Result<(), String> {
     let copies = ranked.env_range();
     let whole = single.collect().map_err(text)?;
     let part = ranked.collect().map_err(text)?;
-    let n_agents = hrl_core::MultiAgentEnv::n_agents(&make_env(0).map_err(text)?);
+    let n_agents = hrl_core::Episodic::n_agents(&make_env(0).map_err(text)?);
     same_samples(&whole.columns(), &part.columns(), copies, 8, n_agents)?;
     let single_row = single.update_with(whole).map_err(text)?;
     let ranked_row = ranked.update_with(part).map_err(text)?;

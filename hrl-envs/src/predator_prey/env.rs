@@ -56,7 +56,7 @@ fn polar(v: Vec2, scale: f64, out: &mut [f32]) {
 }
 
 impl PredatorPrey {
-    /// A new environment (call [`Environment::reset`] before stepping).
+    /// A new environment (call [`Episodic::reset`](hrl_core::Episodic::reset) before stepping).
     ///
     /// # Errors
     /// An invalid configuration.
