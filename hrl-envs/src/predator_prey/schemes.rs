@@ -288,7 +288,8 @@ pub type ShieldingEnv = Hierarchical<PredatorPrey, AccelerationBox, MpcControlle
 /// The predator–prey benchmark under one of the three schemes (a closed set: an enum).
 #[derive(Debug)]
 pub enum SchemeEnv {
-    /// ROI-guided, and who picks the reference prey.
+    /// ROI-guided, and who picks the reference prey (applied by the composition's index rule;
+    /// kept here for [`frame`](SchemeEnv::frame), which draws the ROI of the prey it picks).
     Roi(RoiEnv, RoiIndex),
     /// End-to-end.
     EndToEnd(EndToEndEnv),
@@ -510,8 +511,8 @@ impl MultiAgentEnv for SchemeEnv {
         }
     }
 
-    /// ROI-guided under an index rule other than the policy's: the rule picks the reference
-    /// prey once per decision ([`Hierarchical::with_index_rule`]).
+    /// The composition's step; an ROI-guided `roi_index` other than the policy's runs inside
+    /// it, as the composition's [`IndexRule`](hrl_core::IndexRule), once per decision.
     fn step(&mut self, actions: &[HybridAction]) -> Result<StepOutcome, CoreError> {
         dispatch!(self, e => e.step(actions))
     }
