@@ -1,10 +1,11 @@
 //! Criterion benches: one environment step per scheme on layout 2 (the MPC solves included),
-//! and the prey heuristic alone.
+//! and the prey heuristic alone (its grid computed per call, and kept as an environment keeps it).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use hrl_core::{AgentState, Episodic, HybridAction, MultiAgentEnv, Policy, RandomPolicy, Vec2};
 use hrl_envs::predator_prey::{
-    Layout, PredatorPreyConfig, Scheme, SchemeEnv, SchemeSettings, ScriptedPincer, prey_action,
+    Layout, PredatorPreyConfig, PreyGrid, Scheme, SchemeEnv, SchemeSettings, ScriptedPincer,
+    prey_action,
 };
 use rand::SeedableRng;
 
@@ -55,6 +56,11 @@ fn benches(c: &mut Criterion) {
     ];
     c.bench_function("prey_heuristic/layout2", |b| {
         b.iter(|| std::hint::black_box(prey_action(&config, &prey, &predators, &obstacles)))
+    });
+    // As an environment runs it: the candidate grid computed once.
+    let grid = PreyGrid::new(&config);
+    c.bench_function("prey_heuristic/layout2_kept_grid", |b| {
+        b.iter(|| std::hint::black_box(grid.action(&config, &prey, &predators, &obstacles)))
     });
 }
 

@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::config::PredatorPreyConfig;
 use super::observation::ObservationLayout;
-use super::prey::{PreyDecision, prey_action};
+use super::prey::{PreyDecision, PreyGrid};
 use super::record::{EpisodeRecord, Frame, ObstacleRecord, PredatorFrame, PreyFrame};
 use crate::EnvError;
 
@@ -24,6 +24,8 @@ pub struct PredatorPrey {
     obstacle_shapes: Vec<Obstacle>,
     last_commands: Vec<Option<Command>>,
     prey_decisions: Vec<Option<PreyDecision>>,
+    /// The prey's candidate grid, of `config`.
+    prey_grid: PreyGrid,
     collided: Vec<bool>,
     t: usize,
     over: bool,
@@ -71,6 +73,7 @@ impl PredatorPrey {
             obstacle_shapes: Vec::with_capacity(n_obs),
             last_commands: vec![None; config.n_predators],
             prey_decisions: vec![None; config.n_prey],
+            prey_grid: PreyGrid::new(&config),
             collided: vec![false; config.n_predators],
             t: 0,
             over: true,
@@ -537,7 +540,9 @@ impl Environment for PredatorPrey {
                     self.prey_decisions[k] = None;
                     None
                 } else {
-                    let (u, decision) = prey_action(c, p, &self.predators, &self.obstacles);
+                    let (u, decision) =
+                        self.prey_grid
+                            .action(c, p, &self.predators, &self.obstacles);
                     self.prey_decisions[k] = Some(decision);
                     Some(u)
                 }

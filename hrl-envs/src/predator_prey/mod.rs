@@ -14,7 +14,7 @@ pub use config::{Layout, PredatorPreyConfig, PreyGridCenter};
 pub use env::PredatorPrey;
 pub use eval::{EpisodeSummary, EvalMetrics, evaluate, run_episode};
 pub use observation::ObservationLayout;
-pub use prey::{PreyDecision, path_is_safe, prey_action};
+pub use prey::{PreyDecision, PreyGrid, path_is_safe, prey_action};
 pub use schemes::{
     EndToEndEnv, RandomRadiusDisk, RoiEnv, RoiIndex, Scheme, SchemeEnv, SchemeSettings,
     ShieldingEnv,

@@ -19,33 +19,66 @@ pub enum PreyDecision {
     Flee,
 }
 
-/// The prey's acceleration and what it decided, given the predators and obstacle centres.
-pub fn prey_action(
-    config: &PredatorPreyConfig,
-    prey: &AgentState,
-    predators: &[AgentState],
-    obstacles: &[Vec2],
-) -> (Vec2, PreyDecision) {
-    let p = prey.position;
-    let u_max = config.prey_max_acceleration;
-    let wall = config.world_radius - config.body_radius - config.prey_clearance;
-    let obstacle_keep = config.obstacle_radius + config.body_radius + config.prey_clearance;
-    let min_distance_to_predators = |c: Vec2| {
-        predators
+/// The prey's candidate grid of a configuration, computed once: the offsets
+/// `r · (cos θ_j, sin θ_j)` of every grid radius `r` and direction `θ_j = 2πj / n`, in the order
+/// [`prey_action`] scans them (radius by radius). An environment keeps one, so that a step
+/// evaluates no trigonometric function; the candidates, and so every decision, are the same
+/// to the bit as without it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PreyGrid {
+    center: PreyGridCenter,
+    offsets: Vec<Vec2>,
+}
+
+impl PreyGrid {
+    /// The grid of `config`'s `prey_grid_radii`, `prey_grid_directions` and
+    /// `prey_grid_center`.
+    pub fn new(config: &PredatorPreyConfig) -> Self {
+        let n_dir = config.prey_grid_directions;
+        let offsets = config
+            .prey_grid_radii
             .iter()
-            .map(|q| (q.position - c).norm())
-            .fold(f64::INFINITY, f64::min)
-    };
-    let mut best: Option<(f64, Vec2)> = None;
-    let n_dir = config.prey_grid_directions;
-    for &r in &config.prey_grid_radii {
-        for j in 0..n_dir {
-            let angle = std::f64::consts::TAU * j as f64 / n_dir as f64;
-            let centre = match config.prey_grid_center {
-                PreyGridCenter::Prey => p,
-                PreyGridCenter::World => Vec2::zeros(),
-            };
-            let c = centre + r * Vec2::new(angle.cos(), angle.sin());
+            .flat_map(|&r| {
+                (0..n_dir).map(move |j| {
+                    let angle = std::f64::consts::TAU * j as f64 / n_dir as f64;
+                    r * Vec2::new(angle.cos(), angle.sin())
+                })
+            })
+            .collect();
+        Self {
+            center: config.prey_grid_center,
+            offsets,
+        }
+    }
+
+    /// The candidate points around a prey at `position`.
+    fn candidates(&self, position: Vec2) -> impl Iterator<Item = Vec2> + '_ {
+        let centre = match self.center {
+            PreyGridCenter::Prey => position,
+            PreyGridCenter::World => Vec2::zeros(),
+        };
+        self.offsets.iter().map(move |offset| centre + offset)
+    }
+
+    /// [`prey_action`] with this grid, which must be `config`'s ([`PreyGrid::new`]).
+    pub fn action(
+        &self,
+        config: &PredatorPreyConfig,
+        prey: &AgentState,
+        predators: &[AgentState],
+        obstacles: &[Vec2],
+    ) -> (Vec2, PreyDecision) {
+        let p = prey.position;
+        let wall = config.world_radius - config.body_radius - config.prey_clearance;
+        let obstacle_keep = config.obstacle_radius + config.body_radius + config.prey_clearance;
+        let min_distance_to_predators = |c: Vec2| {
+            predators
+                .iter()
+                .map(|q| (q.position - c).norm())
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut best: Option<(f64, Vec2)> = None;
+        for c in self.candidates(p) {
             if c.norm() > wall || obstacles.iter().any(|o| (c - o).norm() < obstacle_keep) {
                 continue;
             }
@@ -54,7 +87,32 @@ pub fn prey_action(
                 best = Some((score, c));
             }
         }
+        decide(config, prey, best.map(|(_, c)| c), predators, obstacles)
     }
+}
+
+/// The prey's acceleration and what it decided, given the predators and obstacle centres
+/// (the grid computed anew: an environment keeps a [`PreyGrid`] instead).
+pub fn prey_action(
+    config: &PredatorPreyConfig,
+    prey: &AgentState,
+    predators: &[AgentState],
+    obstacles: &[Vec2],
+) -> (Vec2, PreyDecision) {
+    PreyGrid::new(config).action(config, prey, predators, obstacles)
+}
+
+/// Head for the best candidate `best` when the path there is safe; otherwise flee from the
+/// nearest predator.
+fn decide(
+    config: &PredatorPreyConfig,
+    prey: &AgentState,
+    best: Option<Vec2>,
+    predators: &[AgentState],
+    obstacles: &[Vec2],
+) -> (Vec2, PreyDecision) {
+    let p = prey.position;
+    let u_max = config.prey_max_acceleration;
     let flee = || {
         let nearest = predators
             .iter()
@@ -68,7 +126,7 @@ pub fn prey_action(
         };
         (u, PreyDecision::Flee)
     };
-    let Some((_, target)) = best else {
+    let Some(target) = best else {
         return flee();
     };
     if !path_is_safe(config, p, target, predators, obstacles) {
@@ -112,6 +170,49 @@ mod tests {
 
     fn config() -> PredatorPreyConfig {
         PredatorPreyConfig::default()
+    }
+
+    /// The grid's candidates, in the grid's order, computed per call as before the grid was
+    /// kept: `centre + r · (cos θ, sin θ)`, radius by radius.
+    fn candidates_per_call(config: &PredatorPreyConfig, p: Vec2) -> Vec<Vec2> {
+        let n_dir = config.prey_grid_directions;
+        let mut out = Vec::new();
+        for &r in &config.prey_grid_radii {
+            for j in 0..n_dir {
+                let angle = std::f64::consts::TAU * j as f64 / n_dir as f64;
+                let centre = match config.prey_grid_center {
+                    PreyGridCenter::Prey => p,
+                    PreyGridCenter::World => Vec2::zeros(),
+                };
+                out.push(centre + r * Vec2::new(angle.cos(), angle.sin()));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_kept_grid_gives_the_candidates_computed_per_call_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let local = PredatorPreyConfig {
+            prey_grid_center: PreyGridCenter::Prey,
+            prey_grid_radii: vec![2.5, 5.0, 7.5],
+            prey_grid_directions: 11,
+            ..config()
+        };
+        for config in [config(), local] {
+            let grid = PreyGrid::new(&config);
+            for _ in 0..200 {
+                let p = Vec2::new(rng.random_range(-15.0..15.0), rng.random_range(-15.0..15.0));
+                let kept: Vec<Vec2> = grid.candidates(p).collect();
+                let per_call = candidates_per_call(&config, p);
+                assert_eq!(kept.len(), per_call.len());
+                for (a, b) in kept.iter().zip(&per_call) {
+                    assert_eq!(a.x.to_bits(), b.x.to_bits());
+                    assert_eq!(a.y.to_bits(), b.y.to_bits());
+                }
+            }
+        }
     }
 
     #[test]
