@@ -543,6 +543,43 @@ pub fn check_solution(problem: &Problem, solution: &SolutionRecord) -> (f64, f64
 mod tests {
     use super::*;
 
+    /// The fast path's AVX2 copy of the iteration (chosen at run time) against its portable
+    /// copy: the same plans, objectives and iteration counts to the bit, one start and the
+    /// sidesteps, cold and near contact. (Without AVX2 there is only the portable copy.)
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_copy_of_the_fast_path_gives_the_portable_copys_plans_bit_for_bit() {
+        use crate::Starts;
+        use crate::fast::interior_point::PORTABLE_ONLY;
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let files = [
+            random_problems(ProblemKind::Tracking, 40, 11),
+            random_problems(ProblemKind::Shield, 40, 11),
+            near_contact_problems(ProblemKind::Tracking, 40, 11),
+            near_contact_problems(ProblemKind::Shield, 40, 11),
+        ];
+        for starts in [Starts::One, Starts::Sidesteps] {
+            let settings = MpcSettings::with_starts(starts);
+            for file in &files {
+                let avx2 = solve_all_with(file, &settings, Backend::Fast).unwrap();
+                PORTABLE_ONLY.set(true);
+                let portable = solve_all_with(file, &settings, Backend::Fast).unwrap();
+                PORTABLE_ONLY.set(false);
+                for (a, b) in avx2.solutions.iter().zip(&portable.solutions) {
+                    let bits = |s: &SolutionRecord| {
+                        let mut v: Vec<u64> = s.u.iter().flatten().map(|x| x.to_bits()).collect();
+                        v.extend(s.x.iter().flatten().map(|x| x.to_bits()));
+                        v.push(s.objective.to_bits());
+                        (v, s.status.clone(), s.solver_iterations)
+                    };
+                    assert_eq!(bits(a), bits(b), "{starts:?}");
+                }
+            }
+        }
+    }
+
     #[test]
     fn near_contact_problems_are_fast_near_the_wall_or_an_obstacle_and_seeded() {
         let d = DoubleIntegratorParams::predator();

@@ -289,11 +289,36 @@ impl FastMpc {
         w: &mut Work,
     ) -> Result<u32, (SubproblemStatus, u32)> {
         let d = self.dims();
-        if d == PAPER_DIMS {
-            self.interior_point_in(PAPER_DIMS, keep_outs, incumbent, w)
-        } else {
-            self.interior_point_in(d, keep_outs, incumbent, w)
+        if d != PAPER_DIMS {
+            return self.interior_point_in(d, keep_outs, incumbent, w);
         }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && !portable_only() {
+            // SAFETY: the CPU has AVX2 (detected just above), all the copy below may use.
+            #[allow(unsafe_code)]
+            return unsafe { self.interior_point_paper_avx2(keep_outs, incumbent, w) };
+        }
+        self.interior_point_in(PAPER_DIMS, keep_outs, incumbent, w)
+    }
+
+    /// The paper's sizes' copy of the iteration compiled for AVX2 (and AVX), chosen at run
+    /// time where the CPU has it: about 5 % faster (the three-operand encodings, wider moves).
+    /// The plans are the same to the bit as the default build's, since Rust never fuses a
+    /// multiplication and an addition nor reorders a floating-point sum on its own (checked on
+    /// the eight problem files of docs/mpc.md, "An AVX2 copy chosen at run time").
+    ///
+    /// # Safety
+    /// Only on a CPU with AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    #[target_feature(enable = "avx2")]
+    unsafe fn interior_point_paper_avx2(
+        &self,
+        keep_outs: &[KeepOut],
+        incumbent: Option<(&[f64], f64)>,
+        w: &mut Work,
+    ) -> Result<u32, (SubproblemStatus, u32)> {
+        self.interior_point_in(PAPER_DIMS, keep_outs, incumbent, w)
     }
 
     /// [`Self::interior_point`] for the sizes `d` (inlined, so that the paper's are constants).
@@ -564,6 +589,24 @@ impl FastMpc {
 /// The monotone barrier update: μ decreased (to at most a tenth of the complementarity
 /// tolerance) as long as the barrier problem counts as solved at the iterate (`s`, `λ`, the
 /// dual residual `dual_err`).
+/// Whether this thread solves with the portable copy of the iteration only (tests compare the
+/// copies; outside tests always false).
+#[cfg(all(target_arch = "x86_64", not(test)))]
+#[inline(always)]
+fn portable_only() -> bool {
+    false
+}
+
+#[cfg(all(target_arch = "x86_64", test))]
+thread_local! {
+    pub(crate) static PORTABLE_ONLY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+#[cfg(all(target_arch = "x86_64", test))]
+fn portable_only() -> bool {
+    PORTABLE_ONLY.get()
+}
+
 #[inline(always)]
 fn barrier_update(mut mu: f64, dual_err: f64, s: &[f64], lambda: &[f64]) -> f64 {
     let tol = COMPLEMENTARITY_TOLERANCE;

@@ -47,7 +47,7 @@ mod constraints;
 mod cost;
 mod double_integrator;
 mod gap;
-mod interior_point;
+pub(crate) mod interior_point;
 mod kernels;
 mod multistart;
 mod restore;
