@@ -302,10 +302,10 @@ impl FastMpc {
     }
 
     /// The paper's sizes' copy of the iteration compiled for AVX2 (and AVX), chosen at run
-    /// time where the CPU has it: about 5 % faster (the three-operand encodings, wider moves).
-    /// The plans are the same to the bit as the default build's, since Rust never fuses a
-    /// multiplication and an addition nor reorders a floating-point sum on its own (checked on
-    /// the eight problem files of docs/mpc.md, "An AVX2 copy chosen at run time").
+    /// time where the CPU has it: 3–9 % faster solves, measured (the three-operand encodings,
+    /// wider moves). The plans are the same to the bit as the default build's, since Rust never
+    /// fuses a multiplication and an addition nor reorders a floating-point sum on its own
+    /// (checked on the ten problem files of docs/mpc.md, "An AVX2 copy chosen at run time").
     ///
     /// # Safety
     /// Only on a CPU with AVX2.
@@ -586,9 +586,6 @@ impl FastMpc {
     }
 }
 
-/// The monotone barrier update: μ decreased (to at most a tenth of the complementarity
-/// tolerance) as long as the barrier problem counts as solved at the iterate (`s`, `λ`, the
-/// dual residual `dual_err`).
 /// Whether this thread solves with the portable copy of the iteration only (tests compare the
 /// copies; outside tests always false).
 #[cfg(all(target_arch = "x86_64", not(test)))]
@@ -607,6 +604,9 @@ fn portable_only() -> bool {
     PORTABLE_ONLY.get()
 }
 
+/// The monotone barrier update: μ decreased (to at most a tenth of the complementarity
+/// tolerance) as long as the barrier problem counts as solved at the iterate (`s`, `λ`, the
+/// dual residual `dual_err`).
 #[inline(always)]
 fn barrier_update(mut mu: f64, dual_err: f64, s: &[f64], lambda: &[f64]) -> f64 {
     let tol = COMPLEMENTARITY_TOLERANCE;
