@@ -10,7 +10,9 @@
 //! files per class: `tests/golden/` for x86-64 with AVX2 and without AVX-512 (written on the
 //! project's AMD EPYC VMs by the code before the speed-ups, 2026-12-21, b2a7a56), and
 //! `tests/golden/avx512/` for CPUs with AVX-512 (written on an Intel Xeon VM, 2026-12-22, by
-//! 49e500d, whose curves on the AVX2 machines are b2a7a56's to the bit). On any other CPU the
+//! 49e500d, whose curves on the AVX2 machines are b2a7a56's to the bit), and
+//! `tests/golden/avx512-amd/` for AMD CPUs with AVX-512, whose MKL code paths round differently
+//! again (written on an AMD EPYC Zen 5 VM, 2026-12-25, by 16b30b2). On any other CPU the
 //! curves may differ in the last bits without anything being wrong, and the failure message
 //! says so.
 //! A change that is *meant* to move results rewrites them with
@@ -60,9 +62,19 @@ fn golden_dir() -> PathBuf {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx512f") {
-        return dir.join("avx512");
+        return dir.join(if amd() { "avx512-amd" } else { "avx512" });
     }
     dir
+}
+
+/// Whether the CPU is AMD's (`/proc/cpuinfo`'s vendor; elsewhere taken as not).
+#[cfg(target_arch = "x86_64")]
+fn amd() -> bool {
+    std::fs::read_to_string("/proc/cpuinfo").is_ok_and(|info| {
+        info.lines()
+            .find(|l| l.starts_with("vendor_id"))
+            .is_some_and(|l| l.contains("AuthenticAMD"))
+    })
 }
 
 fn check(name: &str, config: MappoConfig, settings: SchemeSettings) {
