@@ -59,8 +59,9 @@ struct Args {
     /// Which solver: the fast path where it fits (else or on failure clarabel), one of them only.
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     backend: BackendArg,
-    /// The fast path's starts: one (the warm start or braking), or also the two sidesteps
-    /// (about 2x the time, the best known objective more often; docs/mpc.md).
+    /// The fast path's starts: one (the warm start or braking), or also the two sidesteps and,
+    /// where one leaves the first plan, the reverse start (about 2.3x the time, the best known
+    /// objective more often; docs/mpc.md).
     #[arg(long, value_enum, default_value_t = StartsArg::One)]
     starts: StartsArg,
     /// With `--starts sidesteps`: skip the extra starts once the first plan's optimality-gap
@@ -86,7 +87,7 @@ enum BackendArg {
 enum StartsArg {
     /// The warm start, else the braking plan.
     One,
-    /// That start and two sidesteps; the best plan is kept.
+    /// That start, two sidesteps and where needed the reverse start; the best plan is kept.
     Sidesteps,
 }
 

@@ -45,11 +45,13 @@ pub enum Starts {
     #[default]
     One,
     /// That start and two more, steering the velocity to either side of the direction the
-    /// objective pulls in; the best plan is kept. About twice the time of `One`, the best known
-    /// on 99.2–99.6 % of random cold problems (six sets of 500; docs/mpc.md, "Sidestep
-    /// starts" and "Starts restored to the interior"). The extra starts are skipped when the
-    /// first plan is certified within [`FastSettings::certified_gap`] of the global optimum
-    /// (6–19 % of those problems). Needs a planar velocity with a braking fallback and a speed
+    /// objective pulls in, and where either of them ends away from the first plan a third,
+    /// steering against the pull (the reverse start); the best plan is kept. About 2.3× the
+    /// time of `One`, the best known on 99.2–99.8 % of random cold problems, near-contact ones
+    /// included (thirteen sets of 475–500; docs/mpc.md, "Sidestep starts", "Starts restored to
+    /// the interior" and "The reverse start"). The extra starts are skipped when the first plan
+    /// is certified within [`FastSettings::certified_gap`] of the global optimum (6–19 % of
+    /// those problems), and one is abandoned when it cannot end below the best plan so far. Needs a planar velocity with a braking fallback and a speed
     /// bound, and a tracking objective on the position or a shielding one (the
     /// double-integrator presets have all of it).
     Sidesteps,

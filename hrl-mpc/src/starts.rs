@@ -7,7 +7,9 @@
 //! the position, or for shielding the velocity three steps of the proposed input would give. The
 //! set (the braking start and these two) was chosen on 500 + 500 random problems among zero
 //! inputs, 24 headings and the keep-out tangents, and checked on 500 + 500 others
-//! (docs/mpc.md, "Sidestep starts").
+//! (docs/mpc.md, "Sidestep starts"). The reverse start steers against the pull; it runs only
+//! where a sidestep ended away from the first plan, and reaches the plans that brake and back
+//! away from an obstacle driven at (docs/mpc.md, "The reverse start").
 
 use nalgebra::{DMatrix, DVector};
 
@@ -24,6 +26,18 @@ const SHIELD_LOOKAHEAD: f64 = 3.0;
 /// bound of the best plan so far (it would end there): on the 500 + 500 problems it halves the
 /// extra starts' iterations and changes the best known in one case of 2,000 (docs/mpc.md).
 const MERGE_FRACTION: f64 = 0.4;
+
+/// Where an extra start steers the velocity, relative to the direction the objective pulls in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Heading {
+    /// 90° to the left of the pull (counter-clockwise).
+    Left,
+    /// 90° to the right.
+    Right,
+    /// Against the pull: the reverse start, run only where a sidestep found another local
+    /// optimum (`FastMpc`'s plan).
+    Back,
+}
 
 /// What the objective pulls towards.
 #[derive(Debug, Clone)]
@@ -128,13 +142,13 @@ impl Sidesteps {
         })
     }
 
-    /// The sidestep start to the left (`side = 1`) or right (`side = −1`) of the pull at `x0`.
+    /// The extra start that steers the velocity to `heading` from the pull at `x0`.
     pub(crate) fn inputs(
         &self,
         model: &CheckedSpec,
         x0: &[f64],
         reference: &[f64],
-        side: f64,
+        heading: Heading,
     ) -> Vec<f64> {
         let (nx, nu, n) = (model.nx, model.nu, model.n);
         let [px, py] = self.position;
@@ -156,7 +170,14 @@ impl Sidesteps {
             [1.0, 0.0]
         };
         let speed = SPEED_FRACTION * self.speed;
-        let target = DVector::from_column_slice(&[-side * speed * unit[1], side * speed * unit[0]]);
+        let velocity = match heading {
+            Heading::Left | Heading::Right => {
+                let side = if heading == Heading::Left { 1.0 } else { -1.0 };
+                [-side * speed * unit[1], side * speed * unit[0]]
+            }
+            Heading::Back => [-speed * unit[0], -speed * unit[1]],
+        };
+        let target = DVector::from_column_slice(&velocity);
         let steer = &self.pinv * target;
         let (a, b) = (
             model.spec.dynamics.state_matrix(),

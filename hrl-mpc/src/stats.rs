@@ -27,6 +27,14 @@ pub struct MpcStats {
     /// extra starts of [`Starts::Sidesteps`](crate::Starts::Sidesteps) (the rest then skipped).
     #[serde(default)]
     pub certified: u64,
+    /// Extra starts of [`Starts::Sidesteps`](crate::Starts::Sidesteps) abandoned before their
+    /// end: the local optimum each was heading for could not be below the best plan so far.
+    #[serde(default)]
+    pub abandoned: u64,
+    /// Fast-path solves that also ran the reverse start of
+    /// [`Starts::Sidesteps`](crate::Starts::Sidesteps) (a sidestep had left the best plan).
+    #[serde(default)]
+    pub reverse_starts: u64,
     /// Fast-path solves none of whose start candidates was strictly feasible, started from one
     /// restored to the hard constraints' interior (`FastMpc` docs) instead of falling back.
     #[serde(default)]

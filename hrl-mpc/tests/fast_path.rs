@@ -359,10 +359,20 @@ fn for_random_problems(
     kind: hrl_mpc::problem_file::ProblemKind,
     count: usize,
     seed: u64,
+    check: impl FnMut(&DoubleIntegratorParams, hrl_mpc::CheckedSpec, &MpcInput<'_>),
+) {
+    for_problems(
+        &hrl_mpc::problem_file::random_problems(kind, count, seed),
+        check,
+    );
+}
+
+/// `check` on each problem of `file`, cold.
+fn for_problems(
+    file: &hrl_mpc::problem_file::ProblemFile,
     mut check: impl FnMut(&DoubleIntegratorParams, hrl_mpc::CheckedSpec, &MpcInput<'_>),
 ) {
-    use hrl_mpc::problem_file::random_problems;
-    for p in &random_problems(kind, count, seed).problems {
+    for p in &file.problems {
         let params = p.params();
         let spec = p.spec().expect("a preset spec");
         let reference = p.reference().expect("a generated problem's reference");
@@ -375,6 +385,23 @@ fn for_random_problems(
         };
         check(&params, spec, &input);
     }
+}
+
+/// The sidesteps' plan `wide` has a plan, valid, and is not worse than one start's `one`.
+fn assert_no_worse(
+    what: &str,
+    one: &MpcSolution,
+    wide: &MpcSolution,
+    params: &DoubleIntegratorParams,
+) {
+    assert!(wide.status.has_plan(), "{what}: {:?}", wide.status);
+    assert_valid(wide, params);
+    assert!(
+        wide.objective <= one.objective * (1.0 + 1e-12),
+        "{what}: sidesteps {} worse than one start {}",
+        wide.objective,
+        one.objective
+    );
 }
 
 /// `Starts::Sidesteps` keeps the best of its starts: never worse than one start, better on some
@@ -393,14 +420,7 @@ fn sidestep_starts_keep_the_best_plan() {
             );
             let a = one.solve(input).unwrap();
             let b = wide.solve(input).unwrap();
-            assert!(b.status.has_plan(), "{kind:?} seed {seed}: {:?}", b.status);
-            assert_valid(&b, params);
-            assert!(
-                b.objective <= a.objective * (1.0 + 1e-12),
-                "sidesteps {} worse than one start {}",
-                b.objective,
-                a.objective
-            );
+            assert_no_worse(&format!("{kind:?} seed {seed}"), &a, &b, params);
             if b.objective < a.objective * (1.0 - 1e-3) {
                 better += 1;
             }
@@ -414,6 +434,49 @@ fn sidestep_starts_keep_the_best_plan() {
             "{kind:?}: the sidesteps never found a better plan"
         );
     }
+}
+
+/// Near contact (an agent driving fast at an obstacle), `Starts::Sidesteps` abandons extra
+/// starts that cannot beat the best plan so far and runs the reverse start where a sidestep
+/// left it; its plans are valid and never worse than one start's. On problem 60 of the
+/// near-contact tracking set of seed 1 (in docs/mpc.md) both sidesteps end at one start's plan
+/// (286.2e6, deep in the keep-out) and only the reverse start, steering the velocity away
+/// from the target, reaches the best known (206.9e6).
+#[test]
+fn sidesteps_abandon_hopeless_starts_and_reverse_near_contact() {
+    use hrl_mpc::problem_file::{ProblemKind, near_contact_problems};
+    use hrl_mpc::{MpcSolver, Starts};
+    let file = near_contact_problems(ProblemKind::Tracking, 61, 1);
+    let (mut abandoned, mut reverse_starts, mut index) = (0, 0, 0);
+    for_problems(&file, |params, spec, input| {
+        let mut one = FastMpc::new(spec.clone()).unwrap();
+        let mut wide =
+            FastMpc::with_settings(spec, FastSettings::with_starts(Starts::Sidesteps)).unwrap();
+        let a = one.solve(input).unwrap();
+        let b = wide.solve(input).unwrap();
+        if a.status.has_plan() {
+            assert_no_worse(&format!("problem {index}"), &a, &b, params);
+        }
+        if index == 60 {
+            assert_eq!(wide.stats().reverse_starts, 1, "problem 60");
+            assert!(
+                b.objective < 0.8 * a.objective,
+                "problem 60: sidesteps {} against one start {}",
+                b.objective,
+                a.objective
+            );
+        }
+        abandoned += wide.stats().abandoned;
+        reverse_starts += wide.stats().reverse_starts;
+        index += 1;
+    });
+    assert_eq!(index, 61);
+    assert!(abandoned >= 1, "no extra start was abandoned");
+    assert!(
+        (1..=30).contains(&reverse_starts),
+        "{reverse_starts} reverse starts in 61 solves (it should run where a sidestep left the \
+         best plan, not always)"
+    );
 }
 
 /// The fast path's optimality gap is a true bound: no plan found by any start is below a

@@ -76,6 +76,38 @@ const STAGNATION_DUAL_FACTOR: f64 = 100.0;
 /// The fraction of its distance to zero each decreasing multiplier may move in one dual step.
 const DUAL_FRACTION_TO_BOUNDARY: f64 = 0.995;
 
+/// An extra start is abandoned when, at an iterate where its barrier problem counts as solved
+/// (near the central path), its cost less this many times its duality gap `Σ λ_i s_i / γ` is
+/// still above the incumbent's: the local optimum it is heading for is not below the best plan
+/// so far (exact for a convex problem at factor 1; 2 keeps every best plan on the thirteen
+/// problem files of docs/mpc.md, 1 lost one).
+const ABANDON_GAP_FACTOR: f64 = 2.0;
+
+/// The best plan so far, which an extra start ([`Starts::Sidesteps`](crate::Starts::Sidesteps))
+/// merges with or is abandoned against.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Incumbent<'a> {
+    /// Its inputs.
+    pub(super) inputs: &'a [f64],
+    /// An extra start whose iterate comes within this of `inputs`, input by input, merges.
+    pub(super) merge_distance: f64,
+    /// Its cost as the interior point measures it ([`Ended::Converged`]).
+    pub(super) cost: f64,
+}
+
+/// How an interior-point solve that did not fail ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Ended {
+    /// Converged (or stagnated at the smallest barrier parameter), at this cost (its quadratic
+    /// part without constants plus the penalties: the measure an [`Incumbent`] keeps).
+    Converged { cost: f64 },
+    /// An extra start came within the merge distance of the incumbent: `w.u` is the
+    /// incumbent's plan.
+    Merged,
+    /// An extra start that cannot end below the incumbent (`ABANDON_GAP_FACTOR`): no plan.
+    Abandoned,
+}
+
 /// The stopping test: its dual tolerances and the first iteration that met the looser.
 struct Stopping {
     /// `DUAL_TOLERANCE` on the scaled dual residual.
@@ -285,9 +317,9 @@ impl FastMpc {
     pub(super) fn interior_point(
         &self,
         keep_outs: &[KeepOut],
-        incumbent: Option<(&[f64], f64)>,
+        incumbent: Option<Incumbent<'_>>,
         w: &mut Work,
-    ) -> Result<u32, (SubproblemStatus, u32)> {
+    ) -> Result<(Ended, u32), (SubproblemStatus, u32)> {
         let d = self.dims();
         if d != PAPER_DIMS {
             return self.interior_point_in(d, keep_outs, incumbent, w);
@@ -315,9 +347,9 @@ impl FastMpc {
     unsafe fn interior_point_paper_avx2(
         &self,
         keep_outs: &[KeepOut],
-        incumbent: Option<(&[f64], f64)>,
+        incumbent: Option<Incumbent<'_>>,
         w: &mut Work,
-    ) -> Result<u32, (SubproblemStatus, u32)> {
+    ) -> Result<(Ended, u32), (SubproblemStatus, u32)> {
         self.interior_point_in(PAPER_DIMS, keep_outs, incumbent, w)
     }
 
@@ -327,9 +359,9 @@ impl FastMpc {
         &self,
         d: Dims,
         keep_outs: &[KeepOut],
-        incumbent: Option<(&[f64], f64)>,
+        incumbent: Option<Incumbent<'_>>,
         w: &mut Work,
-    ) -> Result<u32, (SubproblemStatus, u32)> {
+    ) -> Result<(Ended, u32), (SubproblemStatus, u32)> {
         let (nx, nv, m) = (d.nx, d.nv, d.m);
         let tol = COMPLEMENTARITY_TOLERANCE;
         self.simulate(d, &w.u, &mut w.x, &w.x0);
@@ -359,7 +391,7 @@ impl FastMpc {
                 // The stricter tolerance out of reach: a point that meets the scaled one is
                 // still a solution.
                 return if stopping.loosely_converged_at.is_some() {
-                    Ok(iterations)
+                    Ok((Ended::Converged { cost }, iterations))
                 } else {
                     Err((SubproblemStatus::MaxIterations, iterations))
                 };
@@ -369,9 +401,18 @@ impl FastMpc {
             self.dual_combinations(d, gamma, w);
             let dual_err = max_abs(&w.rhs[..nv]);
             if stopping.converged(iterations, dual_err, gamma, cost, &w.s[..m], &w.lambda[..m]) {
-                return Ok(iterations);
+                return Ok((Ended::Converged { cost }, iterations));
             }
+            let previous_mu = mu;
             mu = barrier_update(mu, dual_err, &w.s[..m], &w.lambda[..m]);
+            if let Some(inc) = &incumbent
+                && mu < previous_mu
+            {
+                let gap = (w.s[..m].iter().zip(&w.lambda[..m])).fold(0.0, |a, (s, l)| a + s * l);
+                if cost - ABANDON_GAP_FACTOR * gap / gamma > inc.cost {
+                    return Ok((Ended::Abandoned, iterations));
+                }
+            }
             // ∇B = γ∇J + Jᵀ(μ/s); K = γ∇²J + Σ λ_i ∇²c_i + Jᵀ diag(λ/s) J.
             for j in 0..nv {
                 w.grad_b[j] = gamma * w.cost.grad[j] + mu * w.grad_b[j];
@@ -412,12 +453,13 @@ impl FastMpc {
             std::mem::swap(&mut w.x, &mut w.x_try);
             // An extra start whose iterate has come within the merge distance of the best plan
             // so far, input by input, is taken to end there: stop it, returning that plan.
-            if let Some((inc, distance)) = incumbent {
-                let within = (w.u[..nv].iter().zip(&inc[..nv]))
+            if let Some(inc) = &incumbent {
+                let (plan, distance) = (inc.inputs, inc.merge_distance);
+                let within = (w.u[..nv].iter().zip(&plan[..nv]))
                     .fold(true, |all, (a, b)| all & ((a - b).abs() <= distance));
                 if within {
-                    w.u.copy_from_slice(inc);
-                    return Ok(iterations);
+                    w.u.copy_from_slice(plan);
+                    return Ok((Ended::Merged, iterations));
                 }
             }
             // Stagnation at the smallest barrier parameter.
@@ -425,7 +467,7 @@ impl FastMpc {
                 && mu <= tol
                 && dual_err <= STAGNATION_DUAL_FACTOR * stopping.dual_loose
             {
-                return Ok(iterations);
+                return Ok((Ended::Converged { cost }, iterations));
             }
             dual_step(m, w);
             quad = line.quadratic.at(alpha);

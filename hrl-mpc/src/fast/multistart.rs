@@ -1,12 +1,14 @@
 //! One solve: the start candidates, the attempts from them (the sidesteps' extra starts
 //! included) and the plan kept.
 
+use super::interior_point::{Ended, Incumbent};
 use super::{FastMpc, Work};
 use crate::problem::{
     Convergence, MpcInput, MpcSolution, MpcStatus, SolveFailure, SubproblemStatus,
 };
 use crate::settings::FastSettings;
 use crate::solver::{CheckedInput, MpcSolver, solver_parts};
+use crate::starts::Heading;
 
 /// One interior-point solve's outcome ([`FastMpc::attempt`]).
 struct Attempt {
@@ -21,6 +23,18 @@ struct Attempt {
     gap: f64,
     /// Whether its start was restored to the hard constraints' interior.
     restored: bool,
+    /// How its interior point ended (`None`: it failed, or no start was feasible).
+    ended: Option<Ended>,
+    /// The interior point's cost at the plan ([`Incumbent::cost`]; infinite without a plan).
+    cost: f64,
+}
+
+impl Attempt {
+    /// Whether this extra start ended at a local optimum of its own (or found none): not
+    /// merged with the best plan so far.
+    fn left_the_incumbent(&self) -> bool {
+        self.ended != Some(Ended::Merged)
+    }
 }
 
 /// The factor by which a start candidate's inputs are shrunk for its second candidate: towards
@@ -64,21 +78,34 @@ impl MpcSolver for FastMpc {
         let mut restored = best.restored;
         if let Some(sidesteps) = &self.sidesteps {
             let certified_gap = self.settings.certified_gap;
-            for side in [1.0, -1.0] {
-                // A plan no other start can improve on by more than the tolerance.
-                if best.status.has_plan() && best.gap <= certified_gap * best.objective.abs() {
-                    if side == 1.0 {
+            // A plan no other start can improve on by more than the tolerance.
+            let certified = |best: &Attempt| {
+                best.status.has_plan() && best.gap <= certified_gap * best.objective.abs()
+            };
+            // The two sidesteps; then the reverse start, where a sidestep left the best plan
+            // (its own local optimum, abandoned or failed: the problem has more than one).
+            let mut left = false;
+            for heading in [Heading::Left, Heading::Right, Heading::Back] {
+                if certified(&best) {
+                    if heading == Heading::Left {
                         self.state.stats_mut().certified += 1;
                     }
                     break;
                 }
+                if heading == Heading::Back {
+                    if !left {
+                        break;
+                    }
+                    self.state.stats_mut().reverse_starts += 1;
+                }
                 let start =
-                    sidesteps.inputs(&self.model, input.initial_state, input.reference, side);
+                    sidesteps.inputs(&self.model, input.initial_state, input.reference, heading);
                 let shrunk_start = shrunk(&start);
-                let incumbent = best
-                    .status
-                    .has_plan()
-                    .then_some((best.inputs.as_slice(), sidesteps.merge_distance));
+                let incumbent = best.status.has_plan().then_some(Incumbent {
+                    inputs: best.inputs.as_slice(),
+                    merge_distance: sidesteps.merge_distance,
+                    cost: best.cost,
+                });
                 let other = self.attempt(
                     input,
                     vec![start, shrunk_start],
@@ -88,6 +115,10 @@ impl MpcSolver for FastMpc {
                 );
                 iterations += other.iterations;
                 restored |= other.restored;
+                left |= other.left_the_incumbent();
+                if other.ended == Some(Ended::Abandoned) {
+                    self.state.stats_mut().abandoned += 1;
+                }
                 // Without a plan an attempt's objective is infinite.
                 if other.objective < best.objective {
                     best = other;
@@ -139,7 +170,7 @@ impl FastMpc {
         &self,
         input: &MpcInput<'_>,
         mut candidates: Vec<Vec<f64>>,
-        incumbent: Option<(&[f64], f64)>,
+        incumbent: Option<Incumbent<'_>>,
         gap_below: f64,
         work: &mut Work,
     ) -> Attempt {
@@ -174,9 +205,28 @@ impl FastMpc {
             }
             None => Err((SubproblemStatus::PrimalInfeasible, 0)),
         };
-        let (mut status, iterations) = match outcome {
-            Ok(its) => (MpcStatus::Solved, its),
-            Err((sub, its)) => (MpcStatus::Fallback(SolveFailure::Subproblem(sub)), its),
+        let (mut status, iterations, mut ended, mut cost) = match outcome {
+            Ok((Ended::Abandoned, its)) => (
+                // Never the solve's status: an abandoned start never has the least objective.
+                MpcStatus::Fallback(SolveFailure::Subproblem(SubproblemStatus::Other)),
+                its,
+                Some(Ended::Abandoned),
+                f64::INFINITY,
+            ),
+            Ok((ended, its)) => {
+                let cost = match (ended, incumbent) {
+                    (Ended::Converged { cost }, _) => cost,
+                    (_, Some(inc)) => inc.cost,
+                    (_, None) => f64::INFINITY,
+                };
+                (MpcStatus::Solved, its, Some(ended), cost)
+            }
+            Err((sub, its)) => (
+                MpcStatus::Fallback(SolveFailure::Subproblem(sub)),
+                its,
+                None,
+                f64::INFINITY,
+            ),
         };
         let mut inputs = work.u.clone();
         let mut states = Vec::with_capacity((self.model.n + 1) * nx);
@@ -188,6 +238,7 @@ impl FastMpc {
             let violation = self.model.hard_violation(&inputs, &states);
             if violation > self.settings.shared.feasibility_check_tolerance {
                 status = MpcStatus::Fallback(SolveFailure::HardConstraintViolation { violation });
+                (ended, cost) = (None, f64::INFINITY);
             } else {
                 (objective, max_slack) = self.model.true_objective(input, &inputs, &states);
                 if objective < gap_below {
@@ -207,6 +258,8 @@ impl FastMpc {
             iterations,
             gap,
             restored,
+            ended,
+            cost,
         }
     }
 }
