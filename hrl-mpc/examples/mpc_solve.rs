@@ -60,8 +60,8 @@ struct Args {
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     backend: BackendArg,
     /// The fast path's starts: one (the warm start or braking), or also the two sidesteps and,
-    /// where one leaves the first plan, the reverse start (about 2.3x the time, the best known
-    /// objective more often; docs/mpc.md).
+    /// where one finds another local optimum or fails, the reverse start (about twice the time,
+    /// the best known objective more often; docs/mpc.md).
     #[arg(long, value_enum, default_value_t = StartsArg::One)]
     starts: StartsArg,
     /// With `--starts sidesteps`: skip the extra starts once the first plan's optimality-gap

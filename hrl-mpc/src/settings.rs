@@ -45,13 +45,16 @@ pub enum Starts {
     #[default]
     One,
     /// That start and two more, steering the velocity to either side of the direction the
-    /// objective pulls in, and where either of them ends away from the first plan a third,
-    /// steering against the pull (the reverse start); the best plan is kept. About 2.3× the
-    /// time of `One`, the best known on 99.2–99.8 % of random cold problems, near-contact ones
-    /// included (thirteen sets of 475–500; docs/mpc.md, "Sidestep starts", "Starts restored to
-    /// the interior" and "The reverse start"). The extra starts are skipped when the first plan
-    /// is certified within [`FastSettings::certified_gap`] of the global optimum (6–19 % of
-    /// those problems), and one is abandoned when it cannot end below the best plan so far. Needs a planar velocity with a braking fallback and a speed
+    /// objective pulls in, and where either of them converges to a local optimum of its own
+    /// (or fails) a third, steering against the pull (the reverse start); the best plan is
+    /// kept. About 1.6–2.0× the time of `One`, the best known on 99.2–99.8 % of random cold
+    /// problems, near-contact ones included (thirteen sets of 475–500; docs/mpc.md, "Sidestep
+    /// starts", "Starts restored to the interior", "The reverse start" and "Merging along the
+    /// line"). The extra starts are skipped when the first plan is certified within
+    /// [`FastSettings::certified_gap`] of the global optimum (6–19 % of those problems); one
+    /// is abandoned when it cannot end below the best plan so far, and merged with that plan
+    /// when it comes near it or, near its central path, the cost descends along the line to
+    /// it. Needs a planar velocity with a braking fallback and a speed
     /// bound, and a tracking objective on the position or a shielding one (the
     /// double-integrator presets have all of it).
     Sidesteps,

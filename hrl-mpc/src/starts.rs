@@ -8,8 +8,8 @@
 //! set (the braking start and these two) was chosen on 500 + 500 random problems among zero
 //! inputs, 24 headings and the keep-out tangents, and checked on 500 + 500 others
 //! (docs/mpc.md, "Sidestep starts"). The reverse start steers against the pull; it runs only
-//! where a sidestep ended away from the first plan, and reaches the plans that brake and back
-//! away from an obstacle driven at (docs/mpc.md, "The reverse start").
+//! where a sidestep converged to a local optimum of its own or failed, and reaches the plans
+//! that brake and back away from an obstacle driven at (docs/mpc.md, "The reverse start").
 
 use nalgebra::{DMatrix, DVector};
 
@@ -35,7 +35,7 @@ pub(crate) enum Heading {
     /// 90° to the right.
     Right,
     /// Against the pull: the reverse start, run only where a sidestep found another local
-    /// optimum (`FastMpc`'s plan).
+    /// optimum or failed (`FastMpc`'s plan).
     Back,
 }
 

@@ -31,8 +31,14 @@ pub struct MpcStats {
     /// end: the local optimum each was heading for could not be below the best plan so far.
     #[serde(default)]
     pub abandoned: u64,
+    /// Extra starts of [`Starts::Sidesteps`](crate::Starts::Sidesteps) merged with the best plan
+    /// so far, before coming within the merge distance of it, because near their central path
+    /// the cost descends all along the straight line from their iterate to that plan.
+    #[serde(default)]
+    pub line_merges: u64,
     /// Fast-path solves that also ran the reverse start of
-    /// [`Starts::Sidesteps`](crate::Starts::Sidesteps) (a sidestep had left the best plan).
+    /// [`Starts::Sidesteps`](crate::Starts::Sidesteps) (a sidestep had converged to a local
+    /// optimum of its own, or failed).
     #[serde(default)]
     pub reverse_starts: u64,
     /// Fast-path solves none of whose start candidates was strictly feasible, started from one

@@ -438,10 +438,10 @@ fn sidestep_starts_keep_the_best_plan() {
 
 /// Near contact (an agent driving fast at an obstacle), `Starts::Sidesteps` abandons extra
 /// starts that cannot beat the best plan so far and runs the reverse start where a sidestep
-/// left it; its plans are valid and never worse than one start's. On problem 60 of the
-/// near-contact tracking set of seed 1 (in docs/mpc.md) both sidesteps end at one start's plan
-/// (286.2e6, deep in the keep-out) and only the reverse start, steering the velocity away
-/// from the target, reaches the best known (206.9e6).
+/// converged elsewhere or failed; its plans are valid and never worse than one start's. On
+/// problem 60 of the near-contact tracking set of seed 1 (in docs/mpc.md) one sidestep fails
+/// and the other ends at one start's plan (286.2e6, deep in the keep-out); only the reverse
+/// start, steering the velocity away from the target, reaches the best known (206.9e6).
 #[test]
 fn sidesteps_abandon_hopeless_starts_and_reverse_near_contact() {
     use hrl_mpc::problem_file::{ProblemKind, near_contact_problems};
@@ -825,4 +825,65 @@ fn fast_path_matches_clarabel_beyond_the_paper_shapes() {
             a.inputs
         );
     }
+}
+
+/// `Starts::Sidesteps` merges an extra start with the best plan, near the extra start's central
+/// path from the second barrier decrease on, where the cost descends along the straight line
+/// between them: on cold problems of both kinds this ends many extra starts earlier (the
+/// sidesteps' iterations fall from 1.91 to 1.76 times one start's on 60 tracking problems),
+/// every plan still valid and no worse than one start's. On problems 336, 337 and 474 of the cold
+/// tracking set of seed 1 (docs/mpc.md) a sidestep ends 0.2–0.8 % below the first plan,
+/// which the same test at the first barrier decrease would have merged away.
+#[test]
+fn sidesteps_merge_where_the_cost_descends_along_the_line_to_the_best_plan() {
+    use hrl_mpc::problem_file::{ProblemKind, random_problems};
+    use hrl_mpc::{MpcSolver, Starts};
+    let sidesteps =
+        |spec| FastMpc::with_settings(spec, FastSettings::with_starts(Starts::Sidesteps)).unwrap();
+    for (kind, seed) in [(ProblemKind::Tracking, 1), (ProblemKind::Shield, 2)] {
+        let (mut one_iterations, mut wide_iterations, mut line_merges, mut index) = (0, 0, 0, 0);
+        for_random_problems(kind, 60, seed, |params, spec, input| {
+            let mut one = FastMpc::new(spec.clone()).unwrap();
+            let mut wide = sidesteps(spec);
+            let a = one.solve(input).unwrap();
+            let b = wide.solve(input).unwrap();
+            assert_no_worse(&format!("{kind:?} problem {index}"), &a, &b, params);
+            one_iterations += a.solver_iterations;
+            wide_iterations += b.solver_iterations;
+            line_merges += wide.stats().line_merges;
+            index += 1;
+        });
+        let ratio = f64::from(wide_iterations) / f64::from(one_iterations);
+        // Measured: 35 and 55 line merges, 1.76 and 1.55 (tracking without them: 1.91).
+        let most = if kind == ProblemKind::Tracking {
+            1.85
+        } else {
+            1.65
+        };
+        assert!(
+            line_merges >= 20 && ratio <= most,
+            "{kind:?}: {line_merges} line merges in 60 solves, the sidesteps' iterations {ratio:.3} \
+             of one start's (at most {most})"
+        );
+    }
+    let file = random_problems(ProblemKind::Tracking, 475, 1);
+    let problems = hrl_mpc::problem_file::ProblemFile {
+        problems: [336, 337, 474].map(|i| file.problems[i].clone()).to_vec(),
+        sequence: false,
+    };
+    let mut index = 0;
+    for_problems(&problems, |params, spec, input| {
+        let mut one = FastMpc::new(spec.clone()).unwrap();
+        let a = one.solve(input).unwrap();
+        let b = sidesteps(spec).solve(input).unwrap();
+        assert_no_worse(&format!("problem {index}"), &a, &b, params);
+        assert!(
+            b.objective < a.objective * (1.0 - 1e-3),
+            "problem {index}: sidesteps {} against one start {}",
+            b.objective,
+            a.objective
+        );
+        index += 1;
+    });
+    assert_eq!(index, 3);
 }

@@ -82,6 +82,15 @@ const DUAL_FRACTION_TO_BOUNDARY: f64 = 0.995;
 /// so far (exact for a convex problem at factor 1; 2 keeps every best plan on the thirteen
 /// problem files of docs/mpc.md, 1 lost one).
 const ABANDON_GAP_FACTOR: f64 = 2.0;
+/// From this barrier decrease on (the first ends the first barrier level), an extra start that
+/// may merge along the line ([`Incumbent::merge_along_line`]) merges where the cost descends
+/// along the straight line from its iterate to the incumbent's plan. At the first decrease the
+/// same test lost three best plans on `track` (docs/mpc.md).
+const LINE_MERGE_FROM_DECREASE: u32 = 2;
+/// The points of that line, besides its ends, at which the cost is evaluated: 3 keeps every best
+/// plan on the thirteen problem files of docs/mpc.md, 1 lost one (`shield`), 0 (the ends only)
+/// lost 1–11 per file.
+const LINE_MERGE_SAMPLES: u32 = 3;
 
 /// The best plan so far, which an extra start ([`Starts::Sidesteps`](crate::Starts::Sidesteps))
 /// merges with or is abandoned against.
@@ -93,6 +102,11 @@ pub(super) struct Incumbent<'a> {
     pub(super) merge_distance: f64,
     /// Its cost as the interior point measures it ([`Ended::Converged`]).
     pub(super) cost: f64,
+    /// Whether an extra start also merges where, near its central path, the cost descends
+    /// all along the straight line from its iterate to `inputs` (`LINE_MERGE_FROM_DECREASE`):
+    /// the two are then taken to be in one basin. (Not for the reverse start: it runs only
+    /// where the problem has shown a second local optimum.)
+    pub(super) merge_along_line: bool,
 }
 
 /// How an interior-point solve that did not fail ended.
@@ -101,9 +115,10 @@ pub(super) enum Ended {
     /// Converged (or stagnated at the smallest barrier parameter), at this cost (its quadratic
     /// part without constants plus the penalties: the measure an [`Incumbent`] keeps).
     Converged { cost: f64 },
-    /// An extra start came within the merge distance of the incumbent: `w.u` is the
+    /// An extra start came within the merge distance of the incumbent or, `along_line`, the
+    /// cost descends along the line to it ([`Incumbent::merge_along_line`]): `w.u` is the
     /// incumbent's plan.
-    Merged,
+    Merged { along_line: bool },
     /// An extra start that cannot end below the incumbent (`ABANDON_GAP_FACTOR`): no plan.
     Abandoned,
 }
@@ -386,6 +401,7 @@ impl FastMpc {
         self.slacks(d, &w.u, &w.x, &w.backoff, &mut w.s, grads);
         self.initial_duals(d, gamma, mu, w);
         let mut iterations = 0;
+        let mut decreases = 0;
         loop {
             if iterations >= self.settings.max_newton_iterations {
                 // The stricter tolerance out of reach: a point that meets the scaled one is
@@ -411,6 +427,14 @@ impl FastMpc {
                 let gap = (w.s[..m].iter().zip(&w.lambda[..m])).fold(0.0, |a, (s, l)| a + s * l);
                 if cost - ABANDON_GAP_FACTOR * gap / gamma > inc.cost {
                     return Ok((Ended::Abandoned, iterations));
+                }
+                decreases += 1;
+                if inc.merge_along_line
+                    && decreases >= LINE_MERGE_FROM_DECREASE
+                    && self.descends_along_line(d, keep_outs, inc.inputs, cost, quad, w)
+                {
+                    w.u.copy_from_slice(inc.inputs);
+                    return Ok((Ended::Merged { along_line: true }, iterations));
                 }
             }
             // ∇B = γ∇J + Jᵀ(μ/s); K = γ∇²J + Σ λ_i ∇²c_i + Jᵀ diag(λ/s) J.
@@ -459,7 +483,7 @@ impl FastMpc {
                     .fold(true, |all, (a, b)| all & ((a - b).abs() <= distance));
                 if within {
                     w.u.copy_from_slice(plan);
-                    return Ok((Ended::Merged, iterations));
+                    return Ok((Ended::Merged { along_line: false }, iterations));
                 }
             }
             // Stagnation at the smallest barrier parameter.
@@ -479,6 +503,52 @@ impl FastMpc {
             std::mem::swap(&mut w.con_grad, &mut w.con_grad_try);
             safeguard_multipliers(m, mu, w);
         }
+    }
+
+    /// Whether the cost descends along the straight line from the iterate `w.u` (its cost
+    /// `cost`, quadratic part `quad`, gradient of that in `w.cost.quad_grad`) to `plan`: at
+    /// `LINE_MERGE_SAMPLES` points evenly between them and at `plan`, each no higher than the
+    /// one before. The line lies inside the hard constraints (they are convex). Uses `w.du`,
+    /// `w.hdu`, `w.u_try` and `w.x_try` as scratch (the iteration writes them before it reads
+    /// them); the quadratic part along the line is closed-form.
+    #[inline(always)]
+    fn descends_along_line(
+        &self,
+        d: Dims,
+        keep_outs: &[KeepOut],
+        plan: &[f64],
+        cost: f64,
+        quad: f64,
+        w: &mut Work,
+    ) -> bool {
+        let nv = d.nv;
+        for ((step, p), u) in w.du[..nv].iter_mut().zip(&plan[..nv]).zip(&w.u[..nv]) {
+            *step = p - u;
+        }
+        mat_vec(&self.hess_quad, nv, &w.du[..nv], &mut w.hdu[..nv]);
+        let quadratic = QuadraticAlong {
+            value: quad,
+            slope: dot(&w.cost.quad_grad[..nv], &w.du[..nv]),
+            curvature: dot(&w.du[..nv], &w.hdu[..nv]),
+        };
+        let mut previous = cost;
+        for i in 1..=LINE_MERGE_SAMPLES + 1 {
+            let t = f64::from(i) / f64::from(LINE_MERGE_SAMPLES + 1);
+            for ((trial, u), step) in w.u_try[..nv].iter_mut().zip(&w.u[..nv]).zip(&w.du[..nv]) {
+                *trial = u + t * step;
+            }
+            self.simulate(d, &w.u_try, &mut w.x_try, &w.x0);
+            let at = self.cost(d, keep_outs, &w.x_try, &mut w.cost, false, quadratic.at(t));
+            // A NaN (incomparable) ends the test too.
+            if at
+                .partial_cmp(&previous)
+                .is_none_or(std::cmp::Ordering::is_gt)
+            {
+                return false;
+            }
+            previous = at;
+        }
+        true
     }
 
     /// The initial duals: the least-squares multipliers of the scaled cost gradient

@@ -32,10 +32,13 @@
 //! With [`Starts::Sidesteps`](crate::Starts::Sidesteps) in its settings a solve runs from
 //! its usual start and from two sidestep starts (`starts.rs`) and keeps the plan of least
 //! objective; an extra start stops as soon as its iterate is within the merge distance of the
-//! best plan so far, and is abandoned once, near its central path, its cost less twice its
-//! duality gap is above that plan's ([`MpcStats::abandoned`](crate::MpcStats::abandoned)).
-//! Where a sidestep did not merge (the problem has another local optimum), a third extra
-//! start steers the velocity against the pull ([`MpcStats::reverse_starts`](crate::MpcStats::reverse_starts)).
+//! best plan so far or, near its central path from the second barrier decrease on, the cost
+//! descends along the straight line from its iterate to that plan
+//! ([`MpcStats::line_merges`](crate::MpcStats::line_merges)), and is abandoned once, near its
+//! central path, its cost less twice its duality gap is above that plan's
+//! ([`MpcStats::abandoned`](crate::MpcStats::abandoned)). Where a sidestep converged to a local
+//! optimum of its own or failed (the problem has more than one), a third extra start steers
+//! the velocity against the pull ([`MpcStats::reverse_starts`](crate::MpcStats::reverse_starts)).
 //!
 //! Every plan comes with an upper bound on its distance to the global optimum
 //! ([`MpcSolution::optimality_gap`]): the hard constraints are convex and the penalties

@@ -15,7 +15,8 @@ struct Attempt {
     status: MpcStatus,
     inputs: Vec<f64>,
     states: Vec<f64>,
-    /// Infinite without a plan.
+    /// Infinite without a plan, and for an extra start merged with the incumbent (its plan
+    /// is the incumbent's, never taken again).
     objective: f64,
     max_slack: f64,
     iterations: u32,
@@ -30,10 +31,10 @@ struct Attempt {
 }
 
 impl Attempt {
-    /// Whether this extra start ended at a local optimum of its own (or found none): not
-    /// merged with the best plan so far.
-    fn left_the_incumbent(&self) -> bool {
-        self.ended != Some(Ended::Merged)
+    /// Whether this extra start ended at a local optimum of its own, or failed: neither merged
+    /// with the best plan so far nor abandoned against it.
+    fn found_another_optimum(&self) -> bool {
+        matches!(self.ended, None | Some(Ended::Converged { .. }))
     }
 }
 
@@ -82,9 +83,11 @@ impl MpcSolver for FastMpc {
             let certified = |best: &Attempt| {
                 best.status.has_plan() && best.gap <= certified_gap * best.objective.abs()
             };
-            // The two sidesteps; then the reverse start, where a sidestep left the best plan
-            // (its own local optimum, abandoned or failed: the problem has more than one).
-            let mut left = false;
+            // The two sidesteps; then the reverse start, where a sidestep converged to a local
+            // optimum of its own or failed (the problem has more than one). Where they merged or
+            // were abandoned, the reverse start never found a better plan on the thirteen
+            // problem files of docs/mpc.md.
+            let mut another = false;
             for heading in [Heading::Left, Heading::Right, Heading::Back] {
                 if certified(&best) {
                     if heading == Heading::Left {
@@ -93,7 +96,7 @@ impl MpcSolver for FastMpc {
                     break;
                 }
                 if heading == Heading::Back {
-                    if !left {
+                    if !another {
                         break;
                     }
                     self.state.stats_mut().reverse_starts += 1;
@@ -105,6 +108,7 @@ impl MpcSolver for FastMpc {
                     inputs: best.inputs.as_slice(),
                     merge_distance: sidesteps.merge_distance,
                     cost: best.cost,
+                    merge_along_line: heading != Heading::Back,
                 });
                 let other = self.attempt(
                     input,
@@ -115,9 +119,13 @@ impl MpcSolver for FastMpc {
                 );
                 iterations += other.iterations;
                 restored |= other.restored;
-                left |= other.left_the_incumbent();
-                if other.ended == Some(Ended::Abandoned) {
-                    self.state.stats_mut().abandoned += 1;
+                another |= other.found_another_optimum();
+                match other.ended {
+                    Some(Ended::Abandoned) => self.state.stats_mut().abandoned += 1,
+                    Some(Ended::Merged { along_line: true }) => {
+                        self.state.stats_mut().line_merges += 1;
+                    }
+                    _ => {}
                 }
                 // Without a plan an attempt's objective is infinite.
                 if other.objective < best.objective {
@@ -205,6 +213,25 @@ impl FastMpc {
             }
             None => Err((SubproblemStatus::PrimalInfeasible, 0)),
         };
+        if let Ok((merged @ Ended::Merged { .. }, iterations)) = outcome {
+            // The incumbent's plan, already checked and kept: nothing to simulate or check
+            // again (its objective would equal the incumbent's, so the plan is never taken).
+            if let Some(backoff) = backoff {
+                work.backoff = backoff;
+            }
+            return Attempt {
+                status: MpcStatus::Solved,
+                inputs: Vec::new(),
+                states: Vec::new(),
+                objective: f64::INFINITY,
+                max_slack: 0.0,
+                iterations,
+                gap: f64::INFINITY,
+                restored,
+                ended: Some(merged),
+                cost: incumbent.map_or(f64::INFINITY, |inc| inc.cost),
+            };
+        }
         let (mut status, iterations, mut ended, mut cost) = match outcome {
             Ok((Ended::Abandoned, its)) => (
                 // Never the solve's status: an abandoned start never has the least objective.
