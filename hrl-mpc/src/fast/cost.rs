@@ -62,10 +62,13 @@ impl FastMpc {
     ) -> f64 {
         let mut cost = quad;
         if derivatives {
-            w.grad.copy_from_slice(&w.quad_grad);
-            w.stage_grad.fill(0.0);
-            w.stage_hess.fill(0.0);
-            w.stage_hess_neg.fill(0.0);
+            w.grad[..d.nv].copy_from_slice(&w.quad_grad[..d.nv]);
+            // Lengths from `d` (the buffers' own), so that at the paper's sizes the zeroing is
+            // inline stores rather than `memset` calls.
+            let stages = d.n + 1;
+            w.stage_grad[..stages * d.nx].fill(0.0);
+            w.stage_hess[..stages * 4].fill(0.0);
+            w.stage_hess_neg[..stages * 4].fill(0.0);
         }
         for ko in keep_outs {
             let class = &self.model.spec.keep_outs[ko.class];

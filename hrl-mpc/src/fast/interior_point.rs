@@ -199,10 +199,12 @@ impl FastMpc {
     #[inline(always)]
     pub(super) fn dual_combinations(&self, d: Dims, gamma: f64, w: &mut Work) {
         let (nx, nu) = (d.nx, d.nu);
-        w.stage_y.fill(0.0);
-        w.stage_y_barrier.fill(0.0);
-        w.input_y.fill(0.0);
-        w.grad_b.fill(0.0);
+        // Lengths from `d` (the buffers' own): inline stores at the paper's sizes.
+        let stage_len = (d.n + 1) * nx;
+        w.stage_y[..stage_len].fill(0.0);
+        w.stage_y_barrier[..stage_len].fill(0.0);
+        w.input_y[..d.nv].fill(0.0);
+        w.grad_b[..d.nv].fill(0.0);
         for (i, ball) in self.planar_balls(d).iter().enumerate() {
             let (y, y_barrier) = (w.lambda[i], w.inv_s[i]);
             let (target, target_barrier) = if ball.on_state {
@@ -247,7 +249,7 @@ impl FastMpc {
         // (The position indices differ whenever there are keep-outs: `MpcSpec::validate`.)
         let [px, py] = self.model.spec.position;
         let block = [px * nx + px, px * nx + py, py * nx + px, py * nx + py];
-        w.stage_m.fill(0.0);
+        w.stage_m[..(n + 1) * nn].fill(0.0);
         for k in 0..=n {
             let (h, hn) = (&w.cost.stage_hess[k * 4..], &w.cost.stage_hess_neg[k * 4..]);
             for (e, at) in block.into_iter().enumerate() {
@@ -258,7 +260,7 @@ impl FastMpc {
                 };
             }
         }
-        w.input_m.fill(0.0);
+        w.input_m[..n * nu * nu].fill(0.0);
         for (i, ball) in self.planar_balls(d).iter().enumerate() {
             let block = if ball.on_state {
                 &mut w.stage_m
@@ -592,7 +594,7 @@ impl FastMpc {
     fn newton_direction(&self, d: Dims, gamma: f64, w: &mut Work) -> bool {
         let nv = d.nv;
         self.newton_matrix(d, gamma, false, w);
-        w.du.copy_from_slice(&w.grad_b);
+        w.du[..nv].copy_from_slice(&w.grad_b[..nv]);
         if self.newton_solve(d, w) {
             return true;
         }
@@ -605,7 +607,7 @@ impl FastMpc {
             for j in 0..nv {
                 w.factor[j * nv + j] += delta;
             }
-            w.du.copy_from_slice(&w.grad_b);
+            w.du[..nv].copy_from_slice(&w.grad_b[..nv]);
             if self.newton_solve(d, w) {
                 return true;
             }
