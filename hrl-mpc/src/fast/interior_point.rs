@@ -446,7 +446,7 @@ impl FastMpc {
             if !self.newton_direction(d, gamma, w) {
                 return Err((SubproblemStatus::NumericalError, iterations));
             }
-            for v in w.du.iter_mut() {
+            for v in w.du[..nv].iter_mut() {
                 *v = -*v;
             }
             mat_vec(&self.hess_quad, nv, &w.du[..nv], &mut w.hdu[..nv]);
@@ -497,7 +497,7 @@ impl FastMpc {
             }
             dual_step(m, w);
             quad = line.quadratic.at(alpha);
-            for (g, h) in w.cost.quad_grad.iter_mut().zip(&w.hdu) {
+            for (g, h) in w.cost.quad_grad[..nv].iter_mut().zip(&w.hdu[..nv]) {
                 *g += alpha * h;
             }
             cost = self.cost(d, keep_outs, &w.x, &mut w.cost, true, quad);
@@ -670,12 +670,15 @@ impl FastMpc {
         mut alpha: f64,
         w: &mut Work,
     ) -> Option<f64> {
-        let m = d.m;
+        let (m, nv, stage_len) = (d.m, d.nv, (d.n + 1) * d.nx);
         for _ in 0..LINE_SEARCH_TRIALS {
-            for ((t, v), dv) in w.u_try.iter_mut().zip(&w.u).zip(&w.du) {
+            // Lengths from `d` (the buffers' own): unrolled at the paper's sizes.
+            let (u, du) = (&w.u[..nv], &w.du[..nv]);
+            for ((t, v), dv) in w.u_try[..nv].iter_mut().zip(u).zip(du) {
                 *t = v + alpha * dv;
             }
-            for ((t, v), dv) in w.x_try.iter_mut().zip(&w.x).zip(&w.dx) {
+            let (x, dx) = (&w.x[..stage_len], &w.dx[..stage_len]);
+            for ((t, v), dv) in w.x_try[..stage_len].iter_mut().zip(x).zip(dx) {
                 *t = v + alpha * dv;
             }
             // With the gradients: the accepted trial's are the next iterate's.
