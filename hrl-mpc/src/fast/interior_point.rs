@@ -452,8 +452,8 @@ impl FastMpc {
             mat_vec(&self.hess_quad, nv, &w.du[..nv], &mut w.hdu[..nv]);
             let quadratic = QuadraticAlong {
                 value: quad,
-                slope: dot(&w.cost.quad_grad, &w.du),
-                curvature: dot(&w.du, &w.hdu),
+                slope: dot(&w.cost.quad_grad[..nv], &w.du[..nv]),
+                curvature: dot(&w.du[..nv], &w.hdu[..nv]),
             };
             // The direction's states, and the dual direction.
             w.dx[..nx].fill(0.0);
@@ -463,7 +463,7 @@ impl FastMpc {
                 gamma,
                 mu,
                 value: gamma * cost - mu * log_sum(&w.s[..m]),
-                slope: dot(&w.grad_b, &w.du),
+                slope: dot(&w.grad_b[..nv], &w.du[..nv]),
                 quadratic,
             };
             let first_trial = if mu <= FINAL_PHASE_MU {
