@@ -18,9 +18,12 @@ pub(crate) fn stable_norm(v: &[f64]) -> f64 {
 
 /// `out += M · v` for a column-major dense matrix.
 pub(crate) fn mul_add(m: &nalgebra::DMatrix<f64>, v: &[f64], out: &mut [f64]) {
-    for (j, vj) in v.iter().enumerate() {
-        for (i, o) in out.iter_mut().enumerate() {
-            *o += m[(i, j)] * vj;
+    debug_assert_eq!((m.nrows(), m.ncols()), (out.len(), v.len()));
+    // Column by column (the storage is column-major), each column's products added to `out`
+    // in row order: `out_i += m_ij v_j` for j, then i, without bounds checks.
+    for (column, vj) in m.as_slice().chunks_exact(m.nrows()).zip(v) {
+        for (o, mij) in out.iter_mut().zip(column) {
+            *o += mij * vj;
         }
     }
 }
@@ -365,17 +368,18 @@ impl CheckedSpec {
     pub(crate) fn fallback_inputs(&self, x0: &[f64]) -> Vec<f64> {
         let (nx, nu) = (self.nx, self.nu);
         let mut inputs = vec![0.0; self.n * nu];
-        let mut x = x0.to_vec();
+        // The state and the next one, swapped at each step.
+        let (mut x, mut next) = (x0.to_vec(), vec![0.0; nx]);
         for k in 0..self.n {
             let u = &mut inputs[k * nu..(k + 1) * nu];
             if let Some(gain) = &self.brake_gain {
                 mul_add(gain, &x, u);
             }
             self.project_inputs(u);
-            let mut next = vec![0.0; nx];
+            next.fill(0.0);
             mul_add(self.spec.dynamics.state_matrix(), &x, &mut next);
             mul_add(self.spec.dynamics.input_matrix(), u, &mut next);
-            x = next;
+            std::mem::swap(&mut x, &mut next);
         }
         inputs
     }
