@@ -26,7 +26,8 @@ struct Attempt {
     restored: bool,
     /// How its interior point ended (`None`: it failed, or no start was feasible).
     ended: Option<Ended>,
-    /// The interior point's cost at the plan ([`Incumbent::cost`]; infinite without a plan).
+    /// The interior point's cost at the plan ([`Incumbent::cost`]; infinite without a plan of
+    /// its own).
     cost: f64,
 }
 
@@ -213,26 +214,26 @@ impl FastMpc {
             }
             None => Err((SubproblemStatus::PrimalInfeasible, 0)),
         };
-        if let Ok((merged @ Ended::Merged { .. }, iterations)) = outcome {
-            // The incumbent's plan, already checked and kept: nothing to simulate or check
-            // again (its objective would equal the incumbent's, so the plan is never taken).
-            if let Some(backoff) = backoff {
-                work.backoff = backoff;
-            }
-            return Attempt {
-                status: MpcStatus::Solved,
-                inputs: Vec::new(),
-                states: Vec::new(),
-                objective: f64::INFINITY,
-                max_slack: 0.0,
-                iterations,
-                gap: f64::INFINITY,
-                restored,
-                ended: Some(merged),
-                cost: incumbent.map_or(f64::INFINITY, |inc| inc.cost),
-            };
-        }
         let (mut status, iterations, mut ended, mut cost) = match outcome {
+            Ok((merged @ Ended::Merged { .. }, iterations)) => {
+                // The incumbent's plan, already checked and kept: nothing to simulate or check
+                // again (its objective would equal the incumbent's, so it is never taken).
+                if let Some(backoff) = backoff {
+                    work.backoff = backoff;
+                }
+                return Attempt {
+                    status: MpcStatus::Solved,
+                    inputs: Vec::new(),
+                    states: Vec::new(),
+                    objective: f64::INFINITY,
+                    max_slack: 0.0,
+                    iterations,
+                    gap: f64::INFINITY,
+                    restored,
+                    ended: Some(merged),
+                    cost: f64::INFINITY,
+                };
+            }
             Ok((Ended::Abandoned, its)) => (
                 // Never the solve's status: an abandoned start never has the least objective.
                 MpcStatus::Fallback(SolveFailure::Subproblem(SubproblemStatus::Other)),
@@ -240,13 +241,8 @@ impl FastMpc {
                 Some(Ended::Abandoned),
                 f64::INFINITY,
             ),
-            Ok((ended, its)) => {
-                let cost = match (ended, incumbent) {
-                    (Ended::Converged { cost }, _) => cost,
-                    (_, Some(inc)) => inc.cost,
-                    (_, None) => f64::INFINITY,
-                };
-                (MpcStatus::Solved, its, Some(ended), cost)
+            Ok((converged @ Ended::Converged { cost }, its)) => {
+                (MpcStatus::Solved, its, Some(converged), cost)
             }
             Err((sub, its)) => (
                 MpcStatus::Fallback(SolveFailure::Subproblem(sub)),
