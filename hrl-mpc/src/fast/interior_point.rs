@@ -124,8 +124,7 @@ pub(super) enum Ended {
 }
 
 /// The stopping test: its dual tolerances and the first iteration that met the looser.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Stopping {
+struct Stopping {
     /// `DUAL_TOLERANCE` on the scaled dual residual.
     dual_loose: f64,
     /// The same in the scale of the quadratic cost (see `interior_point_in`): at most as large.
@@ -167,24 +166,6 @@ impl Stopping {
         }
         false
     }
-}
-
-/// The interior point's state at the top of an iteration, besides the iterate's buffers in
-/// [`Work`] (`u`, `x`, `s`, `con_grad`, `lambda`, `inv_s`, `gamma` and the cost's `grad`,
-/// `quad_grad`, `stage_hess`, `stage_hess_neg`): what [`FastMpc::interior_point_run`] resumes
-/// from.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Progress {
-    pub(super) mu: f64,
-    /// The cost at the iterate, and its quadratic part.
-    pub(super) cost: f64,
-    pub(super) quad: f64,
-    /// The cost scale (also in `Work::gamma`).
-    pub(super) gamma: f64,
-    /// The iterations done, and the barrier decreases so far.
-    pub(super) iterations: u32,
-    pub(super) decreases: u32,
-    pub(super) stopping: Stopping,
 }
 
 /// The quadratic cost along the Newton direction, closed-form:
@@ -398,26 +379,13 @@ impl FastMpc {
         incumbent: Option<Incumbent<'_>>,
         w: &mut Work,
     ) -> Result<(Ended, u32), (SubproblemStatus, u32)> {
-        let progress = self.interior_point_start(d, keep_outs, w);
-        self.interior_point_run(d, keep_outs, incumbent, progress, w)
-    }
-
-    /// The interior point's start from the strictly feasible `w.u`: its states, cost, cost
-    /// scale, slacks and initial duals into `w`, and the loop's state before its first
-    /// iteration.
-    #[inline(always)]
-    pub(super) fn interior_point_start(
-        &self,
-        d: Dims,
-        keep_outs: &[KeepOut],
-        w: &mut Work,
-    ) -> Progress {
-        let nv = d.nv;
+        let (nx, nv, m) = (d.nx, d.nv, d.m);
+        let tol = COMPLEMENTARITY_TOLERANCE;
         self.simulate(d, &w.u, &mut w.x, &w.x0);
         // The quadratic cost's gradient at the start, for the dual tolerance below.
-        let quad = self.quadratic(nv, &w.u, &mut w.cost);
+        let mut quad = self.quadratic(nv, &w.u, &mut w.cost);
         let quad_grad = max_abs(&w.cost.quad_grad);
-        let cost = self.cost(d, keep_outs, &w.x, &mut w.cost, true, quad);
+        let mut cost = self.cost(d, keep_outs, &w.x, &mut w.cost, true, quad);
         let gamma = GRADIENT_SCALE / max_abs(&w.cost.grad).max(GRADIENT_SCALE);
         w.gamma = gamma;
         // The dual tolerance in the scale of the quadratic cost: when the keep-out penalties'
@@ -425,48 +393,17 @@ impl FastMpc {
         // smaller, and `DUAL_TOLERANCE` on γ∇J alone would accept points far from stationary
         // once the penalty has vanished.
         let tightening = gamma * quad_grad.max(GRADIENT_SCALE) / GRADIENT_SCALE;
-        let stopping = Stopping {
+        let mut stopping = Stopping {
             dual_loose: DUAL_TOLERANCE,
             dual: DUAL_TOLERANCE * tightening.clamp(DUAL_TIGHTENING_LIMIT, 1.0),
             loosely_converged_at: None,
         };
-        let mu: f64 = MU0;
+        let mut mu: f64 = MU0;
         let grads = Some(&mut w.con_grad[..]);
         self.slacks(d, &w.u, &w.x, &w.backoff, &mut w.s, grads);
         self.initial_duals(d, gamma, mu, w);
-        Progress {
-            mu,
-            cost,
-            quad,
-            gamma,
-            iterations: 0,
-            decreases: 0,
-            stopping,
-        }
-    }
-
-    /// The interior point's iterations from `progress` (at the top of an iteration, with the
-    /// iterate's buffers in `w`: [`Progress`]) to its end.
-    #[inline(always)]
-    pub(super) fn interior_point_run(
-        &self,
-        d: Dims,
-        keep_outs: &[KeepOut],
-        incumbent: Option<Incumbent<'_>>,
-        progress: Progress,
-        w: &mut Work,
-    ) -> Result<(Ended, u32), (SubproblemStatus, u32)> {
-        let (nx, nv, m) = (d.nx, d.nv, d.m);
-        let tol = COMPLEMENTARITY_TOLERANCE;
-        let Progress {
-            mut mu,
-            mut cost,
-            mut quad,
-            gamma,
-            mut iterations,
-            mut decreases,
-            mut stopping,
-        } = progress;
+        let mut iterations = 0;
+        let mut decreases = 0;
         loop {
             if iterations >= self.settings.max_newton_iterations {
                 // The stricter tolerance out of reach: a point that meets the scaled one is
