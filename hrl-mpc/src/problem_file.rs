@@ -543,41 +543,58 @@ pub fn check_solution(problem: &Problem, solution: &SolutionRecord) -> (f64, f64
 mod tests {
     use super::*;
 
+    /// Solves 160 cold and near-contact problems (seed `seed`) with the fast path, one start and
+    /// the sidesteps, with `switch(false)` and then `switch(true)` in force, and asserts the same
+    /// plans, objectives, statuses and iteration counts to the bit.
+    fn assert_the_switch_keeps_every_bit(seed: u64, switch: impl Fn(bool)) {
+        use crate::Starts;
+        let files = [
+            random_problems(ProblemKind::Tracking, 40, seed),
+            random_problems(ProblemKind::Shield, 40, seed),
+            near_contact_problems(ProblemKind::Tracking, 40, seed),
+            near_contact_problems(ProblemKind::Shield, 40, seed),
+        ];
+        let bits = |s: &SolutionRecord| {
+            let mut v: Vec<u64> = s.u.iter().flatten().map(|x| x.to_bits()).collect();
+            v.extend(s.x.iter().flatten().map(|x| x.to_bits()));
+            v.push(s.objective.to_bits());
+            (v, s.status.clone(), s.solver_iterations)
+        };
+        for starts in [Starts::One, Starts::Sidesteps] {
+            let settings = MpcSettings::with_starts(starts);
+            for file in &files {
+                switch(false);
+                let off = solve_all_with(file, &settings, Backend::Fast).unwrap();
+                switch(true);
+                let on = solve_all_with(file, &settings, Backend::Fast).unwrap();
+                switch(false);
+                for (a, b) in off.solutions.iter().zip(&on.solutions) {
+                    assert_eq!(bits(a), bits(b), "{starts:?}");
+                }
+            }
+        }
+    }
+
     /// The fast path's AVX2 copy of the iteration (chosen at run time) against its portable
     /// copy: the same plans, objectives and iteration counts to the bit, one start and the
     /// sidesteps, cold and near contact. (Without AVX2 there is only the portable copy.)
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_avx2_copy_of_the_fast_path_gives_the_portable_copys_plans_bit_for_bit() {
-        use crate::Starts;
         use crate::fast::interior_point::PORTABLE_ONLY;
         if !std::arch::is_x86_feature_detected!("avx2") {
             return;
         }
-        let files = [
-            random_problems(ProblemKind::Tracking, 40, 11),
-            random_problems(ProblemKind::Shield, 40, 11),
-            near_contact_problems(ProblemKind::Tracking, 40, 11),
-            near_contact_problems(ProblemKind::Shield, 40, 11),
-        ];
-        for starts in [Starts::One, Starts::Sidesteps] {
-            let settings = MpcSettings::with_starts(starts);
-            for file in &files {
-                let avx2 = solve_all_with(file, &settings, Backend::Fast).unwrap();
-                PORTABLE_ONLY.set(true);
-                let portable = solve_all_with(file, &settings, Backend::Fast).unwrap();
-                PORTABLE_ONLY.set(false);
-                for (a, b) in avx2.solutions.iter().zip(&portable.solutions) {
-                    let bits = |s: &SolutionRecord| {
-                        let mut v: Vec<u64> = s.u.iter().flatten().map(|x| x.to_bits()).collect();
-                        v.extend(s.x.iter().flatten().map(|x| x.to_bits()));
-                        v.push(s.objective.to_bits());
-                        (v, s.status.clone(), s.solver_iterations)
-                    };
-                    assert_eq!(bits(a), bits(b), "{starts:?}");
-                }
-            }
-        }
+        assert_the_switch_keeps_every_bit(11, |portable| PORTABLE_ONLY.set(portable));
+    }
+
+    /// The paper's hard constraints unrolled with constant indices (`PAPER_BALLS`) against the
+    /// loops over the same balls: the same plans, objectives and iteration counts to the bit,
+    /// one start and the sidesteps, cold and near contact.
+    #[test]
+    fn the_unrolled_paper_balls_give_the_loops_plans_bit_for_bit() {
+        use crate::fast::constraints::LOOPS_ONLY;
+        assert_the_switch_keeps_every_bit(12, |loops| LOOPS_ONLY.set(loops));
     }
 
     #[test]

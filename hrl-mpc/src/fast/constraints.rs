@@ -3,7 +3,7 @@
 
 use std::ops::Range;
 
-use super::{Dims, FastMpc};
+use super::{Dims, FastMpc, PAPER_DIMS};
 use crate::spec::HardConstraint;
 
 /// What one inequality constraint `c(v) ≤ 0` bounds: `v` is the state `x_k` or the input `u_k`
@@ -47,6 +47,18 @@ pub(super) struct Constraint {
 /// the same order, so the same iterates; fewer instructions).
 #[derive(Debug, Clone, Copy)]
 pub(super) struct PlanarBall {
+    /// Where it reads and writes.
+    pub(super) indices: BallIndices,
+    pub(super) centre: [f64; 2],
+    pub(super) inv_radius: f64,
+    /// `r²` and `1 / (2r)`, the factors of `c` (the same products as the general loop's).
+    pub(super) radius_sq: f64,
+    pub(super) half_inv_radius: f64,
+}
+
+/// Where a [`PlanarBall`] reads and writes in the flat stage arrays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct BallIndices {
     pub(super) on_state: bool,
     /// The two entries in the flat stage arrays: `x` (`(N + 1) × n_x`) for a state constraint,
     /// `u` (`N × n_u`) for an input constraint.
@@ -54,11 +66,89 @@ pub(super) struct PlanarBall {
     /// Entries `(0, 0)`, `(0, 1)`, `(1, 0)`, `(1, 1)` of its block in the flat per-stage
     /// matrices (`Work::stage_m` or `Work::input_m`).
     pub(super) block_at: [usize; 4],
-    pub(super) centre: [f64; 2],
-    pub(super) inv_radius: f64,
-    /// `r²` and `1 / (2r)`, the factors of `c` (the same products as the general loop's).
-    pub(super) radius_sq: f64,
-    pub(super) half_inv_radius: f64,
+}
+
+impl BallIndices {
+    /// The indices of a ball on the entries `idx` of stage `stage`'s state (`on_state`, `dim`
+    /// entries per stage) or input.
+    const fn new(on_state: bool, stage: usize, dim: usize, idx: [usize; 2]) -> Self {
+        let block = stage * dim * dim;
+        Self {
+            on_state,
+            at: [stage * dim + idx[0], stage * dim + idx[1]],
+            block_at: [
+                block + idx[0] * dim + idx[0],
+                block + idx[0] * dim + idx[1],
+                block + idx[1] * dim + idx[0],
+                block + idx[1] * dim + idx[1],
+            ],
+        }
+    }
+}
+
+/// The number of hard constraints of the paper's layout ([`PAPER_BALLS`]).
+pub(super) const PAPER_BALL_COUNT: usize = 15;
+
+/// The indices of the paper's hard constraints at its sizes (`N = 5`, `n_x = 4`, `n_u = 2`), in
+/// the order [`ConstraintSet::new`] gives them for the predator–prey specs: the input norm on
+/// `u_k`, `k = 0..5`, then the speed `(x_k[2], x_k[3])` and the arena `(x_k[0], x_k[1])` on
+/// `k = 1..=5`. Where a spec's balls have exactly these indices ([`FastMpc::paper_balls`]), the
+/// loops over them are unrolled with these as constants ([`for_each_ball`]): no index is loaded
+/// and no branch on `on_state` is taken (the same arithmetic in the same order).
+pub(super) const PAPER_BALLS: [BallIndices; PAPER_BALL_COUNT] = {
+    let mut table = [BallIndices::new(false, 0, 2, [0, 1]); PAPER_BALL_COUNT];
+    let mut k = 0;
+    while k < 5 {
+        table[k] = BallIndices::new(false, k, 2, [0, 1]);
+        table[5 + k] = BallIndices::new(true, k + 1, 4, [2, 3]);
+        table[10 + k] = BallIndices::new(true, k + 1, 4, [0, 1]);
+        k += 1;
+    }
+    table
+};
+
+/// Runs `$body` once per planar ball of `$fast` at the sizes `$d`, with `$i` its index,
+/// `$ball` the [`PlanarBall`] and `$ix` its [`BallIndices`]: unrolled, with `$i` and `$ix`
+/// constants, where the balls are [`PAPER_BALLS`] (and `$d` the paper's sizes), else a loop.
+macro_rules! for_each_ball {
+    ($fast:expr, $d:expr, |$i:ident, $ball:ident, $ix:ident| $body:block) => {
+        if let Some(balls) = $fast.paper_balls($d) {
+            for_each_ball!(@unrolled balls, $i, $ball, $ix, $body;
+                0 1 2 3 4 5 6 7 8 9 10 11 12 13 14);
+        } else {
+            for ($i, $ball) in $fast.planar_balls($d).iter().enumerate() {
+                let $ix = $ball.indices;
+                $body
+            }
+        }
+    };
+    (@unrolled $balls:ident, $i:ident, $ball:ident, $ix:ident, $body:block; $($n:literal)*) => {
+        $({
+            let $i: usize = $n;
+            let $ball = &$balls[$i];
+            let $ix = $crate::fast::constraints::PAPER_BALLS[$i];
+            $body
+        })*
+    };
+}
+pub(super) use for_each_ball;
+
+/// Whether this thread runs the balls' loops even at the paper's layout (tests compare the two;
+/// outside tests always false).
+#[cfg(not(test))]
+#[inline(always)]
+fn loops_only() -> bool {
+    false
+}
+
+#[cfg(test)]
+thread_local! {
+    pub(crate) static LOOPS_ONLY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+#[cfg(test)]
+fn loops_only() -> bool {
+    LOOPS_ONLY.get()
 }
 
 /// The hard constraints of a spec, stage by stage: `c(v) ≤ 0` with the indices and centres of
@@ -146,16 +236,8 @@ impl PlanarBall {
                 Kind::Ball { radius, inv_radius } if con.span.1 - con.span.0 == 2 => {
                     let (lo, dim) = (con.span.0, if con.on_state { nx } else { nu });
                     let idx = [con_idx[lo], con_idx[lo + 1]];
-                    let block = con.stage * dim * dim;
                     Some(PlanarBall {
-                        on_state: con.on_state,
-                        at: idx.map(|i| con.stage * dim + i),
-                        block_at: [
-                            block + idx[0] * dim + idx[0],
-                            block + idx[0] * dim + idx[1],
-                            block + idx[1] * dim + idx[0],
-                            block + idx[1] * dim + idx[1],
-                        ],
+                        indices: BallIndices::new(con.on_state, con.stage, dim, idx),
                         centre: [con_centre[lo], con_centre[lo + 1]],
                         inv_radius,
                         radius_sq: radius * radius,
@@ -188,6 +270,18 @@ impl FastMpc {
         }
     }
 
+    /// [`Self::planar`]'s balls where they are [`PAPER_BALLS`] and `d` the paper's sizes (a
+    /// constant test in the paper's copy of the iteration, but for the flag).
+    #[inline(always)]
+    pub(super) fn paper_balls(&self, d: Dims) -> Option<&[PlanarBall; PAPER_BALL_COUNT]> {
+        match &self.planar {
+            Some(balls) if self.paper_layout && d == PAPER_DIMS && !loops_only() => {
+                balls.as_slice().try_into().ok()
+            }
+            _ => None,
+        }
+    }
+
     /// The local variable of constraint `con`: `x_k` or `u_k`.
     #[inline(always)]
     pub(super) fn local<'a>(
@@ -216,34 +310,25 @@ impl FastMpc {
         s: &mut [f64],
         mut grad: Option<&mut [f64]>,
     ) {
-        if let Some(balls) = &self.planar {
-            let (balls, s, backoff) = (&balls[..d.m], &mut s[..d.m], &backoff[..d.m]);
-            // The offsets from the centre and the slack (`c` as in the general loop below).
-            let slack = |ball: &PlanarBall, b: f64| {
-                let v = if ball.on_state { x } else { u };
-                let d0 = v[ball.at[0]] - ball.centre[0];
-                let d1 = v[ball.at[1]] - ball.centre[1];
+        if self.planar.is_some() {
+            // Lengths from `d`: constants at the paper's sizes, so that with the paper's
+            // constant indices no bound is checked.
+            let stage_len = (d.n + 1) * d.nx;
+            let (u, x) = (&u[..d.nv], &x[..stage_len]);
+            let (s, backoff) = (&mut s[..d.m], &backoff[..d.m]);
+            let mut grad = grad.map(|g| &mut g[..2 * d.m]);
+            for_each_ball!(self, d, |i, ball, ix| {
+                // `c` as in the general loop below.
+                let v = if ix.on_state { x } else { u };
+                let d0 = v[ix.at[0]] - ball.centre[0];
+                let d1 = v[ix.at[1]] - ball.centre[1];
                 let c = (d0 * d0 + d1 * d1 - ball.radius_sq) * ball.half_inv_radius;
-                (d0, d1, -(c + b))
-            };
-            match grad {
-                Some(g) => {
-                    let g = &mut g[..2 * d.m];
-                    for (((ball, s), b), g) in
-                        balls.iter().zip(s).zip(backoff).zip(g.chunks_exact_mut(2))
-                    {
-                        let (d0, d1, slack) = slack(ball, *b);
-                        g[0] = d0 * ball.inv_radius;
-                        g[1] = d1 * ball.inv_radius;
-                        *s = slack;
-                    }
+                if let Some(g) = grad.as_deref_mut() {
+                    g[2 * i] = d0 * ball.inv_radius;
+                    g[2 * i + 1] = d1 * ball.inv_radius;
                 }
-                None => {
-                    for ((ball, s), b) in balls.iter().zip(s).zip(backoff) {
-                        *s = slack(ball, *b).2;
-                    }
-                }
-            }
+                s[i] = -(c + backoff[i]);
+            });
             return;
         }
         for (i, con) in self.constraints.iter().enumerate() {

@@ -1,7 +1,7 @@
 //! The feasible primal–dual interior-point iteration: the dual residual, the Newton matrix with
 //! inertia correction, the line search on the barrier function and the barrier update.
 
-use super::constraints::Kind;
+use super::constraints::{Kind, for_each_ball};
 use super::kernels::{cholesky_solve, cholesky_solve_fixed, dot, log_sum, mat_vec, max_abs};
 use super::{Dims, FastMpc, PAPER_DIMS, Work};
 use crate::problem::{KeepOut, SubproblemStatus};
@@ -205,17 +205,29 @@ impl FastMpc {
         w.stage_y_barrier[..stage_len].fill(0.0);
         w.input_y[..d.nv].fill(0.0);
         w.grad_b[..d.nv].fill(0.0);
-        for (i, ball) in self.planar_balls(d).iter().enumerate() {
-            let (y, y_barrier) = (w.lambda[i], w.inv_s[i]);
-            let (target, target_barrier) = if ball.on_state {
-                (&mut w.stage_y, &mut w.stage_y_barrier)
-            } else {
-                (&mut w.input_y, &mut w.grad_b)
-            };
-            for (at, g) in ball.at.into_iter().zip(&w.con_grad[2 * i..2 * i + 2]) {
-                target[at] += y * g;
-                target_barrier[at] += y_barrier * g;
-            }
+        if self.planar.is_some() {
+            // Lengths from `d`: constants at the paper's sizes (no bound checked at its
+            // constant indices; `con_grad` holds two entries per ball only where every
+            // constraint is a planar ball).
+            let (stage_y, stage_y_barrier) = (
+                &mut w.stage_y[..stage_len],
+                &mut w.stage_y_barrier[..stage_len],
+            );
+            let (input_y, grad_b) = (&mut w.input_y[..d.nv], &mut w.grad_b[..d.nv]);
+            let (lambda, inv_s) = (&w.lambda[..d.m], &w.inv_s[..d.m]);
+            let con_grad = &w.con_grad[..2 * d.m];
+            for_each_ball!(self, d, |i, _ball, ix| {
+                let (y, y_barrier) = (lambda[i], inv_s[i]);
+                let (target, target_barrier) = if ix.on_state {
+                    (&mut *stage_y, &mut *stage_y_barrier)
+                } else {
+                    (&mut *input_y, &mut *grad_b)
+                };
+                for (at, g) in ix.at.into_iter().zip(&con_grad[2 * i..2 * i + 2]) {
+                    target[at] += y * g;
+                    target_barrier[at] += y_barrier * g;
+                }
+            });
         }
         for (i, con) in self.general_constraints().iter().enumerate() {
             let (y, y_barrier) = (w.lambda[i], w.inv_s[i]);
@@ -261,21 +273,29 @@ impl FastMpc {
             }
         }
         w.input_m[..n * nu * nu].fill(0.0);
-        for (i, ball) in self.planar_balls(d).iter().enumerate() {
-            let block = if ball.on_state {
-                &mut w.stage_m
-            } else {
-                &mut w.input_m
-            };
-            let (ratio, curvature) = (w.lambda[i] * w.inv_s[i], w.lambda[i] * ball.inv_radius);
-            let (g0, g1) = (w.con_grad[2 * i], w.con_grad[2 * i + 1]);
-            let [a00, a01, a10, a11] = ball.block_at;
-            block[a00] += ratio * g0 * g0;
-            block[a01] += ratio * g0 * g1;
-            block[a00] += curvature;
-            block[a10] += ratio * g1 * g0;
-            block[a11] += ratio * g1 * g1;
-            block[a11] += curvature;
+        if self.planar.is_some() {
+            let (stage_m, input_m) = (
+                &mut w.stage_m[..(n + 1) * nn],
+                &mut w.input_m[..n * nu * nu],
+            );
+            let (lambda, inv_s) = (&w.lambda[..d.m], &w.inv_s[..d.m]);
+            let con_grad = &w.con_grad[..2 * d.m];
+            for_each_ball!(self, d, |i, ball, ix| {
+                let block = if ix.on_state {
+                    &mut *stage_m
+                } else {
+                    &mut *input_m
+                };
+                let (ratio, curvature) = (lambda[i] * inv_s[i], lambda[i] * ball.inv_radius);
+                let (g0, g1) = (con_grad[2 * i], con_grad[2 * i + 1]);
+                let [a00, a01, a10, a11] = ix.block_at;
+                block[a00] += ratio * g0 * g0;
+                block[a01] += ratio * g0 * g1;
+                block[a00] += curvature;
+                block[a10] += ratio * g1 * g0;
+                block[a11] += ratio * g1 * g1;
+                block[a11] += curvature;
+            });
         }
         for (i, con) in self.general_constraints().iter().enumerate() {
             let (lo, hi) = con.span;
@@ -636,14 +656,20 @@ impl FastMpc {
             // (never −0.0: the sums start from +0.0) or NaN divides by +0.0, giving +∞.
             alpha_max = alpha_max.min(FINAL_FRACTION_TO_BOUNDARY * w.s[i] / jd.max(0.0));
         };
-        if let Some(balls) = &self.planar {
-            for (i, ball) in balls[..m].iter().enumerate() {
-                let dv = if ball.on_state { &w.dx } else { &w.du };
+        if self.planar.is_some() {
+            let stage_len = (d.n + 1) * d.nx;
+            let (con_grad, dx, du) = (&w.con_grad[..2 * m], &w.dx[..stage_len], &w.du[..d.nv]);
+            let (lambda, inv_s, s) = (&w.lambda[..m], &w.inv_s[..m], &w.s[..m]);
+            let dlambda = &mut w.dlambda[..m];
+            for_each_ball!(self, d, |i, _ball, ix| {
+                let dv = if ix.on_state { dx } else { du };
                 let mut jd = 0.0;
-                jd += w.con_grad[2 * i] * dv[ball.at[0]];
-                jd += w.con_grad[2 * i + 1] * dv[ball.at[1]];
-                dual_step(i, jd, w);
-            }
+                jd += con_grad[2 * i] * dv[ix.at[0]];
+                jd += con_grad[2 * i + 1] * dv[ix.at[1]];
+                // As `dual_step` below.
+                dlambda[i] = (lambda[i] * jd + mu) * inv_s[i] - lambda[i];
+                alpha_max = alpha_max.min(FINAL_FRACTION_TO_BOUNDARY * s[i] / jd.max(0.0));
+            });
         } else {
             for (i, con) in self.constraints.iter().enumerate() {
                 let dv = self.local(d, con, &w.dx, &w.du);

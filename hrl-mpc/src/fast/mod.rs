@@ -49,7 +49,7 @@
 #![allow(clippy::needless_range_loop)] // step-indexed maths reads better with indices
 
 mod condense;
-mod constraints;
+pub(crate) mod constraints;
 mod cost;
 mod double_integrator;
 mod gap;
@@ -226,6 +226,8 @@ pub struct FastMpc {
     con_centre: Vec<f64>,
     /// `constraints` as [`PlanarBall`]s, when every one is a ball on two entries.
     planar: Option<Vec<PlanarBall>>,
+    /// Whether `planar`'s balls are [`constraints::PAPER_BALLS`] (at the paper's sizes).
+    paper_layout: bool,
     /// The dynamics' sparsity, when they are the planar double integrator.
     double_integrator: Option<DoubleIntegrator>,
     work: Work,
@@ -272,6 +274,10 @@ impl FastMpc {
             con_centre,
         } = ConstraintSet::new(&model.spec.hard, nu, n);
         let planar = PlanarBall::all_of(&constraints, &con_idx, &con_centre, nx, nu);
+        let paper_layout = planar.as_ref().is_some_and(|balls| {
+            balls.len() == constraints::PAPER_BALL_COUNT
+                && (balls.iter().zip(constraints::PAPER_BALLS)).all(|(b, ix)| b.indices == ix)
+        });
         let d = Dims {
             nx,
             nu,
@@ -307,6 +313,7 @@ impl FastMpc {
             con_idx,
             con_centre,
             planar,
+            paper_layout,
             work,
             sidesteps,
             state: SolverState::default(),
