@@ -593,7 +593,7 @@ mod tests {
     /// one start and the sidesteps, cold and near contact.
     #[test]
     fn the_unrolled_paper_balls_give_the_loops_plans_bit_for_bit() {
-        use crate::fast::constraints::LOOPS_ONLY;
+        use crate::fast::LOOPS_ONLY;
         assert_the_switch_keeps_every_bit(12, |loops| LOOPS_ONLY.set(loops));
     }
 

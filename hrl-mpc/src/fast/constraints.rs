@@ -133,6 +133,9 @@ macro_rules! for_each_ball {
 }
 pub(super) use for_each_ball;
 
+// `for_each_ball!` unrolls over the literals 0 to 14: one per ball of `PAPER_BALLS`.
+const _: () = assert!(PAPER_BALL_COUNT == 15);
+
 /// Whether this thread runs the balls' loops even at the paper's layout (tests compare the two;
 /// outside tests always false).
 #[cfg(not(test))]

@@ -49,7 +49,7 @@
 #![allow(clippy::needless_range_loop)] // step-indexed maths reads better with indices
 
 mod condense;
-pub(crate) mod constraints;
+mod constraints;
 mod cost;
 mod double_integrator;
 mod gap;
@@ -57,6 +57,10 @@ pub(crate) mod interior_point;
 mod kernels;
 mod multistart;
 mod restore;
+
+/// The switch tests use to run the balls' loops at the paper's layout too.
+#[cfg(test)]
+pub(crate) use constraints::LOOPS_ONLY;
 
 use crate::error::MpcError;
 use crate::plan::CheckedSpec;
