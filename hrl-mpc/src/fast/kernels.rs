@@ -61,7 +61,11 @@ pub(super) fn pow_small(t: f64, p: f64) -> f64 {
 
 /// Solves `K x = b` in place (`b` becomes `x`) by a Cholesky factorisation of `K` (overwritten:
 /// the factor's lower triangle, with the inverses of its diagonal on the diagonal); `false` if
-/// `K` is not numerically positive definite.
+/// `K` is not numerically positive definite (and then `b` is partly overwritten). Row `j` of
+/// the forward substitution runs right after column `j` of the factorisation (all it reads is
+/// final by then; the same operations as after the whole factorisation): next to each other in
+/// program order, the processor overlaps the two chains of dependent operations, the
+/// factorisation's square roots and divisions and the substitution's sums.
 #[inline(always)]
 pub(super) fn cholesky_solve(k: &mut [f64], n: usize, b: &mut [f64]) -> bool {
     for j in 0..n {
@@ -77,8 +81,9 @@ pub(super) fn cholesky_solve(k: &mut [f64], n: usize, b: &mut [f64]) -> bool {
             let v = row_i[j] - dot(&row_i[..j], &row_j[..j]);
             row_i[j] = v * inv;
         }
+        forward_row(k, n, b, j);
     }
-    cholesky_substitute(k, n, b);
+    back_substitute(k, n, b);
     true
 }
 
@@ -86,15 +91,27 @@ pub(super) fn cholesky_solve(k: &mut [f64], n: usize, b: &mut [f64]) -> bool {
 /// inverses of the diagonal on the diagonal): the forward and the back substitution.
 #[inline(always)]
 pub(super) fn cholesky_substitute(k: &[f64], n: usize, b: &mut [f64]) {
-    // The forward sums written out (from `−0.0`, as `dot`'s), for loops of constant trip count
-    // when `n` is a constant.
     for i in 0..n {
-        let mut acc = -0.0;
-        for q in 0..i {
-            acc += k[i * n + q] * b[q];
-        }
-        b[i] = (b[i] - acc) * k[i * n + i];
+        forward_row(k, n, b, i);
     }
+    back_substitute(k, n, b);
+}
+
+/// Row `i` of the forward substitution (rows `0..i` done): it reads only the factor's rows
+/// and columns up to `i`. The sum written out (from `−0.0`, as `dot`'s), for loops of
+/// constant trip count when `n` is a constant.
+#[inline(always)]
+fn forward_row(k: &[f64], n: usize, b: &mut [f64], i: usize) {
+    let mut acc = -0.0;
+    for q in 0..i {
+        acc += k[i * n + q] * b[q];
+    }
+    b[i] = (b[i] - acc) * k[i * n + i];
+}
+
+/// The back substitution of [`cholesky_substitute`] (after the forward one).
+#[inline(always)]
+fn back_substitute(k: &[f64], n: usize, b: &mut [f64]) {
     for i in (0..n).rev() {
         let mut v = b[i];
         for p in i + 1..n {
@@ -104,18 +121,23 @@ pub(super) fn cholesky_substitute(k: &[f64], n: usize, b: &mut [f64]) {
     }
 }
 
-/// [`cholesky_solve`] for a compile-time size: the same operations in the same order (each
-/// sum from `−0.0`, as `dot`'s), the factorisation in loops of known trip counts on a slice of
-/// known length (the substitutions are [`cholesky_substitute`]'s).
+/// [`cholesky_solve`] for a compile-time size: the same operations in the same order within
+/// each sum (each from `−0.0`, as `dot`'s), the factorisation in loops of known trip counts on
+/// a slice of known length (the substitutions are [`cholesky_substitute`]'s, the forward one
+/// row by row between the columns). Where it fails, `b` is partly overwritten.
 #[inline(always)]
 pub(super) fn cholesky_solve_fixed<const N: usize>(k: &mut [f64], b: &mut [f64]) -> bool {
     let (k, b) = (&mut k[..N * N], &mut b[..N]);
     // One column at a time with its index a literal, so that every inner loop has a constant
-    // trip count (unrolled).
+    // trip count (unrolled); row `j` of the forward substitution right after column `j`, as
+    // in `cholesky_solve`.
     macro_rules! column {
         ($($j:literal)*) => {$(
-            if $j < N && !cholesky_column::<N>(k, $j) {
-                return false;
+            if $j < N {
+                if !cholesky_column::<N>(k, $j) {
+                    return false;
+                }
+                forward_row(k, N, b, $j);
             }
         )*};
     }
@@ -124,8 +146,9 @@ pub(super) fn cholesky_solve_fixed<const N: usize>(k: &mut [f64], b: &mut [f64])
         if !cholesky_column::<N>(k, j) {
             return false;
         }
+        forward_row(k, N, b, j);
     }
-    cholesky_substitute(k, N, b);
+    back_substitute(k, N, b);
     true
 }
 
@@ -188,7 +211,8 @@ mod tests {
     }
 
     /// The unrolled Cholesky of the paper's sizes (10, and 15 for the initial duals) against
-    /// the generic one, to the bit, on random positive definite and indefinite matrices.
+    /// the generic one and against the substitutions run after the whole factorisation, to the
+    /// bit, on random positive definite and indefinite matrices.
     #[test]
     fn fixed_size_cholesky_matches_the_generic_one() {
         use rand::{Rng, SeedableRng};
@@ -204,7 +228,7 @@ mod tests {
             }
             let b: Vec<f64> = (0..N).map(|_| rng.random_range(-1.0..1.0)).collect();
             let (mut k_fixed, mut b_fixed) = (k.clone(), b.clone());
-            let (mut k_generic, mut b_generic) = (k, b);
+            let (mut k_generic, mut b_generic) = (k, b.clone());
             let fixed = cholesky_solve_fixed::<N>(&mut k_fixed, &mut b_fixed);
             let generic = cholesky_solve(&mut k_generic, N, &mut b_generic);
             assert_eq!(fixed, generic);
@@ -212,6 +236,11 @@ mod tests {
                 let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 assert_eq!(bits(&b_fixed), bits(&b_generic));
                 assert_eq!(bits(&k_fixed), bits(&k_generic));
+                // The forward substitution between the columns gives what it gives after the
+                // whole factorisation.
+                let mut b_after = b;
+                cholesky_substitute(&k_generic, N, &mut b_after);
+                assert_eq!(bits(&b_fixed), bits(&b_after));
             }
             fixed
         }
