@@ -63,9 +63,10 @@ pub(super) fn pow_small(t: f64, p: f64) -> f64 {
 /// the factor's lower triangle, with the inverses of its diagonal on the diagonal); `false` if
 /// `K` is not numerically positive definite (and then `b` is partly overwritten). Row `j` of
 /// the forward substitution runs right after column `j` of the factorisation (all it reads is
-/// final by then; the same operations as after the whole factorisation): next to each other in
-/// program order, the processor overlaps the two chains of dependent operations, the
-/// factorisation's square roots and divisions and the substitution's sums.
+/// final by then; the same operations as after the whole factorisation), so that the processor
+/// may overlap the two chains of dependent operations, the factorisation's square roots and
+/// divisions and the substitution's sums (level in time within the layout's noise, measured:
+/// docs/mpc.md, "Where a solve's time goes").
 #[inline(always)]
 pub(super) fn cholesky_solve(k: &mut [f64], n: usize, b: &mut [f64]) -> bool {
     for j in 0..n {
