@@ -649,13 +649,6 @@ impl FastMpc {
     fn dual_direction(&self, d: Dims, mu: f64, w: &mut Work) -> f64 {
         let m = d.m;
         let mut alpha_max = 1.0_f64;
-        // Per constraint, from its slope along the direction `∇c_i · Δ`.
-        let mut dual_step = |i: usize, jd: f64, w: &mut Work| {
-            w.dlambda[i] = (w.lambda[i] * jd + mu) * w.inv_s[i] - w.lambda[i];
-            // Only where the slope is positive; branch-free (its sign is data): a slope ≤ 0
-            // (never −0.0: the sums start from +0.0) or NaN divides by +0.0, giving +∞.
-            alpha_max = alpha_max.min(FINAL_FRACTION_TO_BOUNDARY * w.s[i] / jd.max(0.0));
-        };
         if self.planar.is_some() {
             let stage_len = (d.n + 1) * d.nx;
             let (con_grad, dx, du) = (&w.con_grad[..2 * m], &w.dx[..stage_len], &w.du[..d.nv]);
@@ -666,9 +659,9 @@ impl FastMpc {
                 let mut jd = 0.0;
                 jd += con_grad[2 * i] * dv[ix.at[0]];
                 jd += con_grad[2 * i + 1] * dv[ix.at[1]];
-                // As `dual_step` below.
-                dlambda[i] = (lambda[i] * jd + mu) * inv_s[i] - lambda[i];
-                alpha_max = alpha_max.min(FINAL_FRACTION_TO_BOUNDARY * s[i] / jd.max(0.0));
+                let bound;
+                (dlambda[i], bound) = constraint_dual_direction(lambda[i], inv_s[i], s[i], mu, jd);
+                alpha_max = alpha_max.min(bound);
             });
         } else {
             for (i, con) in self.constraints.iter().enumerate() {
@@ -677,7 +670,10 @@ impl FastMpc {
                 for j in con.span.0..con.span.1 {
                     jd += w.con_grad[j] * dv[self.con_idx[j]];
                 }
-                dual_step(i, jd, w);
+                let bound;
+                (w.dlambda[i], bound) =
+                    constraint_dual_direction(w.lambda[i], w.inv_s[i], w.s[i], mu, jd);
+                alpha_max = alpha_max.min(bound);
             }
         }
         alpha_max
@@ -745,6 +741,18 @@ thread_local! {
 #[cfg(all(target_arch = "x86_64", test))]
 fn portable_only() -> bool {
     PORTABLE_ONLY.get()
+}
+
+/// One constraint's dual direction `Δλ_i` from its slope `jd = ∇c_i · Δ` along the direction,
+/// and the largest step that keeps `FINAL_FRACTION_TO_BOUNDARY` of its slack: only where the
+/// slope is positive, branch-free (its sign is data): a slope ≤ 0 (never −0.0: the sums start
+/// from +0.0) or NaN divides by +0.0, giving +∞.
+#[inline(always)]
+fn constraint_dual_direction(lambda: f64, inv_s: f64, s: f64, mu: f64, jd: f64) -> (f64, f64) {
+    (
+        (lambda * jd + mu) * inv_s - lambda,
+        FINAL_FRACTION_TO_BOUNDARY * s / jd.max(0.0),
+    )
 }
 
 /// The monotone barrier update: μ decreased (to at most a tenth of the complementarity
