@@ -7,9 +7,12 @@ CPU (`taskset -c CPU`), and reads the median of the plans' own `solve_time_us` (
 median is in whole microseconds, too coarse for changes of a few per cent). On this VM the
 whole machine switches between a fast and a slow mode (×1.3–1.5, "The VM's slow mode is the
 branch predictor"), so a round counts only where every binary in it ran in the same mode: the
-runs of a file are split at the largest gap between their sorted medians when that gap is a
-factor of at least --split (else all are one mode). Prints, per file and mode, the rounds kept,
-each binary's median and the median over rounds of its ratio to the first binary:
+runs of a file are split, each binary's on their own, at the largest gap between their sorted
+medians when that gap is a factor of at least --split (else they are all one mode), and a
+round is kept where the binaries whose runs met both modes agree on its mode (so binaries of
+different speeds, one start against the sidesteps, can be timed together). Prints, per file
+and mode, the rounds kept, each binary's median and the median over rounds of its ratio to
+the first binary:
 
   python3 results/ab_timing.py --bin main=target/main/mpc_solve --bin new=target/release/examples/mpc_solve \\
     --input track.json --input nc_track.json --rounds 60 --starts sidesteps
@@ -93,13 +96,21 @@ def main():
 
     base = bins[0][0]
     for problem, rounds in runs.items():
-        limit = fast_limit([t for r in rounds for t in r.values()], args.split)
-        mixed = sum(1 for r in rounds if len({t <= limit for t in r.values()}) > 1)
+        # Each binary's runs split on their own (binaries of different speeds, one start
+        # against the sidesteps, would otherwise split at the gap between them); a round's
+        # mode is that of the binaries whose runs met both, where they agree.
+        limits = {name: fast_limit([r[name] for r in rounds], args.split) for name, _ in bins}
+        split_by = [name for name, limit in limits.items() if limit != float("inf")]
+
+        def modes(r):
+            return {r[name] <= limits[name] for name in split_by}
+
+        mixed = sum(1 for r in rounds if len(modes(r)) > 1)
         for mode, fast in [("fast", True), ("slow", False)]:
-            kept = [r for r in rounds if all((t <= limit) == fast for t in r.values())]
-            if not kept:
+            kept = [r for r in rounds if modes(r) == {fast}] if split_by else rounds
+            if not kept or (not split_by and not fast):
                 continue
-            label = mode if limit != float("inf") else "one mode"
+            label = mode if split_by else "one mode"
             line = [f"{os.path.basename(problem)} {label}: {len(kept)} rounds"
                     f" ({mixed} mixed left out); {base} {statistics.median(r[base] for r in kept):.1f} us"]
             for name, _ in bins[1:]:
