@@ -377,8 +377,8 @@ impl MpcControllerConfig {
         Self { backend, ..self }
     }
 
-    /// With the fast path's `starts` (for example [`Starts::Sidesteps`]: about twice the time,
-    /// the best plan more often).
+    /// With the fast path's `starts` (for example [`Starts::Sidesteps`]: 1.5–1.8 times the time
+    /// on cold problems, the best plan more often).
     pub fn with_starts(self, starts: Starts) -> Self {
         Self { starts, ..self }
     }

@@ -17,7 +17,8 @@
 //! [`SolverState`] they carry between solves (the previous plan, the [`MpcStats`]).
 //! The problem is non-convex (a plan may pass each keep-out on either side): with
 //! [`Starts::Sidesteps`] in its settings the fast path also starts from two plans that
-//! steer to either side and keeps the best, for about twice the time.
+//! steer to either side (one where the first plan presses one keep-out, none where it presses
+//! none) and keeps the best, for 1.5–1.8 times one start's time on cold problems.
 //!
 //! [`DoubleIntegratorParams`] holds the paper's parameters (N = 5, Q = 100 I, R = 0.1 I,
 //! R0 = 100 I, R_S = I, d_safe = 3.5 m, r_obs = 2.5 m, r_world = 20 m, predator and prey bounds,

@@ -3,7 +3,7 @@
 //! hard-constraint checks, the true objective and the fallback plan.
 
 use crate::error::{MAX_MAGNITUDE, MpcError, bounded, size};
-use crate::problem::{MpcInput, WarmStart};
+use crate::problem::{KeepOut, MpcInput, WarmStart};
 use crate::solver::CheckedInput;
 use crate::spec::{Fallback, HardConstraint, MpcSpec, Objective};
 
@@ -362,6 +362,21 @@ impl CheckedSpec {
             }
         }
         (cost, max_slack)
+    }
+
+    /// How many of `input`'s keep-outs the plan's `states` press: each with a stage
+    /// `k = 1..N` inside its margin, where its penalty is active.
+    pub(crate) fn pressed_keep_outs(&self, input: &MpcInput<'_>, states: &[f64]) -> usize {
+        let (nx, n) = (self.nx, self.n);
+        let [px, py] = self.spec.position;
+        let inside = |ko: &&KeepOut| {
+            let margin = self.spec.keep_outs[ko.class].margin;
+            (1..=n).any(|k| {
+                let p = [states[k * nx + px], states[k * nx + py]];
+                ko.geometry.value_and_gradient(k, p).0 < margin * margin
+            })
+        };
+        input.keep_outs.iter().filter(inside).count()
     }
 
     /// The fallback plan from `x_0`.

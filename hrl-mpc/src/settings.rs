@@ -47,10 +47,13 @@ pub enum Starts {
     /// That start and two more, steering the velocity to either side of the direction the
     /// objective pulls in, and where either of them converges to a local optimum of its own
     /// (or fails) a third, steering against the pull (the reverse start); the best plan is
-    /// kept. About 1.6–2.0× the time of `One`, the best known on 99.2–99.8 % of random cold
-    /// problems, near-contact ones included (thirteen sets of 475–500; docs/mpc.md, "Sidestep
-    /// starts", "Starts restored to the interior", "The reverse start" and "Merging along the
-    /// line"). The extra starts are skipped when the first plan is certified within
+    /// kept. Where the first plan presses one keep-out (a stage inside its margin) only the
+    /// sidestep farther from it runs, where it presses none neither. About 1.5–1.8× the time
+    /// of `One` on cold problems, the best known on 98.5–99.8 % of random cold problems,
+    /// near-contact ones included (seventeen sets of 470–500, fifteen of them at ≥ 99 %;
+    /// docs/mpc.md, "Sidestep starts", "Starts restored to the interior", "The reverse start",
+    /// "Merging along the line" and "The extra starts by the keep-outs the first plan
+    /// presses"). The extra starts are skipped when the first plan is certified within
     /// [`FastSettings::certified_gap`] of the global optimum (6–19 % of those problems); one
     /// is abandoned when it cannot end below the best plan so far, and merged with that plan
     /// when it comes near it or, near its central path, the cost descends along the line to

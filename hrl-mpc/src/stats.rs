@@ -41,6 +41,17 @@ pub struct MpcStats {
     /// optimum of its own, or failed).
     #[serde(default)]
     pub reverse_starts: u64,
+    /// Fast-path solves whose first plan pressed no keep-out (no stage inside a keep-out's
+    /// margin), so that the extra starts of [`Starts::Sidesteps`](crate::Starts::Sidesteps)
+    /// were skipped: no other start can improve on a stationary point of the problem without
+    /// keep-outs (convex).
+    #[serde(default)]
+    pub unpressed: u64,
+    /// Fast-path solves whose first plan pressed one keep-out, so that
+    /// [`Starts::Sidesteps`](crate::Starts::Sidesteps) ran only the sidestep start farther from
+    /// it (the one that crosses to the keep-out's other side).
+    #[serde(default)]
+    pub one_sidestep: u64,
     /// Fast-path solves none of whose start candidates was strictly feasible, started from one
     /// restored to the hard constraints' interior (`FastMpc` docs) instead of falling back.
     #[serde(default)]

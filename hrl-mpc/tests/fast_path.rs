@@ -436,6 +436,93 @@ fn sidestep_starts_keep_the_best_plan() {
     }
 }
 
+/// How many of `keep_outs` (points, the preset classes) the plan presses: a stage `k = 1..N`
+/// strictly inside the class's margin.
+fn pressed_keep_outs(
+    plan: &MpcSolution,
+    keep_outs: &[KeepOut],
+    params: &DoubleIntegratorParams,
+) -> usize {
+    keep_outs
+        .iter()
+        .filter(|ko| {
+            let margin = match ko.class {
+                OBSTACLE_CLASS => params.r_obs,
+                SEPARATION_CLASS => params.d_safe,
+                other => panic!("keep-out class {other}"),
+            };
+            let KeepOutGeometry::Point(o) = ko.geometry else {
+                panic!("the generated keep-outs are points");
+            };
+            (1..=plan.horizon).any(|k| {
+                let x = plan.state(k);
+                (x[0] - o[0]).hypot(x[1] - o[1]) < margin
+            })
+        })
+        .count()
+}
+
+/// `Starts::Sidesteps` runs the extra starts by the keep-outs the first plan (one start's)
+/// presses: none where it presses none (the plan is one start's, to the bit), only the sidestep
+/// farther from the plan where it presses one (it crosses to the keep-out's other side, and
+/// improves some plans there), both where it presses more; every plan valid and no worse than
+/// one start's. Each case occurs on these sets.
+#[test]
+fn sidesteps_run_by_the_keep_outs_the_first_plan_presses() {
+    use hrl_mpc::problem_file::{ProblemKind, near_contact_problems, random_problems};
+    use hrl_mpc::{MpcSolver, Starts};
+    let files = [
+        random_problems(ProblemKind::Tracking, 60, 3),
+        random_problems(ProblemKind::Shield, 60, 4),
+        near_contact_problems(ProblemKind::Tracking, 60, 5),
+    ];
+    // Solves by the number of keep-outs pressed (0, 1, more), the certified left out.
+    let mut cases = [0; 3];
+    // Solves pressing one keep-out whose plan the farther sidestep improved by more than 1e-3.
+    let mut crossed = 0;
+    for (file_index, file) in files.iter().enumerate() {
+        let mut index = 0;
+        for_problems(file, |params, spec, input| {
+            let what = format!("file {file_index} problem {index}");
+            index += 1;
+            let mut one = FastMpc::new(spec.clone()).unwrap();
+            let mut wide =
+                FastMpc::with_settings(spec, FastSettings::with_starts(Starts::Sidesteps)).unwrap();
+            let a = one.solve(input).unwrap();
+            let b = wide.solve(input).unwrap();
+            let stats = wide.stats();
+            if !a.status.has_plan() || stats.certified == 1 {
+                assert_eq!((stats.unpressed, stats.one_sidestep), (0, 0), "{what}");
+                return;
+            }
+            assert_no_worse(&what, &a, &b, params);
+            let pressed = pressed_keep_outs(&a, input.keep_outs, params);
+            cases[pressed.min(2)] += 1;
+            match pressed {
+                0 => {
+                    assert_eq!((stats.unpressed, stats.one_sidestep), (1, 0), "{what}");
+                    assert_eq!(b.inputs, a.inputs, "{what}");
+                    assert_eq!(b.solver_iterations, a.solver_iterations, "{what}");
+                }
+                1 => {
+                    assert_eq!((stats.unpressed, stats.one_sidestep), (0, 1), "{what}");
+                    crossed += usize::from(b.objective < a.objective * (1.0 - 1e-3));
+                }
+                _ => assert_eq!((stats.unpressed, stats.one_sidestep), (0, 0), "{what}"),
+            }
+        });
+    }
+    // Measured: [4, 71, 77], and 3 improved (none with the nearer sidestep instead).
+    assert!(
+        cases.iter().all(|&c| c >= 3),
+        "solves pressing no, one and more keep-outs: {cases:?}"
+    );
+    assert!(
+        crossed >= 2,
+        "the farther sidestep improved {crossed} plans pressing one keep-out"
+    );
+}
+
 /// Near contact (an agent driving fast at an obstacle), `Starts::Sidesteps` abandons extra
 /// starts that cannot beat the best plan so far and runs the reverse start where a sidestep
 /// converged elsewhere or failed; its plans are valid and never worse than one start's. On

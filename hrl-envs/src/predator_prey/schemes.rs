@@ -166,8 +166,8 @@ pub struct SchemeSettings {
     /// Which MPC backend.
     pub backend: hrl_mpc::Backend,
     /// The fast path's starts per MPC solve: `"one"` (the default; every committed run used it)
-    /// or `"sidesteps"` (two more starts, the best known plan more often at about twice the
-    /// solve time; [`hrl_mpc::Starts`]).
+    /// or `"sidesteps"` (up to two more starts, by the keep-outs the first plan presses: the
+    /// best known plan more often at 1.5–1.8 times the solve time; [`hrl_mpc::Starts`]).
     pub starts: hrl_mpc::Starts,
     /// Whether each predator's MPC sees the other predators' plans from the previous step
     /// (shifted; [`Hierarchical::with_shared_plans`]) instead of their current positions held

@@ -43,6 +43,11 @@ impl Attempt {
 /// zero, into the input constraints' interior.
 const SHRINK: f64 = 0.98;
 
+/// The squared Euclidean distance between two plans' inputs.
+fn squared_distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
 /// `inputs` shrunk by `SHRINK`.
 fn shrunk(inputs: &[f64]) -> Vec<f64> {
     inputs.iter().map(|v| SHRINK * v).collect()
@@ -84,16 +89,59 @@ impl MpcSolver for FastMpc {
             let certified = |best: &Attempt| {
                 best.status.has_plan() && best.gap <= certified_gap * best.objective.abs()
             };
-            // The two sidesteps; then the reverse start, where a sidestep converged to a local
-            // optimum of its own or failed (the problem has more than one). Where they merged or
-            // were abandoned, the reverse start never found a better plan on the thirteen
-            // problem files of docs/mpc.md.
+            // The two sidesteps, or one or none by the keep-outs the first plan presses (below);
+            // then the reverse start, where a sidestep converged to a local optimum of its own
+            // or failed (the problem has more than one). Where they merged or were abandoned,
+            // the reverse start never found a better plan on the thirteen problem files of
+            // docs/mpc.md.
             let mut another = false;
-            for heading in [Heading::Left, Heading::Right, Heading::Back] {
-                if certified(&best) {
-                    if heading == Heading::Left {
-                        self.state.stats_mut().certified += 1;
+            let pressed = || {
+                best.status
+                    .has_plan()
+                    .then(|| self.model.pressed_keep_outs(input, &best.states))
+            };
+            let headings = if certified(&best) {
+                self.state.stats_mut().certified += 1;
+                Vec::new()
+            } else {
+                match pressed() {
+                    // No keep-out's penalty is active at the plan: a stationary point of the
+                    // problem without keep-outs (convex), whose least objective is at most every
+                    // plan's. Where the plan is not certified it stopped short of stationarity,
+                    // which another start does not mend: on the seventeen files of docs/mpc.md
+                    // the extra starts never improved such a plan.
+                    Some(0) => {
+                        self.state.stats_mut().unpressed += 1;
+                        Vec::new()
                     }
+                    // One keep-out bends the plan: the plans passing it on its other side are
+                    // where a better one may lie, and the sidestep start farther from the plan
+                    // is the one that crosses over (run alone, it lost 1 of the 8,500 best
+                    // plans there).
+                    Some(1) => {
+                        let distance = |heading| {
+                            let start = sidesteps.inputs(
+                                &self.model,
+                                input.initial_state,
+                                input.reference,
+                                heading,
+                            );
+                            squared_distance(&start, &best.inputs)
+                        };
+                        let farther = if distance(Heading::Left) >= distance(Heading::Right) {
+                            Heading::Left
+                        } else {
+                            Heading::Right
+                        };
+                        self.state.stats_mut().one_sidestep += 1;
+                        vec![farther, Heading::Back]
+                    }
+                    _ => vec![Heading::Left, Heading::Right, Heading::Back],
+                }
+            };
+            for heading in headings {
+                // A later start's plan certified.
+                if certified(&best) {
                     break;
                 }
                 if heading == Heading::Back {
