@@ -100,6 +100,8 @@ impl MpcSolver for FastMpc {
                     .has_plan()
                     .then(|| self.model.pressed_keep_outs(input, &best.states))
             };
+            // A start already made (to choose it), and its heading.
+            let mut made = None;
             let headings = if certified(&best) {
                 self.state.stats_mut().certified += 1;
                 Vec::new()
@@ -119,20 +121,19 @@ impl MpcSolver for FastMpc {
                     // is the one that crosses over (run alone, it lost 1 of the 8,500 best
                     // plans there).
                     Some(1) => {
-                        let distance = |heading| {
+                        let start = |heading| {
                             let start = sidesteps.inputs(
                                 &self.model,
                                 input.initial_state,
                                 input.reference,
                                 heading,
                             );
-                            squared_distance(&start, &best.inputs)
+                            let distance = squared_distance(&start, &best.inputs);
+                            (distance, heading, start)
                         };
-                        let farther = if distance(Heading::Left) >= distance(Heading::Right) {
-                            Heading::Left
-                        } else {
-                            Heading::Right
-                        };
+                        let (left, right) = (start(Heading::Left), start(Heading::Right));
+                        let (_, farther, start) = if left.0 >= right.0 { left } else { right };
+                        made = Some((farther, start));
                         self.state.stats_mut().one_sidestep += 1;
                         vec![farther, Heading::Back]
                     }
@@ -150,8 +151,12 @@ impl MpcSolver for FastMpc {
                     }
                     self.state.stats_mut().reverse_starts += 1;
                 }
-                let start =
-                    sidesteps.inputs(&self.model, input.initial_state, input.reference, heading);
+                let start = match made.take() {
+                    Some((made_for, start)) if made_for == heading => start,
+                    _ => {
+                        sidesteps.inputs(&self.model, input.initial_state, input.reference, heading)
+                    }
+                };
                 let shrunk_start = shrunk(&start);
                 let incumbent = best.status.has_plan().then_some(Incumbent {
                     inputs: best.inputs.as_slice(),
