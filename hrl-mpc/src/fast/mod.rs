@@ -34,9 +34,10 @@
 //! objective. Where the first plan presses one keep-out (a stage inside its margin), only the
 //! sidestep start farther from it runs
 //! ([`MpcStats::one_sidestep`](crate::MpcStats::one_sidestep)); where it presses none,
-//! neither ([`MpcStats::unpressed`](crate::MpcStats::unpressed)). An extra start stops as soon as its iterate is within the merge distance of the
-//! best plan so far or, near its central path from the second barrier decrease on, the cost
-//! descends along the straight line from its iterate to that plan
+//! neither ([`MpcStats::unpressed`](crate::MpcStats::unpressed)). An extra start stops as
+//! soon as its iterate is within the merge distance of the best plan so far or, near its
+//! central path from the second barrier decrease on, the cost descends along the straight
+//! line from its iterate to that plan
 //! ([`MpcStats::line_merges`](crate::MpcStats::line_merges)), and is abandoned once, near its
 //! central path, its cost less twice its duality gap is above that plan's
 //! ([`MpcStats::abandoned`](crate::MpcStats::abandoned)). Where a sidestep converged to a local
