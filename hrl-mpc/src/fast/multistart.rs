@@ -109,9 +109,10 @@ impl MpcSolver for FastMpc {
                 match pressed() {
                     // No keep-out's penalty is active at the plan: a stationary point of the
                     // problem without keep-outs (convex), whose least objective is at most every
-                    // plan's. Where the plan is not certified it stopped short of stationarity,
-                    // which another start does not mend: on the seventeen files of docs/mpc.md
-                    // the extra starts never improved such a plan.
+                    // plan's. Where it is not certified (an objective near zero, which a relative
+                    // test cannot certify, or a loose bound where the iteration stopped short of
+                    // stationarity), the extra starts never improved such a plan on the seventeen
+                    // files of docs/mpc.md.
                     Some(0) => {
                         self.state.stats_mut().unpressed += 1;
                         Vec::new()
