@@ -95,18 +95,16 @@ impl MpcSolver for FastMpc {
             // the reverse start never found a better plan on the thirteen problem files of
             // docs/mpc.md.
             let mut another = false;
-            let pressed = || {
-                best.status
-                    .has_plan()
-                    .then(|| self.model.pressed_keep_outs(input, &best.states))
-            };
-            // A start already made (to choose it), and its heading.
-            let mut made = None;
-            let headings = if certified(&best) {
+            // The extra starts' headings, each with its start where it was made to choose it.
+            let extra: Vec<(Heading, Option<Vec<f64>>)> = if certified(&best) {
                 self.state.stats_mut().certified += 1;
                 Vec::new()
             } else {
-                match pressed() {
+                let pressed = best
+                    .status
+                    .has_plan()
+                    .then(|| self.model.pressed_keep_outs(input, &best.states));
+                match pressed {
                     // No keep-out's penalty is active at the plan: a stationary point of the
                     // problem without keep-outs (convex), whose least objective is at most every
                     // plan's. Where it is not certified (an objective near zero, which a relative
@@ -134,14 +132,15 @@ impl MpcSolver for FastMpc {
                         };
                         let (left, right) = (start(Heading::Left), start(Heading::Right));
                         let (_, farther, start) = if left.0 >= right.0 { left } else { right };
-                        made = Some((farther, start));
                         self.state.stats_mut().one_sidestep += 1;
-                        vec![farther, Heading::Back]
+                        vec![(farther, Some(start)), (Heading::Back, None)]
                     }
-                    _ => vec![Heading::Left, Heading::Right, Heading::Back],
+                    _ => [Heading::Left, Heading::Right, Heading::Back]
+                        .map(|heading| (heading, None))
+                        .into(),
                 }
             };
-            for heading in headings {
+            for (heading, made) in extra {
                 // A later start's plan certified.
                 if certified(&best) {
                     break;
@@ -152,12 +151,9 @@ impl MpcSolver for FastMpc {
                     }
                     self.state.stats_mut().reverse_starts += 1;
                 }
-                let start = match made.take() {
-                    Some((made_for, start)) if made_for == heading => start,
-                    _ => {
-                        sidesteps.inputs(&self.model, input.initial_state, input.reference, heading)
-                    }
-                };
+                let start = made.unwrap_or_else(|| {
+                    sidesteps.inputs(&self.model, input.initial_state, input.reference, heading)
+                });
                 let shrunk_start = shrunk(&start);
                 let incumbent = best.status.has_plan().then_some(Incumbent {
                     inputs: best.inputs.as_slice(),
